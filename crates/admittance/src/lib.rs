@@ -1,0 +1,3 @@
+//! Velocity admittance control (work in progress).
+mod twist;
+pub use twist::Twist;

@@ -1,0 +1,6 @@
+//! peghole: the library behind the `peghole` binary. It joins the pure crates
+//! (`ft-calib`, `admittance`), the simulator (`sim`), hardware I/O (`ur-io`) and the run log
+//! (`peghole-log`) into commands.
+
+pub mod cli;
+pub mod plant;

@@ -1,0 +1,69 @@
+//! The seam between the insertion task and whatever moves the arm: the simulator, the wire-level
+//! emulator, or a real UR controller with an ATI Net F/T sensor.
+//!
+//! The task never knows which one it talks to. A control cycle is: `observe()` (blocks until the
+//! next cycle's data), run the pure controller, `command()` the resulting `speedl` twist.
+
+use admittance::Twist;
+use ft_calib::Wrench;
+use nalgebra::Isometry3;
+
+/// What the task sees at the start of one control cycle.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Observation {
+    /// Plant time at this cycle, s (simulated time, or controller timestamp on a robot).
+    pub time_s: f64,
+    /// Measured flange pose in the robot base frame (UR `actual_TCP_pose`, zero TCP offset).
+    pub base_from_flange: Isometry3<f64>,
+    /// Raw F/T reading in the sensor frame, bias and tool weight included (ATI convention,
+    /// see docs/ARCHITECTURE.md).
+    pub wrench_raw_in_sensor: Wrench,
+}
+
+/// Why a plant could not deliver a cycle or take a command. Every variant means: stop the arm.
+#[derive(Debug, thiserror::Error)]
+#[non_exhaustive]
+pub enum PlantError {
+    /// A data stream (RTDE or F/T) delivered nothing for too long.
+    #[error("{stream} stream stalled: no data for {stalled_ms:.1} ms (limit {limit_ms:.1} ms)")]
+    Stalled {
+        /// Which stream stalled ("rtde", "netft").
+        stream: &'static str,
+        /// How long it has been silent, ms.
+        stalled_ms: f64,
+        /// The configured limit, ms.
+        limit_ms: f64,
+    },
+    /// The sensor or robot reported a fault (saturation, protective stop, safety mode…).
+    #[error("{source_name} fault: {detail}")]
+    Fault {
+        /// "netft", "robot", "sim".
+        source_name: &'static str,
+        /// What was reported.
+        detail: String,
+    },
+    /// A connection failed or closed.
+    #[error("connection to {peer} lost: {detail}")]
+    Disconnected {
+        /// Which peer.
+        peer: String,
+        /// The I/O error text.
+        detail: String,
+    },
+    /// The user interrupted the run (Ctrl-C).
+    #[error("interrupted by the user")]
+    Interrupted,
+}
+
+/// Something that moves the arm and reads the sensor, one control cycle at a time.
+pub trait Plant {
+    /// Control period, s (0.001 for the simulator at 1 kHz, 0.002 for an e-Series at 500 Hz).
+    fn period_s(&self) -> f64;
+    /// Waits for (or, in simulation, advances to) the next control cycle and returns its data.
+    fn observe(&mut self) -> Result<Observation, PlantError>;
+    /// Sends the `speedl` twist for this cycle: flange linear velocity (m/s) and angular
+    /// velocity (rad/s), both in the base frame.
+    fn command(&mut self, twist_cmd_in_base: &Twist) -> Result<(), PlantError>;
+    /// Stops the arm (UR `stopl`); called on completion and on every fault.
+    fn stop(&mut self) -> Result<(), PlantError>;
+}
