@@ -1,1 +1,43 @@
-//! placeholder
+//! `ur-io`: the wire protocols of a Universal Robots controller and an ATI Net F/T sensor.
+//!
+//! The crate has two layers. The **codecs** are sans-I/O: they turn bytes into messages and
+//! back, and never touch a socket or a clock, so they are unit-tested with golden byte vectors
+//! and shared by the clients here and by the emulator (`peghole emulate`):
+//! - [`rtde`]: RTDE (TCP 30004), packages `V v O I S P U M`, recipes and data types;
+//! - [`netft`]: Net F/T RDT over UDP (49152), READCALINFO (TCP 49151), `/netftapi2.xml`;
+//! - [`dashboard`]: the dashboard line protocol (TCP 29999);
+//! - [`script`]: peghole's URScript control program and one-line `speedl`/`stopl`.
+//!
+//! The **clients** (tokio) hold the sockets: [`RtdeClient`], [`NetFtClient`],
+//! [`DashboardClient`] and [`ScriptClient`]. Every wait has a timeout, so a silent peer is
+//! an error, never a hang.
+//!
+//! All binary fields are big-endian (RTDE guide; Net F/T manual).
+//!
+//! ```
+//! use ur_io::rtde::{ProtocolVersion, Request};
+//!
+//! // A v2 protocol request, byte for byte as URCL's test expects it.
+//! let mut bytes = Vec::new();
+//! Request::RequestProtocolVersion { version: 2 }.encode(&mut bytes);
+//! assert_eq!(bytes, [0x00, 0x05, b'V', 0x00, 0x02]);
+//! assert_eq!(
+//!     Request::decode(&bytes, ProtocolVersion::V1),
+//!     Ok(Request::RequestProtocolVersion { version: 2 })
+//! );
+//! ```
+
+mod client;
+pub mod dashboard;
+mod error;
+pub mod netft;
+pub mod rtde;
+mod rtde_vars;
+pub mod script;
+
+pub use client::{
+    ClientError, DashboardClient, NetFtClient, NetFtSample, RtdeClient, RtdeReader, RtdeWriter,
+    ScriptClient, fetch_counts_http, fetch_counts_tcp,
+};
+pub use error::DecodeError;
+pub use rtde_vars::{input_type, output_type};

@@ -1,0 +1,119 @@
+//! tokio clients around the codecs. Every wait is bounded by a timeout.
+
+mod dashboard;
+mod netft;
+mod rtde;
+mod script;
+
+pub use dashboard::DashboardClient;
+pub use netft::{NetFtClient, NetFtSample, fetch_counts_http, fetch_counts_tcp};
+pub use rtde::{RtdeClient, RtdeReader, RtdeWriter};
+pub use script::ScriptClient;
+
+use std::time::Duration;
+
+use crate::error::DecodeError;
+use crate::netft::{ConfigError, FtStatus};
+use crate::rtde::RecipeError;
+
+/// Why a client call failed.
+#[derive(Debug, thiserror::Error)]
+#[non_exhaustive]
+pub enum ClientError {
+    /// A socket operation failed.
+    #[error("{peer}: {what}: {source}")]
+    Io {
+        /// The peer address.
+        peer: String,
+        /// The operation.
+        what: &'static str,
+        /// The error.
+        #[source]
+        source: std::io::Error,
+    },
+    /// The peer sent nothing in time.
+    #[error("{peer}: no {what} within {timeout_ms:.1} ms")]
+    Timeout {
+        /// The peer address.
+        peer: String,
+        /// What was awaited.
+        what: &'static str,
+        /// The limit, ms.
+        timeout_ms: f64,
+    },
+    /// The peer closed the connection.
+    #[error("{peer}: connection closed by the peer")]
+    Closed {
+        /// The peer address.
+        peer: String,
+    },
+    /// The peer sent bytes that do not decode.
+    #[error("{peer}: {source}")]
+    Decode {
+        /// The peer address.
+        peer: String,
+        /// The decoding error.
+        #[source]
+        source: DecodeError,
+    },
+    /// A recipe was refused (names the variable).
+    #[error("{peer}: {source}")]
+    Recipe {
+        /// The peer address.
+        peer: String,
+        /// Why.
+        #[source]
+        source: RecipeError,
+    },
+    /// The peer answered, but not as the protocol requires.
+    #[error("{peer}: {detail}")]
+    Protocol {
+        /// The peer address.
+        peer: String,
+        /// What was wrong.
+        detail: String,
+    },
+    /// The sensor's configuration gives no usable counts per unit.
+    #[error("{peer}: {source}")]
+    Config {
+        /// The peer address.
+        peer: String,
+        /// Why.
+        #[source]
+        source: ConfigError,
+    },
+    /// The sensor reported a fault in its status word (saturation, errors).
+    #[error("{peer}: sensor fault, {}", status.describe())]
+    SensorFault {
+        /// The peer address.
+        peer: String,
+        /// The status word.
+        status: FtStatus,
+    },
+}
+
+pub(crate) fn ms(d: Duration) -> f64 {
+    d.as_secs_f64() * 1e3
+}
+
+/// Runs `fut` with a timeout, mapping both failure modes to [`ClientError`].
+pub(crate) async fn timed<T>(
+    peer: &str,
+    what: &'static str,
+    timeout: Duration,
+    fut: impl std::future::Future<Output = std::io::Result<T>>,
+) -> Result<T, ClientError> {
+    match tokio::time::timeout(timeout, fut).await {
+        Ok(Ok(v)) => Ok(v),
+        Ok(Err(source)) => Err(ClientError::Io {
+            peer: peer.to_string(),
+            what,
+            source,
+        }),
+        Err(_) => Err(ClientError::Timeout {
+            peer: peer.to_string(),
+            what,
+            timeout_ms: ms(timeout),
+        }),
+    }
+}
