@@ -1,1 +1,49 @@
-//! placeholder
+//! Peg-in-hole contact simulator: a UR `speedl` plant holding a compliant tool with a
+//! cylindrical peg over a 0.1 mm-clearance blind hole, read through a wrist F/T sensor.
+//!
+//! The model (see `/shared/reference/sim-rapier.md` for the rapier facts it rests on):
+//! - **Robot**: the flange is kinematic and follows a `speedl` model — a pure delay T_d,
+//!   a first-order lag T_R and an acceleration limit (paper Fig. 4).
+//! - **Wrist compliance**: a 6-DoF spring-damper between the flange and a dynamic tool body
+//!   (gripper + peg mass, centroid, inertia), applied as an explicit force each step about a
+//!   compliance centre on the peg axis (at the tip by default, L_g above it for the jamming
+//!   cases of Whitney 1982).
+//! - **Sensor**: the reading is the wrench the compliance carries plus the tool's weight, in a
+//!   frame mounted at θ about the flange z (plus optional roll/pitch), with bias, seeded
+//!   Gaussian noise and count quantisation — `F = g_S + F0 + F_ext` (docs/ARCHITECTURE.md).
+//! - **Contact**: rapier3d-f64 with a stiff soft contact (δ = F/(m_eff·ω²)), Coulomb friction
+//!   and a bore built from flat staves, a chamfer ring and a floor.
+//!
+//! Deterministic: the same scenario and seed give a bit-identical run.
+//!
+//! ```
+//! use sim::{Sim, SimConfig};
+//! use admittance::Twist;
+//! use nalgebra::Vector3;
+//!
+//! let mut sim = Sim::new(&SimConfig::default(), 42).unwrap();
+//! // Move down at 5 mm/s for 10 ms: the peg is still above the hole.
+//! let down = Twist::new(Vector3::new(0.0, 0.0, -0.005), Vector3::zeros());
+//! let mut obs = sim.step(&down);
+//! for _ in 1..10 {
+//!     obs = sim.step(&down);
+//! }
+//! assert!((obs.time_s - 0.010).abs() < 1e-12);
+//! // At rest in free space the sensor reads the tool's weight plus its bias.
+//! assert!(obs.wrench_raw_in_sensor.force.norm() > 5.0);
+//! assert!(sim.diagnostics().inserted_depth_m < 0.0);
+//! ```
+
+mod config;
+mod error;
+mod hole;
+mod sensor;
+mod sim;
+mod speedl;
+
+pub use config::{
+    ContactConfig, GeometryConfig, InitialConfig, RobotConfig, SensorConfig, SimConfig,
+    SolverConfig, ToolConfig, WristComplianceConfig,
+};
+pub use error::SimError;
+pub use sim::{Diagnostics, SensorTruth, Sim, SimObservation};
