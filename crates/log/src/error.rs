@@ -1,0 +1,116 @@
+//! Errors of writing and of reading a log.
+
+use std::path::PathBuf;
+
+/// Why a log could not be written.
+#[derive(Debug, thiserror::Error)]
+#[non_exhaustive]
+pub enum LogError {
+    /// The log file could not be created.
+    #[error("cannot create log file {}", path.display())]
+    Create {
+        /// The file.
+        path: PathBuf,
+        /// The I/O error.
+        source: std::io::Error,
+    },
+    /// The logger thread could not be started.
+    #[error("cannot start the logger thread")]
+    Spawn {
+        /// The I/O error.
+        source: std::io::Error,
+    },
+    /// The MCAP writer failed (an I/O error, usually a full disk); later writes are refused.
+    #[error("MCAP write failed")]
+    Mcap {
+        /// The writer's error.
+        #[from]
+        source: mcap::McapError,
+    },
+    /// A JSON record could not be serialised.
+    #[error("JSON encoding failed")]
+    Json {
+        /// The serialiser's error.
+        #[from]
+        source: serde_json::Error,
+    },
+    /// A protobuf message could not be encoded.
+    #[error("protobuf encoding of a {topic} message failed: {reason}")]
+    Encode {
+        /// The channel.
+        topic: &'static str,
+        /// The encoder's message.
+        reason: String,
+    },
+    /// A Foxglove message type came without a schema.
+    #[error("no schema for the {topic} message type")]
+    Schema {
+        /// The channel.
+        topic: String,
+    },
+    /// The logger thread panicked; the file is likely unfinished (`mcap recover` it).
+    #[error("the logger thread panicked; the log file is likely unfinished")]
+    LoggerPanicked,
+}
+
+/// Why a log could not be read.
+#[derive(Debug, thiserror::Error)]
+#[non_exhaustive]
+pub enum ReadError {
+    /// The file could not be read.
+    #[error("cannot read {}", path.display())]
+    Io {
+        /// The file.
+        path: PathBuf,
+        /// The I/O error.
+        source: std::io::Error,
+    },
+    /// The file does not start with the MCAP magic bytes.
+    #[error("{} is not an MCAP file (it does not start with the MCAP magic bytes)", path.display())]
+    NotMcap {
+        /// The file.
+        path: PathBuf,
+    },
+    /// The file ends before its footer: the writer was killed or the copy is incomplete.
+    #[error(
+        "{} is truncated ({len} bytes, no footer/end magic): the writer did not finish; \
+         try `mcap recover`",
+        path.display()
+    )]
+    Truncated {
+        /// The file.
+        path: PathBuf,
+        /// Its length in bytes.
+        len: usize,
+    },
+    /// The MCAP structure is damaged (bad CRC, bad record, bad compression).
+    #[error("{} is a damaged MCAP file", path.display())]
+    Corrupt {
+        /// The file.
+        path: PathBuf,
+        /// The reader's error.
+        source: mcap::McapError,
+    },
+    /// A channel the operation needs is not in the file.
+    #[error("{} has no channel {topic} (channels: {present})", path.display())]
+    MissingChannel {
+        /// The file.
+        path: PathBuf,
+        /// The missing topic.
+        topic: String,
+        /// The topics present, comma-separated.
+        present: String,
+    },
+    /// A message could not be decoded.
+    #[error("{}: message {sequence} on {topic} does not decode: {reason}", path.display())]
+    BadMessage {
+        /// The file.
+        path: PathBuf,
+        /// The channel.
+        topic: String,
+        /// The message's sequence number on its channel.
+        sequence: u32,
+        /// What was wrong.
+        reason: String,
+    },
+}
