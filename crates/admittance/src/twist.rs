@@ -51,6 +51,9 @@ impl Twist {
 
     /// True when all six components are finite.
     pub fn is_finite(&self) -> bool {
-        self.linear.iter().chain(self.angular.iter()).all(|c| c.is_finite())
+        self.linear
+            .iter()
+            .chain(self.angular.iter())
+            .all(|c| c.is_finite())
     }
 }
