@@ -58,7 +58,10 @@ impl Wrench {
 
     /// True when all six components are finite.
     pub fn is_finite(&self) -> bool {
-        self.force.iter().chain(self.torque.iter()).all(|c| c.is_finite())
+        self.force
+            .iter()
+            .chain(self.torque.iter())
+            .all(|c| c.is_finite())
     }
 
     /// The same physical wrench seen from frame {A}, given `a_from_b` and this wrench

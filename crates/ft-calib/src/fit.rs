@@ -1,0 +1,716 @@
+//! Fitting a [`Calibration`] to static samples: model choice, robust outlier rejection and the
+//! quality report.
+
+use nalgebra::{Matrix3, UnitQuaternion, Vector3};
+use serde::Serialize;
+
+use crate::calibration::{Calibration, ModelKind, check_rotation_finite, check_wrench_finite};
+use crate::error::CalibError;
+use crate::stats;
+use crate::wrench::Wrench;
+use crate::{full, paper};
+
+/// One static reading of the free tool.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Sample {
+    /// Flange orientation in the base, `R_BW` (UR `actual_TCP_pose` rotation with a zero TCP).
+    pub base_from_flange_rotation: UnitQuaternion<f64>,
+    /// The raw sensor reading, bias included, in {S}, N and N·m about the {S} origin.
+    pub wrench_raw_in_sensor: Wrench,
+}
+
+/// Which model to fit.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum Model {
+    /// The paper's: level base, mounting rotation about the flange z axis only.
+    Paper,
+    /// Full mounting rotation and gravity direction in the base.
+    Full,
+    /// Fit both on the same inliers and keep the full model only where an F-test on the force
+    /// residuals says the paper's cannot explain the data.
+    #[default]
+    Auto,
+}
+
+/// How to fit.
+#[derive(Debug, Clone, PartialEq)]
+pub struct FitOptions {
+    /// Which model.
+    pub model: Model,
+    /// Detect and exclude outliers (samples taken while something touched the tool).
+    pub robust: bool,
+    /// Chance that the outlier test flags *any* clean sample of the whole set: the per-sample
+    /// cut is the χ²₆ quantile at `1 − alpha / N`, so a large clean data set is not thinned by
+    /// chance. 0.01 by default.
+    pub outlier_family_alpha: f64,
+    /// Significance level of `Model::Auto`'s F-test for the full model's extra parameters.
+    /// 0.001 by default: a real base tilt or mounting roll/pitch gives p-values far below it.
+    pub auto_alpha: f64,
+    /// Condition number above which the fit is refused as degenerate. 1000 by default: ten times
+    /// the rule-of-thumb limit of 100 above which a pose set is poor (and warned about).
+    pub max_condition_number: f64,
+    /// Smallest accepted spread of gravity directions (flange frame), deg. 5° by default: below
+    /// it the weight and the bias cannot be told apart to better than ~10 % (1 − cos 5° ≈ 0.4 %
+    /// of G is all that separates them).
+    pub min_gravity_spread_deg: f64,
+}
+
+impl Default for FitOptions {
+    fn default() -> Self {
+        Self {
+            model: Model::Auto,
+            robust: true,
+            outlier_family_alpha: 0.01,
+            auto_alpha: 1e-3,
+            max_condition_number: 1e3,
+            min_gravity_spread_deg: 5.0,
+        }
+    }
+}
+
+/// Condition number above which a pose set is poor (rule of thumb from the literature).
+pub const POOR_CONDITION_NUMBER: f64 = 100.0;
+
+/// Standard errors of the estimated parameters (1 σ, from `σ² (JᵀJ)⁻¹`), keyed like the
+/// calibration's JSON.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct StdErrors {
+    /// N.
+    pub bias_force: [f64; 3],
+    /// N·m.
+    pub bias_torque: [f64; 3],
+    /// N.
+    pub gravity_n: f64,
+    /// kg.
+    pub mass_kg: f64,
+    /// m.
+    pub centroid_m: [f64; 3],
+    /// rad.
+    pub mounting_angle_rad: f64,
+    /// Small rotations of `R_SW` about the {S} x, y, z axes, rad (paper model: z only).
+    pub rotation_sensor_from_wrist: [f64; 3],
+    /// Per component of the unit vector; `None` where the model fixes it (paper: level base).
+    pub gravity_dir_in_base: Option<[f64; 3]>,
+}
+
+/// The paper's two estimates of G (eq. 18), which agree only on clean data, and the one kept.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct PaperGravityEstimates {
+    /// `u[2]`, from the z rows, N.
+    pub from_z_column_n: f64,
+    /// `|(G cosθ, G sinθ)|`, from the x/y rows, N.
+    pub from_xy_columns_n: f64,
+    /// Re-solved with θ fixed, so that one G serves every axis: the calibration's G, N.
+    pub constrained_n: f64,
+    /// The force bias of eq. (17), before the constrained re-solve, N. With `from_z_column_n`
+    /// and θ it is the paper's calibration exactly as printed.
+    pub bias_force_eq17_n: [f64; 3],
+}
+
+/// The result of [`fit`]: the calibration and how well it is determined.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct CalibrationReport {
+    /// The calibration.
+    #[serde(flatten)]
+    pub calibration: Calibration,
+    /// RMS over the used samples of the compensated force's norm, N (zero on perfect data).
+    pub residual_rms_force_n: f64,
+    /// RMS over the used samples of the compensated torque's norm, N·m.
+    pub residual_rms_torque_nm: f64,
+    /// Standard errors of the parameters.
+    pub std_err: StdErrors,
+    /// The larger of the force and torque regressors' condition numbers (column-equilibrated).
+    pub condition_number: f64,
+    /// Largest angle between a used sample's gravity direction (flange frame) and their mean, deg.
+    pub gravity_spread_deg: f64,
+    /// 0-based indices of the samples excluded as outliers, ascending.
+    pub outliers: Vec<usize>,
+    /// Samples the calibration was fitted on.
+    pub samples_used: usize,
+    /// Why this model (for `Model::Auto`: the F-test; otherwise "requested").
+    pub model_reason: String,
+    /// Things the user should know (poor conditioning, many outliers, the two G disagreeing).
+    pub warnings: Vec<String>,
+    /// For the paper model, its two G estimates.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub paper_gravity: Option<PaperGravityEstimates>,
+}
+
+/// A sample prepared for the solvers.
+#[derive(Debug, Clone, Copy)]
+pub(crate) struct Obs {
+    pub rotation: UnitQuaternion<f64>,
+    /// `R_WB = R_BWᵀ`.
+    pub wrist_from_base: Matrix3<f64>,
+    pub force: Vector3<f64>,
+    pub torque: Vector3<f64>,
+}
+
+impl Obs {
+    /// A sample at `wrist_from_base` with zero readings (for conditioning studies).
+    pub(crate) fn nominal(wrist_from_base: Matrix3<f64>) -> Obs {
+        Obs {
+            rotation: UnitQuaternion::from_matrix(&wrist_from_base.transpose()),
+            wrist_from_base,
+            force: Vector3::zeros(),
+            torque: Vector3::zeros(),
+        }
+    }
+}
+
+/// One model fitted on one set of samples (crate-internal).
+#[derive(Debug, Clone)]
+pub(crate) struct ModelFit {
+    pub calibration: Calibration,
+    pub std_err: StdErrors,
+    pub condition_number: f64,
+    /// Force parameters of the model (paper 5: θ, G, F0; full 9).
+    pub force_params: usize,
+    pub paper_gravity: Option<PaperGravityEstimates>,
+}
+
+/// The degenerate-pose error (limits are filled in by [`fit`]).
+pub(crate) fn degenerate(
+    condition_number: f64,
+    gravity_spread_deg: f64,
+    model: &'static str,
+) -> CalibError {
+    CalibError::DegeneratePoses {
+        condition_number,
+        gravity_spread_deg,
+        limit: f64::NAN,
+        min_spread_deg: f64::NAN,
+        model,
+    }
+}
+
+/// Square roots of a covariance's diagonal.
+pub(crate) fn sym_cov<const D: usize>(c: &nalgebra::SMatrix<f64, D, D>) -> [f64; D] {
+    std::array::from_fn(|k| c[(k, k)].max(0.0).sqrt())
+}
+
+/// Fits a calibration to static samples of the free tool.
+///
+/// Errors: [`CalibError::NonFinite`] for a NaN/∞ in any sample, [`CalibError::TooFewSamples`],
+/// [`CalibError::DegeneratePoses`] when the orientations do not determine the parameters.
+pub fn fit(samples: &[Sample], options: &FitOptions) -> Result<CalibrationReport, CalibError> {
+    let obs = prepare(samples)?;
+    let all: Vec<usize> = (0..obs.len()).collect();
+    let spread_all = gravity_spread_deg(&obs, &all, &-Vector3::z_axis());
+    let needed = match options.model {
+        Model::Paper | Model::Auto => paper::MIN_SAMPLES,
+        Model::Full => full::MIN_SAMPLES,
+    };
+    if obs.len() < needed {
+        return Err(CalibError::TooFewSamples {
+            got: obs.len(),
+            needed,
+            model: if options.model == Model::Full {
+                "full"
+            } else {
+                "paper"
+            },
+        });
+    }
+    if spread_all < options.min_gravity_spread_deg {
+        return Err(with_limits(
+            degenerate(f64::INFINITY, spread_all, model_name(options.model)),
+            options,
+        ));
+    }
+
+    // Outliers are classified with the requested model; for Auto with the full model, which
+    // nests the paper's, so that both are then compared on the same samples.
+    let classify_with = match options.model {
+        Model::Paper => ModelKind::Paper,
+        Model::Full | Model::Auto => ModelKind::Full,
+    };
+    let (inliers, classified) = if options.robust {
+        match robust_inliers(&obs, classify_with, options) {
+            Ok(r) => r,
+            // A full model that cannot be identified from these poses still leaves Auto the
+            // paper's model, so classify with that.
+            Err(CalibError::DegeneratePoses { .. }) if options.model == Model::Auto => {
+                robust_inliers(&obs, ModelKind::Paper, options)?
+            }
+            Err(e) => return Err(with_limits(e, options)),
+        }
+    } else {
+        let f = fit_model(&obs, &all, classify_with, None);
+        match f {
+            Err(CalibError::DegeneratePoses { .. }) if options.model == Model::Auto => {
+                let p = fit_model(&obs, &all, ModelKind::Paper, None)
+                    .map_err(|e| with_limits(e, options))?;
+                (all.clone(), p)
+            }
+            other => (all.clone(), other.map_err(|e| with_limits(e, options))?),
+        }
+    };
+    let spread = gravity_spread_deg(
+        &obs,
+        &inliers,
+        classified.0.calibration.gravity_dir_in_base(),
+    );
+
+    let (chosen, reason) = match options.model {
+        Model::Paper | Model::Full => (classified.0, "requested".to_string()),
+        Model::Auto => choose_model(&obs, &inliers, classified.0, spread, options)?,
+    };
+
+    if chosen.condition_number > options.max_condition_number {
+        return Err(with_limits(
+            degenerate(
+                chosen.condition_number,
+                spread,
+                chosen.calibration.model().name(),
+            ),
+            options,
+        ));
+    }
+
+    let (rms_force, rms_torque) = residual_rms(&obs, &inliers, &chosen.calibration);
+    let outliers: Vec<usize> = {
+        let mut is_in = vec![false; obs.len()];
+        inliers.iter().for_each(|&i| is_in[i] = true);
+        (0..obs.len()).filter(|&i| !is_in[i]).collect()
+    };
+    let mut warnings = Vec::new();
+    if chosen.condition_number > POOR_CONDITION_NUMBER {
+        warnings.push(format!(
+            "poor pose set: condition number {:.0} > {POOR_CONDITION_NUMBER:.0}; spread the \
+             orientations more (see --plan)",
+            chosen.condition_number
+        ));
+    }
+    if outliers.len() * 5 > obs.len() {
+        warnings.push(format!(
+            "{} of {} samples ({:.0} %) rejected as outliers, more than the 20 % the robust fit \
+             is designed for; check the data or the model",
+            outliers.len(),
+            obs.len(),
+            100.0 * outliers.len() as f64 / obs.len() as f64
+        ));
+    }
+    if let Some(g) = &chosen.paper_gravity {
+        let sg = chosen.std_err.gravity_n;
+        if (g.from_z_column_n - g.from_xy_columns_n).abs() > 5.0 * sg.max(1e-12) * 2.0_f64.sqrt() {
+            warnings.push(format!(
+                "the paper's two G estimates disagree ({:.4} N from z, {:.4} N from x/y): the \
+                 paper model does not fit; try --model full",
+                g.from_z_column_n, g.from_xy_columns_n
+            ));
+        }
+    }
+    Ok(CalibrationReport {
+        calibration: chosen.calibration,
+        residual_rms_force_n: rms_force,
+        residual_rms_torque_nm: rms_torque,
+        std_err: chosen.std_err,
+        condition_number: chosen.condition_number,
+        gravity_spread_deg: spread,
+        outliers,
+        samples_used: inliers.len(),
+        model_reason: reason,
+        warnings,
+        paper_gravity: chosen.paper_gravity,
+    })
+}
+
+fn model_name(m: Model) -> &'static str {
+    match m {
+        Model::Full => "full",
+        Model::Paper | Model::Auto => "paper",
+    }
+}
+
+fn with_limits(e: CalibError, options: &FitOptions) -> CalibError {
+    match e {
+        CalibError::DegeneratePoses {
+            condition_number,
+            gravity_spread_deg,
+            model,
+            ..
+        } => CalibError::DegeneratePoses {
+            condition_number,
+            gravity_spread_deg,
+            limit: options.max_condition_number,
+            min_spread_deg: options.min_gravity_spread_deg,
+            model,
+        },
+        other => other,
+    }
+}
+
+fn prepare(samples: &[Sample]) -> Result<Vec<Obs>, CalibError> {
+    samples
+        .iter()
+        .enumerate()
+        .map(|(i, s)| {
+            check_rotation_finite(i, &s.base_from_flange_rotation)?;
+            check_wrench_finite(i, &s.wrench_raw_in_sensor)?;
+            let rotation = s.base_from_flange_rotation;
+            Ok(Obs {
+                rotation,
+                wrist_from_base: rotation.to_rotation_matrix().into_inner().transpose(),
+                force: s.wrench_raw_in_sensor.force,
+                torque: s.wrench_raw_in_sensor.torque,
+            })
+        })
+        .collect()
+}
+
+/// Largest angle between a sample's gravity direction in the flange frame and their mean, deg
+/// (180 when the directions cancel out, i.e. cover the sphere).
+pub(crate) fn gravity_spread_deg(
+    obs: &[Obs],
+    idx: &[usize],
+    gravity_dir_in_base: &nalgebra::Unit<Vector3<f64>>,
+) -> f64 {
+    let dirs: Vec<Vector3<f64>> = idx
+        .iter()
+        .map(|&i| obs[i].wrist_from_base * gravity_dir_in_base.into_inner())
+        .collect();
+    let sum: Vector3<f64> = dirs.iter().sum();
+    let Some(mean) = sum.try_normalize(1e-9 * idx.len().max(1) as f64) else {
+        return 180.0;
+    };
+    dirs.iter()
+        .map(|d| d.dot(&mean).clamp(-1.0, 1.0).acos())
+        .fold(0.0, f64::max)
+        .to_degrees()
+}
+
+fn fit_model(
+    obs: &[Obs],
+    idx: &[usize],
+    kind: ModelKind,
+    warm: Option<full::ForceState>,
+) -> Result<(ModelFit, Option<full::ForceState>), CalibError> {
+    let spread = gravity_spread_deg(obs, idx, &-Vector3::z_axis());
+    match kind {
+        ModelKind::Paper => paper::fit(obs, idx, spread).map(|f| (f, None)),
+        ModelKind::Full => full::fit(obs, idx, spread, warm).map(|(f, s)| (f, Some(s))),
+    }
+}
+
+/// Force and torque residual of every sample under `c`.
+fn residuals(obs: &[Obs], c: &Calibration) -> Vec<Wrench> {
+    obs.iter()
+        .map(|o| c.compensate(&Wrench::new(o.force, o.torque), &o.rotation))
+        .collect()
+}
+
+fn residual_rms(obs: &[Obs], idx: &[usize], c: &Calibration) -> (f64, f64) {
+    let (mut f2, mut t2) = (0.0, 0.0);
+    for &i in idx {
+        let o = &obs[i];
+        let r = c.compensate(&Wrench::new(o.force, o.torque), &o.rotation);
+        f2 += r.force.norm_squared();
+        t2 += r.torque.norm_squared();
+    }
+    let n = idx.len().max(1) as f64;
+    ((f2 / n).sqrt(), (t2 / n).sqrt())
+}
+
+/// Deterministic SplitMix64 (Steele, Lea & Flood 2014): the robust start's subset sampler.
+/// Fixed seed, so a fit is reproducible run to run.
+struct SplitMix64(u64);
+
+impl SplitMix64 {
+    fn next(&mut self) -> u64 {
+        self.0 = self.0.wrapping_add(0x9E37_79B9_7F4A_7C15);
+        let mut z = self.0;
+        z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+        z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+        z ^ (z >> 31)
+    }
+
+    fn below(&mut self, n: usize) -> usize {
+        (self.next() % n as u64) as usize
+    }
+}
+
+/// Subsets tried by the robust start. A 3-sample subset is outlier-free with probability
+/// 0.8³ ≈ 0.51 at 20 % outliers, so 32 draws all miss with probability 0.49³² ≈ 1e-10.
+const ROBUST_START_TRIALS: usize = 32;
+/// Reclassification rounds after the start; the inlier set usually settles in two or three.
+const ROBUST_MAX_ROUNDS: usize = 20;
+
+/// Robust outlier classification, then the fit on the inliers.
+///
+/// Start (least median of squares, Rousseeuw 1984): fit the paper's linear force model to
+/// random 3-sample subsets, keep the one whose *median* squared force residual over all samples
+/// is smallest — a start that up to 50 % gross outliers cannot move — and take as inliers the
+/// samples within the χ²₃ 99 % cut of that median scale. Then alternate: fit the model on the
+/// inliers, estimate σ_F and σ_T from them, and keep every sample whose standardised residual
+/// `|r_F|²/σ_F² + |r_T|²/σ_T²` is within the χ²₆ cut at `1 − alpha/N`; repeat until the set
+/// stops changing. Hard rejection rather than Huber weights because contact samples are
+/// gross errors to be *excluded and reported*, not down-weighted, and the final fit is then an
+/// ordinary least-squares fit whose covariance is the textbook one.
+fn robust_inliers(
+    obs: &[Obs],
+    kind: ModelKind,
+    options: &FitOptions,
+) -> Result<(Vec<usize>, (ModelFit, Option<full::ForceState>)), CalibError> {
+    let n = obs.len();
+    let all: Vec<usize> = (0..n).collect();
+    let mut inliers = robust_start(obs).unwrap_or_else(|| all.clone());
+    let cut = stats::chi2_6_upper_quantile(options.outlier_family_alpha / n as f64);
+    let floors = variance_floors(obs);
+    let mut warm = None;
+    let mut last = None;
+    for _ in 0..ROBUST_MAX_ROUNDS {
+        let (fit, state) = fit_model(obs, &inliers, kind, warm)?;
+        let r = residuals(obs, &fit.calibration);
+        let m = inliers.len() as f64;
+        let dof_f = (3.0 * m - fit.force_params as f64).max(1.0);
+        let dof_t = (3.0 * m - 6.0).max(1.0);
+        let var_f = inliers
+            .iter()
+            .map(|&i| r[i].force.norm_squared())
+            .sum::<f64>()
+            / dof_f;
+        let var_t = inliers
+            .iter()
+            .map(|&i| r[i].torque.norm_squared())
+            .sum::<f64>()
+            / dof_t;
+        let next = classify(&r, var_f.max(floors.0), var_t.max(floors.1), cut);
+        warm = state;
+        let settled = next == inliers;
+        last = Some((fit, state));
+        if settled {
+            break;
+        }
+        if next.len() < paper::MIN_SAMPLES {
+            break;
+        }
+        inliers = next;
+    }
+    // `last` holds the fit on `inliers` only if the loop ended settled; refit to be sure.
+    let result = match last {
+        Some(f) if is_settled(obs, &inliers, &f.0, cut, floors) => f,
+        _ => fit_model(obs, &inliers, kind, warm)?,
+    };
+    Ok((inliers, result))
+}
+
+/// Whether the fit `f` on `inliers` reclassifies to the same set (the robust loop's fixed point).
+fn is_settled(obs: &[Obs], inliers: &[usize], f: &ModelFit, cut: f64, floors: (f64, f64)) -> bool {
+    let r = residuals(obs, &f.calibration);
+    let m = inliers.len() as f64;
+    let var_f = inliers
+        .iter()
+        .map(|&i| r[i].force.norm_squared())
+        .sum::<f64>()
+        / (3.0 * m - f.force_params as f64).max(1.0);
+    let var_t = inliers
+        .iter()
+        .map(|&i| r[i].torque.norm_squared())
+        .sum::<f64>()
+        / (3.0 * m - 6.0).max(1.0);
+    classify(&r, var_f.max(floors.0), var_t.max(floors.1), cut) == inliers
+}
+
+/// Indices whose standardised residual `|r_F|²/σ_F² + |r_T|²/σ_T²` is within `cut`.
+fn classify(r: &[Wrench], var_f: f64, var_t: f64, cut: f64) -> Vec<usize> {
+    (0..r.len())
+        .filter(|&i| r[i].force.norm_squared() / var_f + r[i].torque.norm_squared() / var_t <= cut)
+        .collect()
+}
+
+/// Relative precision below which residuals are rounding, not noise: 1e-9 of the readings' RMS.
+const RELATIVE_NOISE_FLOOR: f64 = 1e-9;
+
+/// Smallest force and torque variances (N², N²·m²) the outlier test and the F-test accept, so
+/// exact (synthetic) data is not split by rounding errors.
+fn variance_floors(obs: &[Obs]) -> (f64, f64) {
+    let n = obs.len().max(1) as f64;
+    let f2 = obs.iter().map(|o| o.force.norm_squared()).sum::<f64>() / n;
+    let t2 = obs.iter().map(|o| o.torque.norm_squared()).sum::<f64>() / n;
+    let floor = |x2: f64| (RELATIVE_NOISE_FLOOR * RELATIVE_NOISE_FLOOR * x2).max(f64::MIN_POSITIVE);
+    (floor(f2), floor(t2))
+}
+
+/// The least-median-of-squares start (see [`robust_inliers`]); `None` if no subset is solvable.
+fn robust_start(obs: &[Obs]) -> Option<Vec<usize>> {
+    let n = obs.len();
+    if n < 6 {
+        return None;
+    }
+    let mut rng = SplitMix64(0x5EED_F7CA_11B0_0001);
+    let mut scratch = vec![0.0; n];
+    let mut best: Option<(f64, nalgebra::DVector<f64>)> = None;
+    for _ in 0..ROBUST_START_TRIALS {
+        let a = rng.below(n);
+        let mut b = rng.below(n);
+        while b == a {
+            b = rng.below(n);
+        }
+        let mut c = rng.below(n);
+        while c == a || c == b {
+            c = rng.below(n);
+        }
+        let Ok((s, _)) = paper::linear_force(obs, &[a, b, c]) else {
+            continue;
+        };
+        for (r, o) in scratch.iter_mut().zip(obs) {
+            *r = paper::linear_force_residual2(o, &s.x);
+        }
+        let med = stats::median_in_place(&mut scratch);
+        if best.as_ref().is_none_or(|(m, _)| med < *m) {
+            best = Some((med, s.x));
+        }
+    }
+    let (med, u) = best?;
+    let var = (med / stats::CHI2_3_MEDIAN).max(variance_floors(obs).0);
+    let inliers: Vec<usize> = (0..n)
+        .filter(|&i| paper::linear_force_residual2(&obs[i], &u) / var <= stats::CHI2_3_Q99)
+        .collect();
+    (inliers.len() >= n / 2).then_some(inliers)
+}
+
+/// `Model::Auto`: the F-test of the paper's model (5 force parameters) against the full one (9)
+/// on the same inliers, `F = ((RSS_p − RSS_f)/4) / (RSS_f/(3n − 9))` on (4, 3n − 9) degrees of
+/// freedom. The paper's model is nested in the full one (`R_SW = Rz(θ)ᵀ`, `d_B = −z`).
+fn choose_model(
+    obs: &[Obs],
+    inliers: &[usize],
+    classified: ModelFit,
+    spread: f64,
+    options: &FitOptions,
+) -> Result<(ModelFit, String), CalibError> {
+    let paper_fit = if classified.calibration.model() == ModelKind::Paper {
+        return Ok((
+            classified,
+            "paper: the full model cannot be identified from these poses".to_string(),
+        ));
+    } else {
+        paper::fit(obs, inliers, spread)
+    };
+    let full_fit = classified;
+    if full_fit.condition_number > options.max_condition_number {
+        if let Ok(p) = paper_fit {
+            let reason = format!(
+                "paper: the full model is poorly determined by these poses (condition number \
+                 {:.0} > {:.0})",
+                full_fit.condition_number, options.max_condition_number
+            );
+            return Ok((p, reason));
+        }
+    }
+    let paper_fit = match paper_fit {
+        Ok(p) => p,
+        Err(_) => {
+            return Ok((
+                full_fit,
+                "full: the paper's model cannot be fitted to these samples".to_string(),
+            ));
+        }
+    };
+    let rss_force = |c: &Calibration| -> f64 {
+        inliers
+            .iter()
+            .map(|&i| {
+                let o = &obs[i];
+                c.compensate(&Wrench::new(o.force, o.torque), &o.rotation)
+                    .force
+                    .norm_squared()
+            })
+            .sum()
+    };
+    let rss_p = rss_force(&paper_fit.calibration);
+    let rss_f = rss_force(&full_fit.calibration);
+    let nu = (3 * inliers.len()) as f64 - full::PARAMS as f64;
+    let floor = variance_floors(obs).0 * nu;
+    let f_stat = ((rss_p - rss_f).max(0.0) / 4.0) / (rss_f.max(floor) / nu);
+    let p_value = stats::f_4_survival(f_stat, nu);
+    let full_c = &full_fit.calibration;
+    let tilt_deg = full_c
+        .gravity_dir_in_base()
+        .dot(&-Vector3::z_axis())
+        .clamp(-1.0, 1.0)
+        .acos()
+        .to_degrees();
+    let sensor_z_in_wrist = full_c
+        .sensor_from_wrist()
+        .inverse_transform_vector(&Vector3::z());
+    let roll_pitch_deg = sensor_z_in_wrist.z.clamp(-1.0, 1.0).acos().to_degrees();
+    let detail = format!(
+        "force RSS {rss_p:.4e} N² (paper) vs {rss_f:.4e} N² (full), F = {f_stat:.2} on (4, \
+         {nu:.0}) dof, p = {p_value:.2e}; full model's base tilt {tilt_deg:.2}°, mounting \
+         roll/pitch {roll_pitch_deg:.2}°"
+    );
+    Ok(if p_value < options.auto_alpha {
+        (
+            full_fit,
+            format!("full: the paper's model leaves significantly more residual ({detail})"),
+        )
+    } else {
+        (
+            paper_fit,
+            format!(
+                "paper: the full model's extra parameters do not improve the fit significantly \
+                 at α = {} ({detail})",
+                options.auto_alpha
+            ),
+        )
+    })
+}
+
+/// Held-out residuals of a fit: the honest figure for noisy, drifting real data.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct CrossValidation {
+    /// Folds.
+    pub folds: usize,
+    /// Held-out samples scored (those the fit on all samples did not flag as outliers).
+    pub samples_scored: usize,
+    /// RMS of the held-out compensated force's norm, N.
+    pub rms_force_n: f64,
+    /// RMS of the held-out compensated torque's norm, N·m.
+    pub rms_torque_nm: f64,
+}
+
+/// `folds`-fold cross-validation: sample `i` is held out in fold `i mod folds`; each fold's
+/// calibration is fitted (with `options`) on the other samples and scored on its held-out
+/// samples, except those listed in `not_scored` (e.g. the outliers of a robust fit on all
+/// samples: they would measure the contact, not the calibration). Pass the same `not_scored`
+/// to compare options on the same samples.
+pub fn cross_validate(
+    samples: &[Sample],
+    options: &FitOptions,
+    folds: usize,
+    not_scored: &[usize],
+) -> Result<CrossValidation, CalibError> {
+    let folds = folds.clamp(2, samples.len().max(2));
+    let mut scored = vec![true; samples.len()];
+    not_scored
+        .iter()
+        .filter(|&&i| i < samples.len())
+        .for_each(|&i| scored[i] = false);
+    let (mut f2, mut t2, mut count) = (0.0, 0.0, 0usize);
+    for fold in 0..folds {
+        let train: Vec<Sample> = samples
+            .iter()
+            .enumerate()
+            .filter(|(i, _)| i % folds != fold)
+            .map(|(_, s)| *s)
+            .collect();
+        let c = fit(&train, options)?.calibration;
+        for (i, s) in samples.iter().enumerate() {
+            if i % folds == fold && scored[i] {
+                let r = c.compensate(&s.wrench_raw_in_sensor, &s.base_from_flange_rotation);
+                f2 += r.force.norm_squared();
+                t2 += r.torque.norm_squared();
+                count += 1;
+            }
+        }
+    }
+    let n = count.max(1) as f64;
+    Ok(CrossValidation {
+        folds,
+        samples_scored: count,
+        rms_force_n: (f2 / n).sqrt(),
+        rms_torque_nm: (t2 / n).sqrt(),
+    })
+}

@@ -1,0 +1,333 @@
+//! The full model: mounting rotation `R_SW` in SO(3), gravity direction `d_B` on the sphere.
+//!
+//! Force model per sample: `F = F0 + G · R_SW · R_WB · d_B`. Nine force parameters: `F0` (3),
+//! `G` (1), `R_SW` (3, perturbed on the left, `R_SW ← exp([ω]×) R_SW`, ω in {S}) and `d_B`
+//! (2, perturbed in its tangent plane and renormalised). Refined by Levenberg–Marquardt from
+//! the better of two starts: the paper's solution (`R_SW = Rz(θ)ᵀ`, level base) and a linear
+//! solve that treats `X = R_SW ⊗ g_Bᵀ` as 27 free coefficients, then takes its nearest
+//! rank-one factorisation. The torque step is the paper's (eqs. 5–8, model-independent), with
+//! `M0 = k + p × F0` from this model's `F0`.
+
+use nalgebra::{Matrix3, Rotation3, SMatrix, SVector, Unit, UnitQuaternion, Vector3};
+
+use crate::calibration::{Calibration, CalibrationParts, ModelKind, STANDARD_GRAVITY_M_PER_S2};
+use crate::error::CalibError;
+use crate::fit::{ModelFit, Obs, StdErrors, degenerate, sym_cov};
+use crate::lstsq;
+use crate::paper;
+use crate::wrench::Wrench;
+
+/// Full-model samples needed: 9 force parameters need more than 3 samples' 9 equations to
+/// leave a residual from which the noise (and so the standard errors) can be estimated.
+pub(crate) const MIN_SAMPLES: usize = 4;
+
+const MODEL: &str = "full";
+pub(crate) const PARAMS: usize = 9;
+const MAX_ITERATIONS: usize = 100;
+
+/// The force part of the full model.
+#[derive(Debug, Clone, Copy)]
+pub(crate) struct ForceState {
+    pub bias_force: Vector3<f64>,
+    pub gravity_n: f64,
+    pub sensor_from_wrist: Rotation3<f64>,
+    pub gravity_dir_in_base: Unit<Vector3<f64>>,
+}
+
+impl ForceState {
+    fn gravity_dir_in_sensor(&self, o: &Obs) -> Vector3<f64> {
+        self.sensor_from_wrist * (o.wrist_from_base * self.gravity_dir_in_base.into_inner())
+    }
+
+    fn cost(&self, obs: &[Obs], idx: &[usize]) -> f64 {
+        idx.iter()
+            .map(|&i| {
+                let o = &obs[i];
+                (o.force - self.bias_force - self.gravity_n * self.gravity_dir_in_sensor(o))
+                    .norm_squared()
+            })
+            .sum()
+    }
+
+    /// Applies a step `[δF0, δG, ω, δ]`, keeping `G > 0` (a negative G is the same model with
+    /// `d_B` reversed).
+    fn step(&self, delta: &SVector<f64, PARAMS>) -> ForceState {
+        let (b1, b2) = tangent_basis(&self.gravity_dir_in_base);
+        let mut dir = Unit::new_normalize(
+            self.gravity_dir_in_base.into_inner() + b1 * delta[7] + b2 * delta[8],
+        );
+        let mut gravity_n = self.gravity_n + delta[3];
+        if gravity_n < 0.0 {
+            gravity_n = -gravity_n;
+            dir = -dir;
+        }
+        ForceState {
+            bias_force: self.bias_force + delta.fixed_rows::<3>(0),
+            gravity_n,
+            sensor_from_wrist: Rotation3::new(delta.fixed_rows::<3>(4).into_owned())
+                * self.sensor_from_wrist,
+            gravity_dir_in_base: dir,
+        }
+    }
+
+    /// The 3×9 Jacobian of the modelled force of sample `o`.
+    fn jacobian(&self, o: &Obs, b1: &Vector3<f64>, b2: &Vector3<f64>) -> SMatrix<f64, 3, PARAMS> {
+        let s = self.gravity_dir_in_sensor(o);
+        let to_sensor = self.sensor_from_wrist.matrix() * o.wrist_from_base;
+        let mut j = SMatrix::<f64, 3, PARAMS>::zeros();
+        j.fixed_view_mut::<3, 3>(0, 0)
+            .copy_from(&Matrix3::identity());
+        j.fixed_view_mut::<3, 1>(0, 3).copy_from(&s);
+        // d(exp([ω]×) G s)/dω = −G [s]×.
+        j.fixed_view_mut::<3, 3>(0, 4)
+            .copy_from(&(-self.gravity_n * s.cross_matrix()));
+        j.fixed_view_mut::<3, 1>(0, 7)
+            .copy_from(&(self.gravity_n * to_sensor * b1));
+        j.fixed_view_mut::<3, 1>(0, 8)
+            .copy_from(&(self.gravity_n * to_sensor * b2));
+        j
+    }
+}
+
+/// An orthonormal basis of the plane perpendicular to `d`, chosen deterministically.
+fn tangent_basis(d: &Unit<Vector3<f64>>) -> (Vector3<f64>, Vector3<f64>) {
+    let a = d.iamin();
+    let mut axis = Vector3::zeros();
+    axis[a] = 1.0;
+    let b1 = d.cross(&axis).normalize();
+    let b2 = d.cross(&b1);
+    (b1, b2)
+}
+
+/// Levenberg–Marquardt on the force model, from `start`.
+pub(crate) fn refine(obs: &[Obs], idx: &[usize], start: ForceState) -> ForceState {
+    let mut state = start;
+    let mut cost = state.cost(obs, idx);
+    let mut lambda = 1e-6;
+    for _ in 0..MAX_ITERATIONS {
+        let (b1, b2) = tangent_basis(&state.gravity_dir_in_base);
+        let mut jtj = SMatrix::<f64, PARAMS, PARAMS>::zeros();
+        let mut jtr = SVector::<f64, PARAMS>::zeros();
+        for &i in idx {
+            let o = &obs[i];
+            let j = state.jacobian(o, &b1, &b2);
+            let r = o.force - state.bias_force - state.gravity_n * state.gravity_dir_in_sensor(o);
+            jtj += j.transpose() * j;
+            jtr += j.transpose() * r;
+        }
+        let mut improved = false;
+        for _ in 0..20 {
+            let mut damped = jtj;
+            for k in 0..PARAMS {
+                damped[(k, k)] += lambda * jtj[(k, k)].max(1e-12);
+            }
+            let Some(chol) = damped.cholesky() else {
+                lambda *= 10.0;
+                continue;
+            };
+            let delta = chol.solve(&jtr);
+            let trial = state.step(&delta);
+            let trial_cost = trial.cost(obs, idx);
+            if trial_cost <= cost {
+                let converged = cost - trial_cost <= 1e-14 * cost.max(f64::MIN_POSITIVE)
+                    || delta.norm() < 1e-13;
+                state = trial;
+                cost = trial_cost;
+                lambda = (lambda / 3.0).max(1e-12);
+                improved = !converged;
+                break;
+            }
+            lambda *= 4.0;
+        }
+        if !improved {
+            break;
+        }
+    }
+    state
+}
+
+/// The linear start: `F = X · vec(R_WB) + F0` per axis, 10 unknowns each, then the nearest
+/// `vec(R_SW) g_Bᵀ` to the reshaped `X`. Needs ≥ 10 samples; `None` when it cannot be formed.
+fn linear_start(obs: &[Obs], idx: &[usize]) -> Option<ForceState> {
+    if idx.len() < 10 {
+        return None;
+    }
+    let mut a = Vec::with_capacity(idx.len() * 10);
+    for &i in idx {
+        let r = &obs[i].wrist_from_base;
+        for b in 0..3 {
+            for c in 0..3 {
+                a.push(r[(b, c)]);
+            }
+        }
+        a.push(1.0);
+    }
+    let mut y = SMatrix::<f64, 9, 3>::zeros(); // Y[(3a + b), c] = R_SW[a, b] g_B[c]
+    let mut bias_force = Vector3::zeros();
+    for axis in 0..3 {
+        let rhs: Vec<f64> = idx.iter().map(|&i| obs[i].force[axis]).collect();
+        let s = lstsq::solve(&a, &rhs, 10).ok()?;
+        for b in 0..3 {
+            for c in 0..3 {
+                y[(3 * axis + b, c)] = s.x[3 * b + c];
+            }
+        }
+        bias_force[axis] = s.x[9];
+    }
+    let svd = y.svd(true, true);
+    let (u, v_t) = (svd.u?, svd.v_t?);
+    let (k, sigma) = svd.singular_values.argmax();
+    let mut rot = Matrix3::from_fn(|r, c| u[(3 * r + c, k)]) * 3.0_f64.sqrt();
+    let mut dir = Vector3::new(v_t[(k, 0)], v_t[(k, 1)], v_t[(k, 2)]);
+    if rot.determinant() < 0.0 {
+        rot = -rot;
+        dir = -dir;
+    }
+    let rot = Rotation3::from_matrix(&rot);
+    Some(ForceState {
+        bias_force,
+        gravity_n: sigma / 3.0_f64.sqrt(),
+        sensor_from_wrist: rot,
+        gravity_dir_in_base: Unit::new_normalize(dir),
+    })
+}
+
+/// Fits the full model on the samples `idx`. `warm` is a previous full solution (robust
+/// iterations) or `None` to start from the paper's solution and the linear start.
+pub(crate) fn fit(
+    obs: &[Obs],
+    idx: &[usize],
+    spread_deg: f64,
+    warm: Option<ForceState>,
+) -> Result<(ModelFit, ForceState), CalibError> {
+    if idx.len() < MIN_SAMPLES {
+        return Err(CalibError::TooFewSamples {
+            got: idx.len(),
+            needed: MIN_SAMPLES,
+            model: MODEL,
+        });
+    }
+    let state = match warm {
+        Some(w) => refine(obs, idx, w),
+        None => {
+            let mut starts = Vec::with_capacity(2);
+            if let Ok(p) = paper::fit(obs, idx, spread_deg) {
+                let c = &p.calibration;
+                starts.push(ForceState {
+                    bias_force: c.bias_in_sensor().force,
+                    gravity_n: c.gravity_n(),
+                    sensor_from_wrist: c.sensor_from_wrist().to_rotation_matrix(),
+                    gravity_dir_in_base: *c.gravity_dir_in_base(),
+                });
+            }
+            starts.extend(linear_start(obs, idx));
+            starts
+                .into_iter()
+                .map(|s| refine(obs, idx, s))
+                .min_by(|a, b| a.cost(obs, idx).total_cmp(&b.cost(obs, idx)))
+                .ok_or_else(|| degenerate(f64::INFINITY, spread_deg, MODEL))?
+        }
+    };
+
+    // Covariance and condition number from the stacked Jacobian at the solution (faer QR).
+    let (b1, b2) = tangent_basis(&state.gravity_dir_in_base);
+    let mut a = Vec::with_capacity(idx.len() * 3 * PARAMS);
+    let mut b = Vec::with_capacity(idx.len() * 3);
+    for &i in idx {
+        let o = &obs[i];
+        let j = state.jacobian(o, &b1, &b2);
+        let r = o.force - state.bias_force - state.gravity_n * state.gravity_dir_in_sensor(o);
+        for row in 0..3 {
+            a.extend(j.row(row).iter());
+            b.push(r[row]);
+        }
+    }
+    let lin = lstsq::solve(&a, &b, PARAMS)
+        .map_err(|e| degenerate(e.condition_number, spread_deg, MODEL))?;
+    let sigma2 = lin.rss / (b.len() - PARAMS).max(1) as f64;
+    let cov = &lin.inverse_normal * sigma2;
+
+    let torque = paper::fit_torque(obs, idx, MODEL, spread_deg)?;
+    let cov_f0 = Matrix3::from_fn(|i, j| cov[(i, j)]);
+    let (bias_torque, cov_m0) = paper::torque_bias(&torque, &state.bias_force, &cov_f0);
+
+    let quat = UnitQuaternion::from_rotation_matrix(&state.sensor_from_wrist);
+    let calibration = Calibration::new(CalibrationParts {
+        model: ModelKind::Full,
+        bias_in_sensor: Wrench::new(state.bias_force, bias_torque),
+        gravity_n: state.gravity_n,
+        centroid_in_sensor_m: torque.centroid,
+        sensor_from_wrist: quat,
+        gravity_dir_in_base: state.gravity_dir_in_base,
+    })?;
+
+    let cov_omega = Matrix3::from_fn(|i, j| cov[(4 + i, 4 + j)]);
+    // θ = atan2(R[0,1], R[0,0]) as a function of ω, differentiated numerically.
+    let theta_of = |w: &Vector3<f64>| {
+        let r = Rotation3::new(*w) * state.sensor_from_wrist;
+        r[(0, 1)].atan2(r[(0, 0)])
+    };
+    let h = 1e-6;
+    let grad_theta = Vector3::from_fn(|k, _| {
+        let mut e = Vector3::zeros();
+        e[k] = h;
+        (theta_of(&e) - theta_of(&-e)) / (2.0 * h)
+    });
+    let basis = nalgebra::Matrix3x2::from_columns(&[b1, b2]);
+    let cov_delta = nalgebra::Matrix2::from_fn(|i, j| cov[(7 + i, 7 + j)]);
+    let cov_dir = basis * cov_delta * basis.transpose();
+    let std_err = StdErrors {
+        bias_force: sym_cov(&cov_f0),
+        bias_torque: sym_cov(&cov_m0),
+        gravity_n: cov[(3, 3)].max(0.0).sqrt(),
+        mass_kg: cov[(3, 3)].max(0.0).sqrt() / STANDARD_GRAVITY_M_PER_S2,
+        centroid_m: [0, 1, 2].map(|k| torque.cov[(k, k)].max(0.0).sqrt()),
+        mounting_angle_rad: (grad_theta.transpose() * cov_omega * grad_theta)[0]
+            .max(0.0)
+            .sqrt(),
+        rotation_sensor_from_wrist: sym_cov(&cov_omega),
+        gravity_dir_in_base: Some(sym_cov(&cov_dir)),
+    };
+    Ok((
+        ModelFit {
+            calibration,
+            std_err,
+            condition_number: lin.condition_number.max(torque.condition_number),
+            force_params: PARAMS,
+            paper_gravity: None,
+        },
+        state,
+    ))
+}
+
+/// The force Jacobian of the full model at a nominal state (unit weight, aligned sensor, level
+/// base), stacked for the orientations `wrist_from_base`: the pose planner's yardstick.
+pub(crate) fn nominal_condition_number(wrist_from_base: &[Matrix3<f64>]) -> f64 {
+    let state = ForceState {
+        bias_force: Vector3::zeros(),
+        gravity_n: 1.0,
+        sensor_from_wrist: Rotation3::identity(),
+        gravity_dir_in_base: -Vector3::z_axis(),
+    };
+    let (b1, b2) = tangent_basis(&state.gravity_dir_in_base);
+    let mut a = Vec::new();
+    let mut t = Vec::new();
+    for r in wrist_from_base {
+        let o = Obs::nominal(*r);
+        let j = state.jacobian(&o, &b1, &b2);
+        let s = state.gravity_dir_in_sensor(&o);
+        for row in 0..3 {
+            a.extend(j.row(row).iter());
+        }
+        // Torque regressor of eq. (5) with g_S in place of F.
+        t.extend_from_slice(&[0.0, s.z, -s.y, 1.0, 0.0, 0.0]);
+        t.extend_from_slice(&[-s.z, 0.0, s.x, 0.0, 1.0, 0.0]);
+        t.extend_from_slice(&[s.y, -s.x, 0.0, 0.0, 0.0, 1.0]);
+    }
+    let zeros = vec![0.0; 3 * wrist_from_base.len()];
+    let kf = lstsq::solve(&a, &zeros, PARAMS)
+        .map_or_else(|e| e.condition_number, |s| s.condition_number);
+    let kt =
+        lstsq::solve(&t, &zeros, 6).map_or_else(|e| e.condition_number, |s| s.condition_number);
+    kf.max(kt)
+}
