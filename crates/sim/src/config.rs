@@ -109,8 +109,10 @@ pub struct SolverConfig {
     pub dt_s: f64,
     /// TGS substeps per step (rapier's `num_solver_iterations`).
     pub substeps: u32,
-    /// PGS sweeps per substep. 1 suffices: the wrist compliance is an explicit force, not a
-    /// joint (the joint-spring pitfall of sim-rapier.md §7 does not arise).
+    /// PGS sweeps per substep. The wrist is an explicit force, so the joint-spring pitfall
+    /// of sim-rapier.md §7 does not arise, but friction over the 10–50 coupled stave contacts
+    /// of a two-point contact needs ~10 sweeps to converge: with 1–4 the tilted peg
+    /// sticks at the entrance and then slides at half Whitney's insertion force.
     pub pgs_iterations: u32,
     /// Contact prediction distance, m: contacts closer than this are tracked speculatively.
     /// It must exceed the distance the peg moves in one step (5 µm at 5 mm/s) with margin,
@@ -119,8 +121,10 @@ pub struct SolverConfig {
     /// rapier's `length_unit`, m: scales its slop, velocity caps and thresholds; 1 cm
     /// matches a 25 mm part (sim-rapier.md §2).
     pub length_unit_m: f64,
-    /// Merge near-parallel manifolds before the solver. Faster, but it merges the staves'
-    /// contacts with normals within 5° and costs force accuracy (sim-rapier.md §2).
+    /// Merge manifolds with normals within ~5° before the solver (sim-rapier.md §2). It
+    /// cuts the adjacent staves' contacts to a few clusters: ~1.3× faster here at equal
+    /// two-point accuracy (the Whitney tests pass with it on); sim-rapier.md measured it
+    /// 7–21 % low on force at ℓ/d ≈ 0.9.
     pub contact_clustering: bool,
 }
 
@@ -129,10 +133,10 @@ impl Default for SolverConfig {
         Self {
             dt_s: 1.0e-3,
             substeps: 4,
-            pgs_iterations: 1,
+            pgs_iterations: 10,
             prediction_distance_m: 5.0e-5,
             length_unit_m: 0.01,
-            contact_clustering: false,
+            contact_clustering: true,
         }
     }
 }

@@ -91,7 +91,6 @@ pub(crate) fn hole_shapes(g: &GeometryConfig) -> Vec<(Pose, SharedShape)> {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use rapier3d_f64::parry::query::PointQuery;
 
     fn inside(shapes: &[(Pose, SharedShape)], p: Vector) -> bool {
         shapes.iter().any(|(pose, s)| s.contains_point(pose, p))

@@ -323,7 +323,7 @@ impl Sim {
         self.contact_wrench_at_com = Wrench::new(force, torque);
 
         self.spring = self.compute_spring();
-        let (_, _, deepest) = self.contact_points();
+        let (_, deepest) = self.contact_points();
         self.max_penetration_m = self.max_penetration_m.max(deepest);
         self.observe()
     }
@@ -407,14 +407,16 @@ impl Sim {
         }
     }
 
-    /// (contact points with force, their count, deepest penetration) from the last step.
-    fn contact_points(&self) -> ((), usize, f64) {
+    /// (solver contact points that carried force in the last step, deepest penetration
+    /// among them).
+    fn contact_points(&self) -> (usize, f64) {
         let Some(pair) = self.world.narrow_phase.contact_pair(self.peg, self.hole) else {
-            return ((), 0, 0.0);
+            return (0, 0.0);
         };
         let mut count = 0;
         let mut deepest: f64 = 0.0;
-        for m in pair.manifolds() {
+        // With clustering the impulses live on the clusters the solver saw.
+        for m in pair.solver_manifolds() {
             for p in &m.points {
                 if p.data.impulse > 0.0 {
                     count += 1;
@@ -422,7 +424,7 @@ impl Sim {
                 }
             }
         }
-        ((), count, deepest)
+        (count, deepest)
     }
 
     /// The true sensor and tool parameters.
@@ -484,7 +486,7 @@ impl Sim {
             self.contact_wrench_at_com.torque
                 + (com - tip).cross(&self.contact_wrench_at_com.force),
         );
-        let (_, count, deepest) = self.contact_points();
+        let (count, deepest) = self.contact_points();
         Diagnostics {
             time_s: self.time_s,
             inserted_depth_m: tip_in_hole.translation.vector.z,

@@ -1,0 +1,75 @@
+//! Shared scenes for the fidelity tests: a passive wrist (no controller) driven down at
+//! constant speed, as in sim-rapier.md §11.6.
+
+#![allow(dead_code)]
+
+use admittance::Twist;
+use nalgebra::Vector3;
+use sim::{Diagnostics, Sim, SimConfig};
+
+/// Flange descent speed, m/s (sim-rapier.md §11.6).
+pub const DESCENT_M_PER_S: f64 = 0.005;
+
+/// The Whitney scene: chamferless hole (the theory has no chamfer), wrist compliance
+/// 2e4 N/m and 20 N·m/rad about the tip, tilt θ₀ about the base x axis so that the tip
+/// meets the +y wall and the peg side the −y rim — both at stave facet centres (N is a
+/// multiple of 4), where the bore has no faceting error.
+pub fn whitney_scene(friction: f64, tilt_deg: f64) -> SimConfig {
+    let mut c = SimConfig::default();
+    c.geometry.chamfer_m = 0.0;
+    c.contact.friction = friction;
+    c.wrist.linear_stiffness_n_per_m = [2.0e4; 3];
+    c.wrist.angular_stiffness_n_m_per_rad = [20.0; 3];
+    // ζ ≈ 0.5 on the 0.98 kg tool.
+    c.wrist.linear_damping_n_s_per_m = [140.0; 3];
+    c.wrist.angular_damping_n_m_s_per_rad = [0.6; 3];
+    c.wrist.centre_above_tip_m = 0.0;
+    c.initial.tilt_rad = tilt_deg.to_radians();
+    c.initial.tilt_axis_azimuth_rad = 0.0;
+    // ε₀ = 30 µm toward the wall the tip will touch: inside the 50 µm radial gap.
+    c.initial.lateral_error_in_base_m = [0.0, 30e-6];
+    c.initial.tip_height_m = 0.001;
+    c
+}
+
+/// Drive the flange straight down for `duration_s`, returning the diagnostics after each
+/// step.
+pub fn descend(config: &SimConfig, duration_s: f64) -> Vec<Diagnostics> {
+    let mut sim = Sim::new(config, 1).expect("test scenario is valid");
+    let down = Twist::new(Vector3::new(0.0, 0.0, -DESCENT_M_PER_S), Vector3::zeros());
+    let steps = (duration_s / sim.dt_s()).round() as usize;
+    (0..steps)
+        .map(|_| {
+            sim.step(&down);
+            sim.diagnostics()
+        })
+        .collect()
+}
+
+/// The Whitney tip loads from the compliance wrench on the tool (sim-rapier.md §11.4 signs):
+/// (F_z pushing in, F_x toward the wall touched at the tip (+y), M pressing the peg side
+/// into the rim (+x torque about the tip)).
+pub fn tip_loads(d: &Diagnostics) -> (f64, f64, f64) {
+    let w = d.compliance_wrench_on_tool_at_tip_in_base;
+    (-w.force.z, w.force.y, w.torque.x)
+}
+
+/// Two-point contact tilt from the geometry ℓ sin θ + d cos θ = D (sim-rapier.md §11.4).
+pub fn two_point_tilt(depth_m: f64, peg_d: f64, hole_d: f64) -> f64 {
+    (hole_d / (depth_m * depth_m + peg_d * peg_d).sqrt()).asin() - peg_d.atan2(depth_m)
+}
+
+/// Mean of `f` over the samples whose depth lies in [lo, hi).
+pub fn mean_in_depth_bin(
+    samples: &[Diagnostics],
+    lo: f64,
+    hi: f64,
+    f: impl Fn(&Diagnostics) -> f64,
+) -> Option<f64> {
+    let v: Vec<f64> = samples
+        .iter()
+        .filter(|d| d.inserted_depth_m >= lo && d.inserted_depth_m < hi)
+        .map(f)
+        .collect();
+    (!v.is_empty()).then(|| v.iter().sum::<f64>() / v.len() as f64)
+}
