@@ -4,3 +4,8 @@
 
 pub mod cli;
 pub mod plant;
+pub mod calib_sim;
+pub mod run;
+pub mod scenario;
+pub mod sim_plant;
+pub mod task;

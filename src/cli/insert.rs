@@ -1,12 +1,409 @@
-//! `peghole insert` (not yet implemented).
+//! `peghole insert`: run the peg-in-hole task — in simulation (`--sim`) or on a robot
+//! (`--robot HOST --ft HOST`) — and report the phase timeline, forces, depth and timing.
+//!
+//! In simulation the compensation comes from a simulated calibration run first (the same pose
+//! plan and fit as on the robot), unless `--calibration FILE` gives one, so the whole chain —
+//! calibration, compensation, task, admittance, plant — is exercised.
 
+use std::path::{Path, PathBuf};
 use std::process::ExitCode;
+use std::sync::Arc;
+use std::sync::atomic::{AtomicBool, Ordering};
+
+use anyhow::{Context, bail};
+use ft_calib::{Calibration, FitOptions};
+use peghole_log::{LogSummary, Logger, RunMeta, SceneGeometry};
+use serde::Serialize;
+
+use crate::calib_sim::{self, CalibSimOptions};
+use crate::run::{LogSink, PhaseSpan, RunReport, phase_names, pose_array};
+use crate::scenario::Scenario;
+use crate::sim_plant::{SimRun, SimRunError, run_sim_insertion};
 
 /// Flags of `peghole insert`.
 #[derive(Debug, clap::Args)]
-pub struct Args {}
+#[command(group(clap::ArgGroup::new("plant").args(["sim", "robot"])))]
+pub struct Args {
+    /// Run against the simulator.
+    #[arg(long)]
+    pub sim: bool,
+    /// Run on a UR controller at this address (with `--ft`).
+    #[arg(long, value_name = "HOST", requires = "ft")]
+    pub robot: Option<String>,
+    /// Address of the ATI Net F/T box (with `--robot`).
+    #[arg(long, value_name = "HOST", requires = "robot")]
+    pub ft: Option<String>,
+    /// Scenario file (TOML); the built-in default mirrors the paper's experiment.
+    #[arg(long, value_name = "FILE")]
+    pub scenario: Option<PathBuf>,
+    /// Seed of the simulated sensor noise.
+    #[arg(long, default_value_t = 0)]
+    pub seed: u64,
+    /// Print a JSON summary instead of the table.
+    #[arg(long)]
+    pub json: bool,
+    /// Print the scenario (the default, or `--scenario`'s) as a valid scenario file and exit.
+    #[arg(long)]
+    pub print_scenario: bool,
+    /// Compensate with this calibration (`peghole calibrate -o FILE.json`) instead of running
+    /// a simulated calibration first. Required with `--robot`.
+    #[arg(long, value_name = "FILE.json")]
+    pub calibration: Option<PathBuf>,
+    /// Write the run log here (default: `runs/insert-<UTC time>.mcap`).
+    #[arg(long, value_name = "FILE.mcap", conflicts_with = "no_log")]
+    pub log: Option<PathBuf>,
+    /// Do not write a run log.
+    #[arg(long)]
+    pub no_log: bool,
+}
 
 /// Runs `peghole insert`.
-pub fn run(_args: Args) -> anyhow::Result<ExitCode> {
-    anyhow::bail!("`peghole insert` is not implemented yet")
+pub fn run(args: Args) -> anyhow::Result<ExitCode> {
+    let scenario = match &args.scenario {
+        Some(path) => Scenario::load(path)?,
+        None => Scenario::default(),
+    };
+    if args.print_scenario {
+        print!("{}", scenario.to_toml()?);
+        return Ok(ExitCode::SUCCESS);
+    }
+    if args.robot.is_some() {
+        if args.calibration.is_none() {
+            bail!(
+                "--robot needs a sensor calibration: run `peghole calibrate --robot HOST --ft HOST \
+                 -o cal.json` and pass `--calibration cal.json`"
+            );
+        }
+        bail!(
+            "`peghole insert --robot` is not yet supported: the robot plant (src/robot_plant.rs) \
+             has not landed; use --sim"
+        );
+    }
+    if !args.sim {
+        bail!("choose a plant: --sim (simulator) or --robot HOST --ft HOST");
+    }
+
+    let calibration = match &args.calibration {
+        Some(path) => CalibrationSource::File {
+            path: path.clone(),
+            calibration: load_calibration(path)?,
+        },
+        None => simulated_calibration(&scenario, args.seed)?,
+    };
+
+    let log_path = log_path(args.log.as_deref(), args.no_log)?;
+    let logger = match &log_path {
+        Some(path) => Some(
+            Logger::create(path, &run_meta(&scenario, args.seed, calibration.get())?)
+                .with_context(|| format!("creating the run log {}", path.display()))?,
+        ),
+        None => None,
+    };
+    let sink = LogSink {
+        handle: logger.as_ref().map(Logger::handle),
+        lossless: true,
+    };
+
+    let interrupt = ctrl_c_flag();
+    let result = run_sim_insertion(
+        &scenario,
+        args.seed,
+        calibration.get(),
+        &sink,
+        Some(&interrupt),
+    );
+    drop(sink);
+    // Finish the log whatever happened, so a failed or interrupted run is still readable.
+    let summary = match logger {
+        Some(logger) => Some(logger.finish().context("finishing the run log")?),
+        None => None,
+    };
+    let run = match result {
+        Ok(run) => run,
+        Err(SimRunError::Run(e)) => {
+            let log_note = summary
+                .map(|s| format!(" (log: {})", s.path.display()))
+                .unwrap_or_default();
+            return Err(anyhow::Error::new(e).context(format!("insertion aborted{log_note}")));
+        }
+        Err(e) => return Err(e.into()),
+    };
+
+    let summary_out = Summary::new(&run, &calibration, summary.as_ref(), args.seed);
+    if args.json {
+        println!("{}", serde_json::to_string_pretty(&summary_out)?);
+    } else {
+        print_table(&summary_out, &run.report);
+    }
+    Ok(if run.report.success {
+        ExitCode::SUCCESS
+    } else {
+        ExitCode::from(2)
+    })
+}
+
+/// Where the compensation came from.
+enum CalibrationSource {
+    Simulated(Box<calib_sim::SimCalibration>),
+    File {
+        path: PathBuf,
+        calibration: Calibration,
+    },
+}
+
+impl CalibrationSource {
+    fn get(&self) -> &Calibration {
+        match self {
+            CalibrationSource::Simulated(c) => &c.report.calibration,
+            CalibrationSource::File { calibration, .. } => calibration,
+        }
+    }
+}
+
+/// Reads a calibration written by `peghole calibrate -o` (the calibration's JSON, possibly
+/// with report fields around it).
+pub fn load_calibration(path: &Path) -> anyhow::Result<Calibration> {
+    let text = std::fs::read_to_string(path)
+        .with_context(|| format!("reading calibration {}", path.display()))?;
+    serde_json::from_str(&text).with_context(|| format!("invalid calibration {}", path.display()))
+}
+
+/// Runs the simulated calibration on its own copy of the cell (the insertion starts from the
+/// scenario's initial pose in a fresh one).
+fn simulated_calibration(scenario: &Scenario, seed: u64) -> anyhow::Result<CalibrationSource> {
+    let mut sim = sim::Sim::new(&scenario.sim, seed).context("building the simulated cell")?;
+    let cal = calib_sim::calibrate(
+        &mut sim,
+        &CalibSimOptions::default(),
+        &FitOptions::default(),
+        |_, _| {},
+    )
+    .context("simulated calibration")?;
+    Ok(CalibrationSource::Simulated(Box::new(cal)))
+}
+
+/// The log file to write, creating `runs/` for the default name.
+fn log_path(explicit: Option<&Path>, no_log: bool) -> anyhow::Result<Option<PathBuf>> {
+    if no_log {
+        return Ok(None);
+    }
+    if let Some(path) = explicit {
+        return Ok(Some(path.to_owned()));
+    }
+    let dir = PathBuf::from("runs");
+    std::fs::create_dir_all(&dir).with_context(|| format!("creating {}", dir.display()))?;
+    Ok(Some(dir.join(format!("insert-{}.mcap", utc_timestamp()))))
+}
+
+/// `YYYYMMDDTHHMMSSZ` for now, UTC (civil-from-days, H. Hinnant's algorithm).
+fn utc_timestamp() -> String {
+    let secs = std::time::SystemTime::now()
+        .duration_since(std::time::UNIX_EPOCH)
+        .map(|d| d.as_secs())
+        .unwrap_or(0);
+    let (days, rem) = ((secs / 86_400) as i64, secs % 86_400);
+    let z = days + 719_468;
+    let era = z.div_euclid(146_097);
+    let doe = z.rem_euclid(146_097);
+    let yoe = (doe - doe / 1460 + doe / 36_524 - doe / 146_096) / 365;
+    let doy = doe - (365 * yoe + yoe / 4 - yoe / 100);
+    let mp = (5 * doy + 2) / 153;
+    let day = doy - (153 * mp + 2) / 5 + 1;
+    let month = if mp < 10 { mp + 3 } else { mp - 9 };
+    let year = yoe + era * 400 + i64::from(month <= 2);
+    format!(
+        "{year:04}{month:02}{day:02}T{:02}{:02}{:02}Z",
+        rem / 3600,
+        rem % 3600 / 60,
+        rem % 60
+    )
+}
+
+/// The log's run description.
+fn run_meta(scenario: &Scenario, seed: u64, calibration: &Calibration) -> anyhow::Result<RunMeta> {
+    let geometry = scenario.task_geometry(calibration);
+    let g = &scenario.sim.geometry;
+    Ok(RunMeta {
+        command: "insert --sim".to_owned(),
+        version: env!("CARGO_PKG_VERSION").to_owned(),
+        seed: Some(seed),
+        phase_names: phase_names(),
+        config_toml: scenario.to_toml()?,
+        gains_json: serde_json::to_string(&scenario.controller.gains)?,
+        calibration_json: serde_json::to_string(calibration)?,
+        scene: SceneGeometry {
+            peg_radius_m: 0.5 * g.peg_diameter_m,
+            peg_length_m: g.peg_length_m,
+            hole_radius_m: 0.5 * g.hole_diameter_m,
+            hole_depth_m: g.hole_depth_m,
+            base_from_hole: pose_array(&geometry.base_from_hole),
+            flange_from_sensor: pose_array(&geometry.flange_from_sensor),
+            flange_from_tip: pose_array(&geometry.flange_from_tip),
+        },
+        time_offset_ns: 0,
+    })
+}
+
+/// A flag set by Ctrl-C, so the loop stops the arm and the log is finished properly.
+fn ctrl_c_flag() -> Arc<AtomicBool> {
+    let flag = Arc::new(AtomicBool::new(false));
+    let setter = Arc::clone(&flag);
+    // A tiny runtime on its own thread waits for SIGINT; if it cannot start, Ctrl-C simply
+    // keeps its default (terminate) behaviour.
+    let _ = std::thread::Builder::new()
+        .name("peghole-ctrl-c".to_owned())
+        .spawn(move || {
+            let Ok(rt) = tokio::runtime::Builder::new_current_thread()
+                .enable_all()
+                .build()
+            else {
+                return;
+            };
+            if rt.block_on(tokio::signal::ctrl_c()).is_ok() {
+                setter.store(true, Ordering::Relaxed);
+            }
+        });
+    flag
+}
+
+/// The `--json` output.
+#[derive(Debug, Serialize)]
+struct Summary {
+    success: bool,
+    failure: Option<String>,
+    /// Tip depth below the hole entry from the measured flange pose (what the task sees), m.
+    final_depth_m: f64,
+    /// The simulator's true tip depth (the wrist deflection makes it differ), m.
+    true_depth_m: f64,
+    /// Largest compensated external force magnitude, N.
+    max_force_n: f64,
+    max_force_time_s: f64,
+    final_force_n: f64,
+    max_torque_at_tip_nm: f64,
+    final_tilt_deg: f64,
+    max_penetration_m: f64,
+    phases: Vec<PhaseSpan>,
+    sim_time_s: f64,
+    wall_time_s: f64,
+    realtime_factor: f64,
+    steps: u64,
+    seed: u64,
+    calibration: CalibrationSummary,
+    log: Option<LogOut>,
+    /// Bit pattern of the final flange pose `[x, y, z, qx, qy, qz, qw]`, for determinism checks.
+    final_pose_bits: [u64; 7],
+}
+
+#[derive(Debug, Serialize)]
+struct CalibrationSummary {
+    source: String,
+    mounting_angle_deg: f64,
+    mass_kg: f64,
+    true_mounting_angle_deg: Option<f64>,
+    true_mass_kg: Option<f64>,
+    residual_rms_force_n: Option<f64>,
+}
+
+#[derive(Debug, Serialize)]
+struct LogOut {
+    path: PathBuf,
+    cycles_written: u64,
+    dropped: u64,
+}
+
+impl Summary {
+    fn new(run: &SimRun, cal: &CalibrationSource, log: Option<&LogSummary>, seed: u64) -> Self {
+        let r = &run.report;
+        let c = cal.get();
+        let calibration = match cal {
+            CalibrationSource::Simulated(s) => CalibrationSummary {
+                source: "simulated".to_owned(),
+                mounting_angle_deg: c.mounting_angle_rad().to_degrees(),
+                mass_kg: c.mass_kg(),
+                true_mounting_angle_deg: Some(s.truth.theta_rad.to_degrees()),
+                true_mass_kg: Some(s.truth.mass_kg),
+                residual_rms_force_n: Some(s.report.residual_rms_force_n),
+            },
+            CalibrationSource::File { path, .. } => CalibrationSummary {
+                source: path.display().to_string(),
+                mounting_angle_deg: c.mounting_angle_rad().to_degrees(),
+                mass_kg: c.mass_kg(),
+                true_mounting_angle_deg: None,
+                true_mass_kg: None,
+                residual_rms_force_n: None,
+            },
+        };
+        let pose = pose_array(&r.final_base_from_flange);
+        Self {
+            success: r.success,
+            failure: r.failure.as_ref().map(ToString::to_string),
+            final_depth_m: r.final_depth_m,
+            true_depth_m: run.diagnostics.inserted_depth_m,
+            max_force_n: r.max_force_n,
+            max_force_time_s: r.max_force_time_s,
+            final_force_n: r.final_force_n,
+            max_torque_at_tip_nm: r.max_torque_at_tip_nm,
+            final_tilt_deg: run.diagnostics.tilt_rad.to_degrees(),
+            max_penetration_m: run.diagnostics.max_penetration_m,
+            phases: r.phases.clone(),
+            sim_time_s: r.plant_time_s,
+            wall_time_s: r.wall_time_s,
+            realtime_factor: r.plant_time_s / r.wall_time_s.max(1e-9),
+            steps: r.steps,
+            seed,
+            calibration,
+            log: log.map(|l| LogOut {
+                path: l.path.clone(),
+                cycles_written: l.cycles_written,
+                dropped: l.dropped,
+            }),
+            final_pose_bits: pose.map(f64::to_bits),
+        }
+    }
+}
+
+fn print_table(s: &Summary, report: &RunReport) {
+    println!("peghole insert --sim (seed {})", s.seed);
+    let c = &s.calibration;
+    match (c.true_mounting_angle_deg, c.true_mass_kg) {
+        (Some(theta), Some(mass)) => println!(
+            "calibration  {}: θ {:.2}° (true {theta:.2}°), tool {:.4} kg (true {mass:.4} kg)",
+            c.source, c.mounting_angle_deg, c.mass_kg
+        ),
+        _ => println!(
+            "calibration  {}: θ {:.2}°, tool {:.4} kg",
+            c.source, c.mounting_angle_deg, c.mass_kg
+        ),
+    }
+    println!("phases");
+    for p in &report.phases {
+        println!("  {:<24} {:>8.3} s → {:>8.3} s", p.name, p.start_s, p.end_s);
+    }
+    println!(
+        "peak force   {:.2} N at {:.3} s (compensated, at the sensor)",
+        s.max_force_n, s.max_force_time_s
+    );
+    println!("final force  {:.2} N", s.final_force_n);
+    println!(
+        "depth        {:.2} mm measured, {:.2} mm true (tilt {:.3}°)",
+        s.final_depth_m * 1e3,
+        s.true_depth_m * 1e3,
+        s.final_tilt_deg
+    );
+    match &s.failure {
+        None => println!("result       SUCCESS"),
+        Some(f) => println!("result       FAILED: {f}"),
+    }
+    println!(
+        "time         {:.3} s simulated, {:.3} s wall ({:.1}× real time), {} steps",
+        s.sim_time_s, s.wall_time_s, s.realtime_factor, s.steps
+    );
+    if let Some(l) = &s.log {
+        println!(
+            "log          {} ({} cycles, {} dropped)",
+            l.path.display(),
+            l.cycles_written,
+            l.dropped
+        );
+    }
 }

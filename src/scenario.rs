@@ -1,0 +1,293 @@
+//! Scenario files: everything one insertion run needs — the simulated cell, the controller and
+//! the task — in one TOML file with three tables, `[sim]`, `[controller]` and `[task]`.
+//!
+//! Every table is `deny_unknown_fields` and `default`: a file gives only the keys it changes,
+//! and a misspelt key is an error that names it. [`Scenario::default`] mirrors the paper's
+//! experiment (peg Ø 25.0 mm, hole Ø 25.1 mm × 30 mm, wood μ 0.3, the paper's gains
+//! `M = [1,1,1,0.1,0.1,0.1]`, `B = [160,160,160,6,6,6]`, `F_d = 10 N` along +z_tool, compliance
+//! centre at the peg tip); `peghole insert --sim --print-scenario` prints it as a valid file.
+//!
+//! ```
+//! use peghole::scenario::Scenario;
+//!
+//! let text = Scenario::default().to_toml().unwrap();
+//! let back = Scenario::from_toml_str(&text).unwrap();
+//! assert_eq!(back.task, Scenario::default().task);
+//!
+//! let err = Scenario::from_toml_str("[sim.geometry]\npeg_diameter_m = 0.0252\n").unwrap_err();
+//! assert!(err.to_string().contains("geometry.hole_diameter_m"));
+//! ```
+
+use std::path::{Path, PathBuf};
+
+use admittance::AdmittanceConfig;
+use ft_calib::Calibration;
+use nalgebra::{Isometry3, Translation3, UnitQuaternion, Vector3};
+use serde::{Deserialize, Serialize};
+use sim::SimConfig;
+
+use crate::task::{TaskConfig, TaskConfigError, TaskGeometry};
+
+/// One run's complete configuration.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Scenario {
+    /// The simulated cell (geometry, contact, tool, wrist, sensor truth, robot lag, initial
+    /// errors). Ignored, apart from the geometry the task needs, on a real robot.
+    #[serde(default)]
+    pub sim: SimConfig,
+    /// The admittance controller: gains, limits, `F_d`, control frame and the compliance point
+    /// (`flange_from_control`, the peg tip by default). At run time the rotation of
+    /// `flange_from_sensor` is replaced by the calibration's identified `R_SW`; its translation
+    /// (the sensor origin, from the mechanical drawing) is used as given.
+    #[serde(default = "default_controller")]
+    pub controller: AdmittanceConfig,
+    /// Phase thresholds, speeds and limits of the insertion task.
+    #[serde(default)]
+    pub task: TaskConfig,
+}
+
+impl Default for Scenario {
+    fn default() -> Self {
+        Self {
+            sim: SimConfig::default(),
+            controller: default_controller(),
+            task: TaskConfig::default(),
+        }
+    }
+}
+
+/// The paper's controller, with its frames placed where the default simulated cell has them:
+/// the sensor at its true mounting and the compliance point at the peg tip (Whitney: a
+/// compliance centre far above the tip jams the peg, sim-rapier.md §11.4).
+fn default_controller() -> AdmittanceConfig {
+    let sim = SimConfig::default();
+    AdmittanceConfig {
+        flange_from_sensor: flange_from_sensor_of(&sim),
+        flange_from_control: flange_from_tip_of(&sim),
+        ..AdmittanceConfig::default()
+    }
+}
+
+/// The sensor frame in the flange frame that `sim` builds: yaw θ about the flange z (paper
+/// eq. 9), then pitch and roll, at `sensor.origin_in_flange_m`.
+pub fn flange_from_sensor_of(sim: &SimConfig) -> Isometry3<f64> {
+    let n = &sim.sensor;
+    Isometry3::from_parts(
+        Translation3::from(Vector3::from(n.origin_in_flange_m)),
+        UnitQuaternion::from_axis_angle(&Vector3::z_axis(), n.theta_rad)
+            * UnitQuaternion::from_axis_angle(&Vector3::y_axis(), n.pitch_rad)
+            * UnitQuaternion::from_axis_angle(&Vector3::x_axis(), n.roll_rad),
+    )
+}
+
+/// The peg-tip frame {T} in the flange frame: `tool.tip_offset_m` along the flange z.
+pub fn flange_from_tip_of(sim: &SimConfig) -> Isometry3<f64> {
+    Isometry3::translation(0.0, 0.0, sim.tool.tip_offset_m)
+}
+
+/// A scenario that cannot be read or used.
+#[derive(Debug, thiserror::Error)]
+#[non_exhaustive]
+pub enum ScenarioError {
+    /// The file could not be read.
+    #[error("cannot read scenario {path}: {source}")]
+    Io {
+        /// The file.
+        path: PathBuf,
+        /// The I/O error.
+        source: std::io::Error,
+    },
+    /// The file is not valid TOML, has an unknown key, or a value of the wrong type. The TOML
+    /// error names the key and shows the line.
+    #[error("invalid scenario{}: {message}", origin_suffix(origin))]
+    Parse {
+        /// The file, if read from one.
+        origin: Option<PathBuf>,
+        /// The parser's message (line, column and key included).
+        message: String,
+    },
+    /// A `[sim]` value is out of range.
+    #[error("invalid [sim] section: {0}")]
+    Sim(#[from] sim::SimError),
+    /// A `[controller]` value is out of range.
+    #[error("invalid [controller] section: {0}")]
+    Controller(#[from] admittance::ConfigError),
+    /// A `[task]` value is out of range.
+    #[error("invalid [task] section: {0}")]
+    Task(#[from] TaskConfigError),
+    /// The target depth cannot be reached in this hole.
+    #[error(
+        "task.target_depth_m = {target_depth_m} m must be less than sim.geometry.hole_depth_m = \
+         {hole_depth_m} m (the peg bottoms out first)"
+    )]
+    TargetBelowBottom {
+        /// `task.target_depth_m`.
+        target_depth_m: f64,
+        /// `sim.geometry.hole_depth_m`.
+        hole_depth_m: f64,
+    },
+    /// The scenario could not be written as TOML.
+    #[error("cannot write the scenario as TOML: {0}")]
+    Serialize(#[from] toml::ser::Error),
+}
+
+fn origin_suffix(origin: &Option<PathBuf>) -> String {
+    origin
+        .as_ref()
+        .map(|p| format!(" {}", p.display()))
+        .unwrap_or_default()
+}
+
+impl Scenario {
+    /// Reads, parses and validates a scenario file.
+    pub fn load(path: &Path) -> Result<Self, ScenarioError> {
+        let text = std::fs::read_to_string(path).map_err(|source| ScenarioError::Io {
+            path: path.to_owned(),
+            source,
+        })?;
+        Self::parse(&text, Some(path))
+    }
+
+    /// Parses and validates scenario text.
+    pub fn from_toml_str(text: &str) -> Result<Self, ScenarioError> {
+        Self::parse(text, None)
+    }
+
+    fn parse(text: &str, origin: Option<&Path>) -> Result<Self, ScenarioError> {
+        let scenario: Scenario = toml::from_str(text).map_err(|e| ScenarioError::Parse {
+            origin: origin.map(Path::to_owned),
+            message: e.to_string(),
+        })?;
+        scenario.validate()?;
+        Ok(scenario)
+    }
+
+    /// Checks every section and the keys that tie them together; the error names the key.
+    pub fn validate(&self) -> Result<(), ScenarioError> {
+        self.sim.validate()?;
+        self.controller.validate()?;
+        self.task.validate()?;
+        if self.task.target_depth_m >= self.sim.geometry.hole_depth_m {
+            return Err(ScenarioError::TargetBelowBottom {
+                target_depth_m: self.task.target_depth_m,
+                hole_depth_m: self.sim.geometry.hole_depth_m,
+            });
+        }
+        Ok(())
+    }
+
+    /// The controller configuration for a run: the scenario's, with the sensor rotation taken
+    /// from the calibration's identified `R_SW` (the translation is the scenario's).
+    pub fn controller_config(&self, calibration: &Calibration) -> AdmittanceConfig {
+        AdmittanceConfig {
+            flange_from_sensor: self.flange_from_sensor(calibration),
+            ..self.controller.clone()
+        }
+    }
+
+    /// The sensor frame in the flange frame as a run uses it: the scenario's sensor origin and
+    /// the calibration's mounting rotation (`flange_from_sensor = R_SWᵀ`).
+    pub fn flange_from_sensor(&self, calibration: &Calibration) -> Isometry3<f64> {
+        Isometry3::from_parts(
+            self.controller.flange_from_sensor.translation,
+            calibration.sensor_from_wrist().inverse(),
+        )
+    }
+
+    /// The geometry the task works with: the taught hole pose (`sim.geometry.hole_entry_in_base_m`,
+    /// bore axis along −z of the base, as the simulated cell builds it), the peg tip
+    /// (`sim.tool.tip_offset_m` along the flange z) and the calibrated sensor mounting.
+    pub fn task_geometry(&self, calibration: &Calibration) -> TaskGeometry {
+        TaskGeometry {
+            base_from_hole: Isometry3::from_parts(
+                Translation3::from(Vector3::from(self.sim.geometry.hole_entry_in_base_m)),
+                UnitQuaternion::from_axis_angle(&Vector3::x_axis(), std::f64::consts::PI),
+            ),
+            flange_from_tip: flange_from_tip_of(&self.sim),
+            flange_from_sensor: self.flange_from_sensor(calibration),
+        }
+    }
+
+    /// The scenario as a TOML document that [`Scenario::from_toml_str`] reads back.
+    pub fn to_toml(&self) -> Result<String, ScenarioError> {
+        Ok(toml::to_string_pretty(self)?)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn default_is_valid_and_mirrors_the_paper() {
+        let s = Scenario::default();
+        s.validate().expect("the default scenario is valid");
+        assert_eq!(s.controller.gains, admittance::Gains::paper());
+        assert_eq!(
+            s.controller.setpoint.wrench_desired().to_array(),
+            [0.0, 0.0, 10.0, 0.0, 0.0, 0.0]
+        );
+        // Compliance centre at the peg tip.
+        assert_eq!(s.controller.flange_from_control, flange_from_tip_of(&s.sim));
+        let clearance = s.sim.geometry.hole_diameter_m - s.sim.geometry.peg_diameter_m;
+        assert!((clearance - 1e-4).abs() < 1e-12);
+    }
+
+    #[test]
+    fn printed_default_parses_back_equal() {
+        let text = Scenario::default().to_toml().expect("serialises");
+        let back = Scenario::from_toml_str(&text).expect("parses");
+        assert_eq!(back.sim, Scenario::default().sim);
+        assert_eq!(back.task, Scenario::default().task);
+        assert_eq!(back.controller.gains, Scenario::default().controller.gains);
+        // Poses go through a rotation vector: printing the parsed scenario again is a fixed
+        // point, so a second round trip is exact.
+        let again = Scenario::from_toml_str(&back.to_toml().expect("serialises")).expect("parses");
+        assert_eq!(again, back);
+    }
+
+    #[test]
+    fn empty_file_is_the_default() {
+        assert_eq!(
+            Scenario::from_toml_str("").expect("parses").task,
+            TaskConfig::default()
+        );
+    }
+
+    #[test]
+    fn unknown_keys_are_named() {
+        for (text, key) in [
+            ("[task]\napproach_speed = 0.01\n", "approach_speed"),
+            ("[sim.geometry]\npeg_diam_m = 0.02\n", "peg_diam_m"),
+            ("[bogus]\nx = 1\n", "bogus"),
+        ] {
+            let err = Scenario::from_toml_str(text).expect_err(text).to_string();
+            assert!(err.contains(key), "{err}");
+        }
+    }
+
+    #[test]
+    fn bad_values_name_their_key() {
+        let cases = [
+            (
+                "[sim.geometry]\nhole_diameter_m = -0.0251\n",
+                "geometry.hole_diameter_m",
+            ),
+            (
+                "[sim.geometry]\npeg_diameter_m = 0.0252\n",
+                "geometry.hole_diameter_m",
+            ),
+            ("[task]\ncontact_force_n = -3.0\n", "task.contact_force_n"),
+            ("[task]\ntarget_depth_m = 0.031\n", "task.target_depth_m"),
+            (
+                "[controller.gains]\nmass = [1,1,1,1,1,1]\ndamping = [1,1,0,1,1,1]\n",
+                "gains.damping[2]",
+            ),
+        ];
+        for (text, key) in cases {
+            let err = Scenario::from_toml_str(text).expect_err(text).to_string();
+            assert!(err.contains(key), "{text}: {err}");
+        }
+    }
+}

@@ -1,0 +1,167 @@
+//! The simulator behind the [`Plant`] seam.
+//!
+//! A cycle is: `observe()` steps the simulator by one period with the twist commanded in the
+//! previous cycle (zero before the first command) and returns the new state; `command()` stores
+//! the twist for the next step. So the task sees exactly what it would on a robot: the state
+//! produced by its last command, one period later.
+
+use std::sync::atomic::AtomicBool;
+
+use admittance::{AdmittanceController, Twist};
+use ft_calib::Calibration;
+use nalgebra::Isometry3;
+use sim::{Diagnostics, Sim, SimConfig, SimError};
+
+use crate::plant::{Observation, Plant, PlantError};
+use crate::run::{LogSink, RunError, RunReport, run_task};
+use crate::scenario::Scenario;
+use crate::task::{Task, TaskGeometry};
+
+/// A [`Plant`] backed by [`sim::Sim`].
+pub struct SimPlant {
+    sim: Sim,
+    twist_cmd_in_base: Twist,
+    stopped: bool,
+}
+
+impl SimPlant {
+    /// A simulated cell from a scenario's `[sim]` table; `seed` drives the sensor noise.
+    pub fn new(config: &SimConfig, seed: u64) -> Result<Self, SimError> {
+        Ok(Self::from_sim(Sim::new(config, seed)?))
+    }
+
+    /// Wraps an existing simulator (e.g. one a calibration run has already moved).
+    pub fn from_sim(sim: Sim) -> Self {
+        Self {
+            sim,
+            twist_cmd_in_base: Twist::zero(),
+            stopped: false,
+        }
+    }
+
+    /// The simulator, for ground truth (`diagnostics()`, `truth()`).
+    pub fn sim(&self) -> &Sim {
+        &self.sim
+    }
+
+    /// The simulator, mutably (calibration moves it with `set_flange_pose`).
+    pub fn sim_mut(&mut self) -> &mut Sim {
+        &mut self.sim
+    }
+
+    /// The task geometry as the simulated cell has it: the true hole pose, the nominal tip
+    /// and the true sensor mounting. (In the simulator the taught hole pose is exact; the
+    /// initial errors are in the peg's starting pose.)
+    pub fn task_geometry(&self) -> TaskGeometry {
+        TaskGeometry {
+            base_from_hole: self.sim.base_from_hole(),
+            flange_from_tip: self.sim.flange_from_tip(),
+            flange_from_sensor: self.sim.flange_from_sensor(),
+        }
+    }
+
+    /// The flange pose now.
+    pub fn base_from_flange(&self) -> Isometry3<f64> {
+        self.sim.base_from_flange()
+    }
+}
+
+impl std::fmt::Debug for SimPlant {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("SimPlant")
+            .field("time_s", &self.sim.time_s())
+            .field("twist_cmd_in_base", &self.twist_cmd_in_base)
+            .field("stopped", &self.stopped)
+            .finish_non_exhaustive()
+    }
+}
+
+impl Plant for SimPlant {
+    fn period_s(&self) -> f64 {
+        self.sim.dt_s()
+    }
+
+    fn observe(&mut self) -> Result<Observation, PlantError> {
+        let twist = if self.stopped {
+            Twist::zero()
+        } else {
+            self.twist_cmd_in_base
+        };
+        let obs = self.sim.step(&twist);
+        Ok(Observation {
+            time_s: obs.time_s,
+            base_from_flange: obs.base_from_flange,
+            wrench_raw_in_sensor: obs.wrench_raw_in_sensor,
+        })
+    }
+
+    fn command(&mut self, twist_cmd_in_base: &Twist) -> Result<(), PlantError> {
+        if !twist_cmd_in_base.is_finite() {
+            return Err(PlantError::Fault {
+                source_name: "sim",
+                detail: format!(
+                    "non-finite speedl command {:?}",
+                    twist_cmd_in_base.to_array()
+                ),
+            });
+        }
+        self.stopped = false;
+        self.twist_cmd_in_base = *twist_cmd_in_base;
+        Ok(())
+    }
+
+    fn stop(&mut self) -> Result<(), PlantError> {
+        self.stopped = true;
+        self.twist_cmd_in_base = Twist::zero();
+        Ok(())
+    }
+}
+
+/// A finished simulated insertion: what the task measured and the simulator's ground truth at
+/// the end.
+#[derive(Debug, Clone)]
+pub struct SimRun {
+    /// The loop's report (plant time = simulated time).
+    pub report: RunReport,
+    /// Ground truth on the last step (true inserted depth, tilt, penetration…).
+    pub diagnostics: Diagnostics,
+}
+
+/// Why a simulated insertion could not run to its end.
+#[derive(Debug, thiserror::Error)]
+#[non_exhaustive]
+pub enum SimRunError {
+    /// The cell could not be built.
+    #[error("building the simulated cell: {0}")]
+    Sim(#[from] SimError),
+    /// The controller configuration was refused.
+    #[error("building the controller: {0}")]
+    Controller(#[from] admittance::ConfigError),
+    /// The loop stopped on a plant error (e.g. Ctrl-C).
+    #[error(transparent)]
+    Run(#[from] RunError),
+}
+
+/// Runs the scenario's insertion in a fresh simulated cell: the task with the paper's
+/// admittance controller in the loop, compensation by `calibration`.
+pub fn run_sim_insertion(
+    scenario: &Scenario,
+    seed: u64,
+    calibration: &Calibration,
+    log: &LogSink,
+    interrupt: Option<&AtomicBool>,
+) -> Result<SimRun, SimRunError> {
+    let mut plant = SimPlant::new(&scenario.sim, seed)?;
+    let controller =
+        AdmittanceController::new(scenario.controller_config(calibration), plant.period_s())?;
+    let mut task = Task::new(
+        scenario.task.clone(),
+        scenario.task_geometry(calibration),
+        controller,
+    );
+    let report = run_task(&mut plant, calibration, &mut task, log, interrupt)?;
+    Ok(SimRun {
+        report,
+        diagnostics: plant.sim().diagnostics(),
+    })
+}

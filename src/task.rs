@@ -1,0 +1,920 @@
+//! The insertion task: a pure, plant-agnostic state machine, one `step` per control cycle.
+//!
+//! The paper (section III-A, Fig. 5a) splits peg-in-hole into three phases, and so does this
+//! machine:
+//!
+//! 1. **Approach** — position/velocity control: the tip moves along the (nominal) hole axis at a
+//!    fixed, slow speed until the contact force crosses a threshold for a few cycles in a row.
+//!    The paper does this by position control "until the peg contacts the hole's internal
+//!    surface"; its Fig. 7 shows F_z overshooting to 76 N at the end of it, which is what a fast
+//!    approach into a stiff contact does. Here the speed is chosen so the overshoot stays small.
+//! 2. **Orientation adjustment** — the admittance controller (paper eq. 22, compliance at the
+//!    peg tip) takes over with F_d = 10 N along +z_tool: contact torques about the tip rotate the
+//!    peg parallel to the hole. Whitney's quasi-static analysis (sim-rapier.md §11) is why the
+//!    compliance centre must be the tip: a centre far above it turns lateral contact forces into a
+//!    moment that leaves the jamming parallelogram.
+//! 3. **Insertion** — the same controller keeps pushing with F_d; the phase only changes name
+//!    once the tip wrench has settled (or the peg is already sliding in).
+//!
+//! The task ends **done** when the tip reaches the target depth, or **failed**: no contact within
+//! the allowed travel, a jam (no depth progress for a while), the controller's abort latch, or
+//! the overall timeout. Every threshold is a [`TaskConfig`] key.
+//!
+//! The task sees only what a real robot gives: the measured flange pose and the compensated
+//! wrench. Depth is measured kinematically (flange pose · flange-from-tip, expressed in the
+//! nominal hole frame), so it includes the wrist's elastic deflection exactly as it would on the
+//! robot.
+
+use admittance::{AdmittanceController, ControlInput, ControlOutput, Twist};
+use ft_calib::Wrench;
+use nalgebra::{Isometry3, Vector3};
+use serde::{Deserialize, Serialize};
+
+use crate::plant::Observation;
+
+/// Thresholds and speeds of the insertion task (the `[task]` table of a scenario file).
+///
+/// The defaults are chosen for the paper's setup (peg Ø 25.0 mm into a 25.1 mm, 30 mm deep bore,
+/// wooden, μ ≈ 0.3) driven by a UR `speedl` loop with tens of ms of lag; each field says why.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct TaskConfig {
+    /// Approach speed of the tip along the hole axis, m/s. 5 mm/s: after the contact is detected
+    /// the robot keeps moving for its lag plus delay (≈ 40 ms on a UR), so the overshoot is about
+    /// k_wrist · v · 0.04 s ≈ 4 N with a 2·10⁴ N/m wrist — well below the 10 N the controller
+    /// then holds, instead of the paper's 76 N spike.
+    pub approach_speed_m_per_s: f64,
+    /// Contact is declared when the low-passed contact force magnitude at the tip exceeds this,
+    /// N. 3 N: an order of magnitude above the calibration residual and sensor noise of an
+    /// ATI Mini45-class sensor (≈ 0.1 N), and well below F_d = 10 N.
+    pub contact_force_n: f64,
+    /// Cycles in a row above `contact_force_n` before contact is declared. 3 cycles reject a
+    /// single noise spike while adding at most 3 ms (1 kHz) to 6 ms (500 Hz) of reaction time.
+    pub contact_confirm_cycles: u32,
+    /// The approach fails if the tip travels this far along the hole axis without contact, m.
+    /// 50 mm: a few times the expected stand-off; more means the hole is not where it was taught.
+    pub approach_max_travel_m: f64,
+    /// Time constant of the task's own low-pass filter on the tip wrench used for contact and
+    /// settling decisions, s. 10 ms: suppresses sensor noise yet reacts within a few cycles.
+    pub detect_filter_s: f64,
+    /// Orientation adjustment has settled when the tip torque magnitude stays below this, N·m.
+    /// 0.05 N·m is a 2 N lateral force 25 mm away: the peg no longer presses against the rim.
+    pub settled_torque_nm: f64,
+    /// … and the lateral (x, y in the tool frame) force stays below this, N.
+    pub settled_lateral_force_n: f64,
+    /// … for this long, s. 0.2 s is several time constants of the rotational admittance
+    /// (M/B = 0.1/6 ≈ 17 ms) so a transient pass through zero is not mistaken for alignment.
+    pub settled_hold_s: f64,
+    /// Orientation adjustment also ends once the tip is this far past the contact depth, m:
+    /// a peg that is sliding in has been aligned by the contact itself (Whitney two-point
+    /// contact fixes θ = cD/ℓ). 2 mm is past the two-point onset for tilts ≳ 3°.
+    pub insertion_progress_m: f64,
+    /// Target depth of the tip below the hole entry, m. 25 mm of the 30 mm bore: deep enough to
+    /// be a completed fit, short of the bottom so bottoming out is not needed to succeed.
+    pub target_depth_m: f64,
+    /// A jam is declared when the depth grows by less than `jam_min_progress_m` within this
+    /// window, s. 2 s: at the free sliding speed F_d/B_d = 62.5 mm/s a sliding peg advances
+    /// millimetres per second even against friction.
+    pub jam_window_s: f64,
+    /// Minimum depth progress per `jam_window_s`, m. 0.5 mm.
+    pub jam_min_progress_m: f64,
+    /// The whole task fails after this long, s. 30 s: ten times a nominal insertion.
+    pub timeout_s: f64,
+}
+
+impl Default for TaskConfig {
+    fn default() -> Self {
+        Self {
+            approach_speed_m_per_s: 0.005,
+            contact_force_n: 3.0,
+            contact_confirm_cycles: 3,
+            approach_max_travel_m: 0.05,
+            detect_filter_s: 0.01,
+            settled_torque_nm: 0.05,
+            settled_lateral_force_n: 2.0,
+            settled_hold_s: 0.2,
+            insertion_progress_m: 0.002,
+            target_depth_m: 0.025,
+            jam_window_s: 2.0,
+            jam_min_progress_m: 0.0005,
+            timeout_s: 30.0,
+        }
+    }
+}
+
+/// A task configuration value that cannot be used.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+#[non_exhaustive]
+pub enum TaskConfigError {
+    /// A key that must be finite and positive is not.
+    #[error("task.{key} must be finite and > 0, got {value}")]
+    NotPositive {
+        /// The scenario key (under `[task]`).
+        key: &'static str,
+        /// The value given.
+        value: f64,
+    },
+    /// `contact_confirm_cycles` is 0.
+    #[error("task.contact_confirm_cycles must be at least 1, got 0")]
+    ZeroConfirmCycles,
+}
+
+impl TaskConfig {
+    /// Checks every key; the error names the first bad one.
+    pub fn validate(&self) -> Result<(), TaskConfigError> {
+        let positive = [
+            ("approach_speed_m_per_s", self.approach_speed_m_per_s),
+            ("contact_force_n", self.contact_force_n),
+            ("approach_max_travel_m", self.approach_max_travel_m),
+            ("detect_filter_s", self.detect_filter_s),
+            ("settled_torque_nm", self.settled_torque_nm),
+            ("settled_lateral_force_n", self.settled_lateral_force_n),
+            ("settled_hold_s", self.settled_hold_s),
+            ("insertion_progress_m", self.insertion_progress_m),
+            ("target_depth_m", self.target_depth_m),
+            ("jam_window_s", self.jam_window_s),
+            ("jam_min_progress_m", self.jam_min_progress_m),
+            ("timeout_s", self.timeout_s),
+        ];
+        for (key, value) in positive {
+            if !(value.is_finite() && value > 0.0) {
+                return Err(TaskConfigError::NotPositive { key, value });
+            }
+        }
+        if self.contact_confirm_cycles == 0 {
+            return Err(TaskConfigError::ZeroConfirmCycles);
+        }
+        Ok(())
+    }
+}
+
+/// Where things are, as the task believes: fixed for one run.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct TaskGeometry {
+    /// The hole frame in the base frame: origin at the centre of the hole entry, z along the
+    /// bore axis pointing into the hole. On a robot this is the taught hole pose.
+    pub base_from_hole: Isometry3<f64>,
+    /// The tool frame {T} (peg tip, z out of the flange into the hole) in the flange frame.
+    pub flange_from_tip: Isometry3<f64>,
+    /// The sensor frame {S} in the flange frame (mounting rotation θ and offset).
+    pub flange_from_sensor: Isometry3<f64>,
+}
+
+/// The phase the task is in.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Phase {
+    /// Moving toward the hole at the approach speed until contact.
+    Approach,
+    /// Admittance control rotating the peg parallel to the hole.
+    OrientationAdjustment,
+    /// Admittance control pushing the aligned peg in.
+    Insertion,
+    /// Target depth reached.
+    Done,
+    /// The task gave up; see [`Failure`].
+    Failed,
+}
+
+impl Phase {
+    /// The phase's name as it appears in logs and `--json` output.
+    pub fn name(self) -> &'static str {
+        match self {
+            Phase::Approach => "approach",
+            Phase::OrientationAdjustment => "orientation_adjustment",
+            Phase::Insertion => "insertion",
+            Phase::Done => "done",
+            Phase::Failed => "failed",
+        }
+    }
+
+    /// True for `Done` and `Failed`.
+    pub fn is_terminal(self) -> bool {
+        matches!(self, Phase::Done | Phase::Failed)
+    }
+}
+
+impl std::fmt::Display for Phase {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(self.name())
+    }
+}
+
+/// Why the task failed.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+#[non_exhaustive]
+pub enum Failure {
+    /// The approach travelled its whole allowance without touching anything.
+    #[error("no contact after {travel_m:.4} m of approach (limit {limit_m:.4} m)")]
+    NoContact {
+        /// Distance travelled along the hole axis, m.
+        travel_m: f64,
+        /// `task.approach_max_travel_m`.
+        limit_m: f64,
+    },
+    /// The depth stopped growing.
+    #[error(
+        "jammed at depth {depth_m:.4} m: less than {min_progress_m:.4} m progress in {window_s:.2} s"
+    )]
+    Jammed {
+        /// Depth of the tip when the jam was declared, m.
+        depth_m: f64,
+        /// `task.jam_window_s`.
+        window_s: f64,
+        /// `task.jam_min_progress_m`.
+        min_progress_m: f64,
+    },
+    /// The overall time limit ran out.
+    #[error("timeout after {elapsed_s:.2} s in phase {phase} (limit {limit_s:.2} s)")]
+    Timeout {
+        /// Time since the task's first cycle, s.
+        elapsed_s: f64,
+        /// The phase it was in.
+        phase: Phase,
+        /// `task.timeout_s`.
+        limit_s: f64,
+    },
+    /// The admittance controller latched a fault (force/torque abort limit, non-finite input).
+    #[error("controller abort: {detail}")]
+    ControllerAbort {
+        /// The controller's description of the fault.
+        detail: String,
+    },
+}
+
+/// What one task step returns.
+#[derive(Debug, Clone, PartialEq)]
+pub struct TaskOutput {
+    /// The `speedl` command for this cycle: flange linear velocity (m/s) and angular velocity
+    /// (rad/s) in the base frame. Zero once the task has ended.
+    pub twist_cmd_in_base: Twist,
+    /// The phase after this step.
+    pub phase: Phase,
+    /// Depth of the tip below the hole entry along the hole axis, m (negative above it).
+    pub depth_m: f64,
+    /// The contact wrench the tool applies to the environment (`W_c = −W_ext`), about the tip,
+    /// in the tool frame, low-passed with `detect_filter_s`.
+    pub contact_wrench_at_tip_in_tool: Wrench,
+    /// The controller's filtered external wrench at the control point in the control frame
+    /// (what its law saw this cycle); zero during the approach.
+    pub wrench_ext_at_control: Wrench,
+    /// Set on the step that failed the task.
+    pub failure: Option<Failure>,
+}
+
+/// The force controller the task hands the arm to once the peg touches the hole.
+///
+/// Implemented by the paper's admittance controller ([`AdmittanceController`]); the seam exists
+/// so the phase logic can be tested against a scripted controller with no physics.
+pub trait ContactController {
+    /// Forgets all state (filter, velocity, fault latch) before the controller takes over.
+    fn reset(&mut self);
+    /// One control cycle: compensated wrench and flange pose in, `speedl` twist out (or a
+    /// latched fault, with a zero twist).
+    fn step(&mut self, input: &ControlInput) -> ControlOutput;
+}
+
+impl ContactController for AdmittanceController {
+    fn reset(&mut self) {
+        AdmittanceController::reset(self);
+    }
+    fn step(&mut self, input: &ControlInput) -> ControlOutput {
+        AdmittanceController::step(self, input)
+    }
+}
+
+/// The insertion state machine. Create one per run; feed it every cycle.
+#[derive(Debug, Clone)]
+pub struct Task<C> {
+    config: TaskConfig,
+    geometry: TaskGeometry,
+    controller: C,
+    phase: Phase,
+    /// Time of the first cycle, s.
+    start_time_s: Option<f64>,
+    /// Time of the previous cycle, s (for the filter's dt).
+    last_time_s: Option<f64>,
+    /// Depth at the first cycle (approach travel reference), m.
+    start_depth_m: f64,
+    /// Low-passed contact wrench at the tip in {T}.
+    contact_filtered: Wrench,
+    /// The controller's filtered external wrench at the control point (zero in approach).
+    wrench_ext_at_control: Wrench,
+    /// Consecutive cycles above the contact threshold.
+    contact_cycles: u32,
+    /// Depth when contact was declared, m.
+    contact_depth_m: f64,
+    /// Since when the tip wrench has been below the settling limits, s.
+    settled_since_s: Option<f64>,
+    /// Jam detector checkpoint: time and depth of the last real progress.
+    progress_time_s: f64,
+    progress_depth_m: f64,
+    failure: Option<Failure>,
+}
+
+impl<C: ContactController> Task<C> {
+    /// A task that has not run yet. `config` must have passed [`TaskConfig::validate`].
+    pub fn new(config: TaskConfig, geometry: TaskGeometry, controller: C) -> Self {
+        Self {
+            config,
+            geometry,
+            controller,
+            phase: Phase::Approach,
+            start_time_s: None,
+            last_time_s: None,
+            start_depth_m: 0.0,
+            contact_filtered: Wrench::zero(),
+            wrench_ext_at_control: Wrench::zero(),
+            contact_cycles: 0,
+            contact_depth_m: 0.0,
+            settled_since_s: None,
+            progress_time_s: 0.0,
+            progress_depth_m: 0.0,
+            failure: None,
+        }
+    }
+
+    /// The current phase.
+    pub fn phase(&self) -> Phase {
+        self.phase
+    }
+
+    /// Why the task failed, once it has.
+    pub fn failure(&self) -> Option<&Failure> {
+        self.failure.as_ref()
+    }
+
+    /// The task's configuration.
+    pub fn config(&self) -> &TaskConfig {
+        &self.config
+    }
+
+    /// The geometry the task was given.
+    pub fn geometry(&self) -> &TaskGeometry {
+        &self.geometry
+    }
+
+    /// Depth of the tip below the hole entry along the hole axis for a flange pose, m.
+    pub fn depth_m(&self, base_from_flange: &Isometry3<f64>) -> f64 {
+        let hole_from_tip = self.geometry.base_from_hole.inverse()
+            * base_from_flange
+            * self.geometry.flange_from_tip;
+        hole_from_tip.translation.vector.z
+    }
+
+    /// One control cycle: the plant's observation and the compensated external wrench on the
+    /// tool in the sensor frame (`F − F0 − g_S`, paper eqs. 20–21) in, the command out.
+    pub fn step(&mut self, obs: &Observation, wrench_ext_in_sensor: &Wrench) -> TaskOutput {
+        let depth_m = self.depth_m(&obs.base_from_flange);
+        let now_s = obs.time_s;
+        let start_s = *self.start_time_s.get_or_insert_with(|| {
+            self.start_depth_m = depth_m;
+            now_s
+        });
+        // The first cycle takes the sample as is; later ones blend by their real dt.
+        let dt_s = self
+            .last_time_s
+            .map_or(f64::INFINITY, |last| (now_s - last).max(0.0));
+        self.last_time_s = Some(now_s);
+        self.update_contact_filter(wrench_ext_in_sensor, dt_s);
+
+        if self.phase.is_terminal() {
+            return self.output(Twist::zero(), depth_m);
+        }
+        if depth_m >= self.config.target_depth_m {
+            self.phase = Phase::Done;
+            return self.output(Twist::zero(), depth_m);
+        }
+        let elapsed_s = now_s - start_s;
+        if elapsed_s > self.config.timeout_s {
+            return self.fail(
+                Failure::Timeout {
+                    elapsed_s,
+                    phase: self.phase,
+                    limit_s: self.config.timeout_s,
+                },
+                depth_m,
+            );
+        }
+
+        match self.phase {
+            Phase::Approach => self.approach(now_s, depth_m, obs, wrench_ext_in_sensor),
+            Phase::OrientationAdjustment | Phase::Insertion => {
+                self.comply(now_s, depth_m, obs, wrench_ext_in_sensor)
+            }
+            Phase::Done | Phase::Failed => unreachable!("terminal phases returned above"),
+        }
+    }
+
+    fn approach(
+        &mut self,
+        now_s: f64,
+        depth_m: f64,
+        obs: &Observation,
+        wrench_ext_in_sensor: &Wrench,
+    ) -> TaskOutput {
+        if self.contact_filtered.force.norm() > self.config.contact_force_n {
+            self.contact_cycles += 1;
+        } else {
+            self.contact_cycles = 0;
+        }
+        if self.contact_cycles >= self.config.contact_confirm_cycles {
+            self.phase = Phase::OrientationAdjustment;
+            self.contact_depth_m = depth_m;
+            self.progress_time_s = now_s;
+            self.progress_depth_m = depth_m;
+            self.settled_since_s = None;
+            self.controller.reset();
+            return self.comply(now_s, depth_m, obs, wrench_ext_in_sensor);
+        }
+        let travel_m = depth_m - self.start_depth_m;
+        if travel_m > self.config.approach_max_travel_m {
+            return self.fail(
+                Failure::NoContact {
+                    travel_m,
+                    limit_m: self.config.approach_max_travel_m,
+                },
+                depth_m,
+            );
+        }
+        // Pure translation along the hole axis: the flange and the tip move alike.
+        let hole_axis_in_base = self.geometry.base_from_hole.rotation * Vector3::z();
+        let twist = Twist::new(
+            hole_axis_in_base * self.config.approach_speed_m_per_s,
+            Vector3::zeros(),
+        );
+        self.output(twist, depth_m)
+    }
+
+    fn comply(
+        &mut self,
+        now_s: f64,
+        depth_m: f64,
+        obs: &Observation,
+        wrench_ext_in_sensor: &Wrench,
+    ) -> TaskOutput {
+        let control = self.controller.step(&ControlInput {
+            base_from_flange: obs.base_from_flange,
+            wrench_ext_in_sensor: *wrench_ext_in_sensor,
+        });
+        self.wrench_ext_at_control = control.wrench_ext_at_control;
+        if let Some(fault) = control.fault {
+            return self.fail(
+                Failure::ControllerAbort {
+                    detail: fault.to_string(),
+                },
+                depth_m,
+            );
+        }
+        let twist = control.twist_cmd_in_base;
+
+        if depth_m > self.progress_depth_m + self.config.jam_min_progress_m {
+            self.progress_time_s = now_s;
+            self.progress_depth_m = depth_m;
+        } else if now_s - self.progress_time_s > self.config.jam_window_s {
+            return self.fail(
+                Failure::Jammed {
+                    depth_m,
+                    window_s: self.config.jam_window_s,
+                    min_progress_m: self.config.jam_min_progress_m,
+                },
+                depth_m,
+            );
+        }
+
+        if self.phase == Phase::OrientationAdjustment {
+            let w = &self.contact_filtered;
+            let settled = w.torque.norm() < self.config.settled_torque_nm
+                && w.force.xy().norm() < self.config.settled_lateral_force_n;
+            if settled {
+                let since = *self.settled_since_s.get_or_insert(now_s);
+                if now_s - since >= self.config.settled_hold_s {
+                    self.phase = Phase::Insertion;
+                }
+            } else {
+                self.settled_since_s = None;
+            }
+            if depth_m - self.contact_depth_m >= self.config.insertion_progress_m {
+                self.phase = Phase::Insertion;
+            }
+        }
+        self.output(twist, depth_m)
+    }
+
+    /// First-order low-pass of the contact wrench at the tip in {T}: `W_c = −W_ext` moved from
+    /// the sensor origin to the tip (ARCHITECTURE.md, wrench sign convention).
+    fn update_contact_filter(&mut self, wrench_ext_in_sensor: &Wrench, dt_s: f64) {
+        let tip_from_sensor =
+            self.geometry.flange_from_tip.inverse() * self.geometry.flange_from_sensor;
+        let contact_at_tip_in_tool = -wrench_ext_in_sensor.transformed(&tip_from_sensor);
+        // Exact discretisation of dW/dt = (W_in − W)/τ over dt (dt = ∞ → α = 1, dt = 0 → α = 0).
+        let alpha = 1.0 - (-dt_s / self.config.detect_filter_s).exp();
+        let previous = self.contact_filtered.to_vector6();
+        let blended = previous + (contact_at_tip_in_tool.to_vector6() - previous) * alpha;
+        self.contact_filtered = Wrench::from_vector6(&blended);
+    }
+
+    fn fail(&mut self, failure: Failure, depth_m: f64) -> TaskOutput {
+        self.phase = Phase::Failed;
+        self.failure = Some(failure);
+        let mut out = self.output(Twist::zero(), depth_m);
+        out.failure = self.failure.clone();
+        out
+    }
+
+    fn output(&self, twist_cmd_in_base: Twist, depth_m: f64) -> TaskOutput {
+        TaskOutput {
+            twist_cmd_in_base,
+            phase: self.phase,
+            depth_m,
+            contact_wrench_at_tip_in_tool: self.contact_filtered,
+            wrench_ext_at_control: self.wrench_ext_at_control,
+            failure: None,
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use nalgebra::{Translation3, UnitQuaternion};
+
+    const PERIOD_S: f64 = 0.001;
+
+    /// A controller that pushes along a fixed base-frame velocity and records resets.
+    #[derive(Debug, Default)]
+    struct ScriptedController {
+        push_in_base: Vector3<f64>,
+        resets: u32,
+        steps: u32,
+        fail_after_steps: Option<u32>,
+    }
+
+    impl ContactController for ScriptedController {
+        fn reset(&mut self) {
+            self.resets += 1;
+        }
+        fn step(&mut self, input: &ControlInput) -> ControlOutput {
+            self.steps += 1;
+            let fault = self
+                .fail_after_steps
+                .is_some_and(|n| self.steps > n)
+                .then_some(admittance::Fault::ForceLimit {
+                    force_n: 120.0,
+                    limit_n: 100.0,
+                });
+            ControlOutput {
+                twist_cmd_in_base: Twist::new(self.push_in_base, Vector3::zeros()),
+                wrench_ext_at_control: input.wrench_ext_in_sensor,
+                limited: false,
+                fault,
+            }
+        }
+    }
+
+    /// A hole 0.1 m above the base, z pointing down (into the hole), as a real bore on a table.
+    fn geometry() -> TaskGeometry {
+        TaskGeometry {
+            base_from_hole: Isometry3::from_parts(
+                Translation3::new(0.4, 0.1, 0.1),
+                UnitQuaternion::from_euler_angles(std::f64::consts::PI, 0.0, 0.0),
+            ),
+            flange_from_tip: Isometry3::translation(0.0, 0.0, 0.15),
+            flange_from_sensor: Isometry3::from_parts(
+                Translation3::new(0.0, 0.0, 0.01),
+                UnitQuaternion::from_euler_angles(0.0, 0.0, 0.3),
+            ),
+        }
+    }
+
+    /// The flange pose that puts the tip `depth_m` into the hole, aligned with the bore.
+    fn flange_at_depth(g: &TaskGeometry, depth_m: f64) -> Isometry3<f64> {
+        g.base_from_hole * Isometry3::translation(0.0, 0.0, depth_m) * g.flange_from_tip.inverse()
+    }
+
+    /// A kinematic fake plant: the flange follows the commanded twist exactly; the wrench is a
+    /// script of (time, depth). No physics.
+    struct FakePlant<F> {
+        time_s: f64,
+        base_from_flange: Isometry3<f64>,
+        wrench_ext_in_sensor: F,
+    }
+
+    impl<F: FnMut(f64, f64) -> Wrench> FakePlant<F> {
+        fn observe(&mut self, task: &Task<ScriptedController>) -> (Observation, Wrench) {
+            let depth = task.depth_m(&self.base_from_flange);
+            let w = (self.wrench_ext_in_sensor)(self.time_s, depth);
+            let obs = Observation {
+                time_s: self.time_s,
+                base_from_flange: self.base_from_flange,
+                wrench_raw_in_sensor: w,
+            };
+            (obs, w)
+        }
+        fn command(&mut self, twist: &Twist) {
+            self.base_from_flange
+                .append_translation_mut(&Translation3::from(twist.linear * PERIOD_S));
+            self.time_s += PERIOD_S;
+        }
+    }
+
+    /// Runs until the task ends or `max_steps`; returns every output.
+    fn run<F: FnMut(f64, f64) -> Wrench>(
+        task: &mut Task<ScriptedController>,
+        plant: &mut FakePlant<F>,
+        max_steps: usize,
+    ) -> Vec<TaskOutput> {
+        let mut outputs = Vec::new();
+        for _ in 0..max_steps {
+            let (obs, w) = plant.observe(task);
+            let out = task.step(&obs, &w);
+            plant.command(&out.twist_cmd_in_base);
+            let end = out.phase.is_terminal();
+            outputs.push(out);
+            if end {
+                break;
+            }
+        }
+        outputs
+    }
+
+    /// The external wrench on the tool, in {S}, of a pure push `f` N back up the hole axis at
+    /// the tip (the hole pushing the peg out), for the test geometry.
+    fn push_back_at_tip_in_sensor(g: &TaskGeometry, f: f64) -> Wrench {
+        let ext_at_tip_in_tool = Wrench::from_array([0.0, 0.0, -f, 0.0, 0.0, 0.0]);
+        let sensor_from_tip = g.flange_from_sensor.inverse() * g.flange_from_tip;
+        ext_at_tip_in_tool.transformed(&sensor_from_tip)
+    }
+
+    fn controller_pushing(speed: f64) -> ScriptedController {
+        ScriptedController {
+            push_in_base: geometry().base_from_hole.rotation * Vector3::z() * speed,
+            ..Default::default()
+        }
+    }
+
+    #[test]
+    fn defaults_validate_and_bad_keys_are_named() {
+        TaskConfig::default()
+            .validate()
+            .expect("defaults are valid");
+        let bad = TaskConfig {
+            jam_window_s: -1.0,
+            ..TaskConfig::default()
+        };
+        let err = bad.validate().expect_err("negative window");
+        assert!(err.to_string().contains("task.jam_window_s"), "{err}");
+        let nan = TaskConfig {
+            contact_force_n: f64::NAN,
+            ..TaskConfig::default()
+        };
+        assert!(
+            nan.validate()
+                .unwrap_err()
+                .to_string()
+                .contains("contact_force_n")
+        );
+        let zero = TaskConfig {
+            contact_confirm_cycles: 0,
+            ..TaskConfig::default()
+        };
+        assert_eq!(zero.validate(), Err(TaskConfigError::ZeroConfirmCycles));
+    }
+
+    #[test]
+    fn approach_moves_along_hole_axis_and_fails_without_contact() {
+        let g = geometry();
+        let config = TaskConfig::default();
+        let mut task = Task::new(config.clone(), g, controller_pushing(0.0));
+        let mut plant = FakePlant {
+            time_s: 0.0,
+            base_from_flange: flange_at_depth(&g, -0.1),
+            wrench_ext_in_sensor: |_, _| Wrench::zero(),
+        };
+        let outputs = run(&mut task, &mut plant, 20_000);
+        let first = &outputs[0];
+        assert_eq!(first.phase, Phase::Approach);
+        // Hole z points down in the base frame: the approach goes down at the approach speed.
+        let expected = Vector3::new(0.0, 0.0, -config.approach_speed_m_per_s);
+        assert!((first.twist_cmd_in_base.linear - expected).norm() < 1e-12);
+        assert_eq!(first.twist_cmd_in_base.angular, Vector3::zeros());
+        let last = outputs.last().expect("ran");
+        assert_eq!(last.phase, Phase::Failed);
+        let Some(Failure::NoContact { travel_m, .. }) = &last.failure else {
+            panic!("expected NoContact, got {:?}", last.failure);
+        };
+        // Fails on the first cycle past the allowance: one step of travel at most beyond it.
+        let step_m = config.approach_speed_m_per_s * PERIOD_S;
+        assert!(*travel_m > config.approach_max_travel_m);
+        assert!(*travel_m <= config.approach_max_travel_m + step_m + 1e-12);
+        assert_eq!(task.controller.resets, 0, "controller never engaged");
+        assert_eq!(last.twist_cmd_in_base, Twist::zero());
+    }
+
+    #[test]
+    fn single_spike_does_not_count_as_contact_but_sustained_force_does() {
+        let g = geometry();
+        let config = TaskConfig {
+            // No filtering: the test targets the debounce alone.
+            detect_filter_s: 1e-9,
+            ..TaskConfig::default()
+        };
+        let spike = push_back_at_tip_in_sensor(&g, 50.0);
+        let mut task = Task::new(config, g, controller_pushing(0.0));
+        let mut plant = FakePlant {
+            time_s: 0.0,
+            base_from_flange: flange_at_depth(&g, -0.01),
+            // One cycle of 50 N at step 10, then a sustained 5 N from step 100 on.
+            wrench_ext_in_sensor: move |t: f64, _| {
+                let step = (t / PERIOD_S).round() as u64;
+                if step == 10 {
+                    spike
+                } else if step >= 100 {
+                    push_back_at_tip_in_sensor(&g, 5.0)
+                } else {
+                    Wrench::zero()
+                }
+            },
+        };
+        let outputs = run(&mut task, &mut plant, 103);
+        assert!(outputs[..102].iter().all(|o| o.phase == Phase::Approach));
+        // Steps 100, 101, 102 are above 3 N: contact on the third.
+        assert_eq!(outputs[102].phase, Phase::OrientationAdjustment);
+        assert_eq!(task.controller.resets, 1);
+        assert_eq!(
+            task.controller.steps, 1,
+            "the controller runs on the contact cycle"
+        );
+        // The filtered contact wrench is W_c = −W_ext at the tip in {T}: +5 N along +z_T.
+        let w = outputs[102].contact_wrench_at_tip_in_tool;
+        assert!(
+            (w.force - Vector3::new(0.0, 0.0, 5.0)).norm() < 1e-9,
+            "{w:?}"
+        );
+        assert!(w.torque.norm() < 1e-9, "{w:?}");
+    }
+
+    #[test]
+    fn settles_into_insertion_then_done_at_target_depth() {
+        let g = geometry();
+        let config = TaskConfig::default();
+        let mut task = Task::new(config.clone(), g, controller_pushing(0.002));
+        // Contact at the entry (depth ≥ 0): 10 N of axial reaction, no torque, no lateral force.
+        let mut plant = FakePlant {
+            time_s: 0.0,
+            base_from_flange: flange_at_depth(&g, -0.002),
+            wrench_ext_in_sensor: move |_, depth: f64| {
+                if depth >= 0.0 {
+                    push_back_at_tip_in_sensor(&g, 10.0)
+                } else {
+                    Wrench::zero()
+                }
+            },
+        };
+        let outputs = run(&mut task, &mut plant, 40_000);
+        let phases: Vec<Phase> = outputs.iter().map(|o| o.phase).collect();
+        let first = |p: Phase| phases.iter().position(|&q| q == p);
+        let contact = first(Phase::OrientationAdjustment).expect("contact");
+        let insertion = first(Phase::Insertion).expect("insertion");
+        let done = first(Phase::Done).expect("done");
+        assert!(contact < insertion && insertion < done);
+        // Settled from the contact cycle on: the hold time decides the switch.
+        let held_s = (insertion - contact) as f64 * PERIOD_S;
+        assert!(
+            (held_s - config.settled_hold_s).abs() <= 2.0 * PERIOD_S,
+            "{held_s}"
+        );
+        assert!(outputs[done].depth_m >= config.target_depth_m);
+        assert!(outputs[done - 1].depth_m < config.target_depth_m);
+        assert_eq!(outputs[done].twist_cmd_in_base, Twist::zero());
+        assert!(task.failure().is_none());
+    }
+
+    #[test]
+    fn unsettled_contact_switches_to_insertion_by_progress() {
+        let g = geometry();
+        let config = TaskConfig::default();
+        let mut task = Task::new(config.clone(), g, controller_pushing(0.005));
+        // A steady 0.2 N·m tip torque about x_T: never settles, but the peg slides in.
+        let sensor_from_tip = g.flange_from_sensor.inverse() * g.flange_from_tip;
+        let mut plant = FakePlant {
+            time_s: 0.0,
+            base_from_flange: flange_at_depth(&g, -0.001),
+            wrench_ext_in_sensor: move |_, depth: f64| {
+                if depth >= 0.0 {
+                    Wrench::from_array([0.0, 0.0, -10.0, 0.2, 0.0, 0.0])
+                        .transformed(&sensor_from_tip)
+                } else {
+                    Wrench::zero()
+                }
+            },
+        };
+        let outputs = run(&mut task, &mut plant, 40_000);
+        let contact = outputs
+            .iter()
+            .position(|o| o.phase == Phase::OrientationAdjustment)
+            .expect("contact");
+        let insertion = outputs
+            .iter()
+            .position(|o| o.phase == Phase::Insertion)
+            .expect("insertion by progress");
+        let progress = outputs[insertion].depth_m - outputs[contact].depth_m;
+        assert!(progress >= config.insertion_progress_m);
+        assert!(progress < config.insertion_progress_m + 0.005 * PERIOD_S * 2.0);
+        assert_eq!(outputs.last().map(|o| o.phase), Some(Phase::Done));
+    }
+
+    #[test]
+    fn no_progress_is_a_jam() {
+        let g = geometry();
+        let config = TaskConfig::default();
+        // The controller commands nothing: the peg sits at the entry with 10 N on it.
+        let mut task = Task::new(config.clone(), g, controller_pushing(0.0));
+        let mut plant = FakePlant {
+            time_s: 0.0,
+            base_from_flange: flange_at_depth(&g, 0.0),
+            wrench_ext_in_sensor: move |_, _| push_back_at_tip_in_sensor(&g, 10.0),
+        };
+        let outputs = run(&mut task, &mut plant, 10_000);
+        let last = outputs.last().expect("ran");
+        assert!(
+            matches!(last.failure, Some(Failure::Jammed { .. })),
+            "{last:?}"
+        );
+        let contact = outputs
+            .iter()
+            .position(|o| o.phase != Phase::Approach)
+            .expect("contact");
+        let stalled_s = (outputs.len() - 1 - contact) as f64 * PERIOD_S;
+        assert!(
+            (stalled_s - config.jam_window_s).abs() <= 2.0 * PERIOD_S,
+            "{stalled_s}"
+        );
+        assert_eq!(task.phase(), Phase::Failed);
+    }
+
+    #[test]
+    fn slow_progress_runs_into_the_timeout() {
+        let g = geometry();
+        let config = TaskConfig {
+            timeout_s: 1.5,
+            ..TaskConfig::default()
+        };
+        // 1 mm/s is progress enough for the jam detector but the target is 25 mm away.
+        let mut task = Task::new(config.clone(), g, controller_pushing(0.001));
+        let mut plant = FakePlant {
+            time_s: 0.0,
+            base_from_flange: flange_at_depth(&g, 0.0),
+            wrench_ext_in_sensor: move |_, _| push_back_at_tip_in_sensor(&g, 10.0),
+        };
+        let outputs = run(&mut task, &mut plant, 10_000);
+        let last = outputs.last().expect("ran");
+        let Some(Failure::Timeout {
+            elapsed_s, phase, ..
+        }) = &last.failure
+        else {
+            panic!("expected a timeout, got {:?}", last.failure);
+        };
+        assert!(*elapsed_s > config.timeout_s && *elapsed_s < config.timeout_s + 2.0 * PERIOD_S);
+        assert_ne!(*phase, Phase::Approach);
+    }
+
+    #[test]
+    fn controller_abort_fails_the_task_and_stops() {
+        let g = geometry();
+        let mut controller = controller_pushing(0.002);
+        controller.fail_after_steps = Some(5);
+        let mut task = Task::new(TaskConfig::default(), g, controller);
+        let mut plant = FakePlant {
+            time_s: 0.0,
+            base_from_flange: flange_at_depth(&g, 0.0),
+            wrench_ext_in_sensor: move |_, _| push_back_at_tip_in_sensor(&g, 10.0),
+        };
+        let outputs = run(&mut task, &mut plant, 1_000);
+        let last = outputs.last().expect("ran");
+        assert!(
+            matches!(&last.failure, Some(Failure::ControllerAbort { detail }) if detail.contains("abort limit 100.0 N"))
+        );
+        assert_eq!(last.twist_cmd_in_base, Twist::zero());
+        // Once failed, the task stays failed and commands zero.
+        let (obs, w) = plant.observe(&task);
+        let after = task.step(&obs, &w);
+        assert_eq!(after.phase, Phase::Failed);
+        assert_eq!(after.twist_cmd_in_base, Twist::zero());
+    }
+
+    #[test]
+    fn depth_is_measured_along_the_hole_axis_from_the_entry() {
+        let g = geometry();
+        let task = Task::new(TaskConfig::default(), g, controller_pushing(0.0));
+        for depth in [-0.05, 0.0, 0.0123, 0.03] {
+            let got = task.depth_m(&flange_at_depth(&g, depth));
+            assert!((got - depth).abs() < 1e-12, "{got} vs {depth}");
+        }
+        // A lateral offset does not change the depth.
+        let shifted = g.base_from_hole
+            * Isometry3::translation(0.003, -0.002, 0.01)
+            * g.flange_from_tip.inverse();
+        assert!((task.depth_m(&shifted) - 0.01).abs() < 1e-12);
+    }
+}

@@ -1,0 +1,292 @@
+//! `peghole insert` and `peghole sweep` through the real binary: the default simulated
+//! insertion succeeds, the log holds every cycle, the printed scenario reads back, and bad
+//! flags and bad scenarios fail with errors that name the problem.
+
+use std::path::Path;
+
+use assert_cmd::Command;
+use peghole::scenario::Scenario;
+use serde_json::Value;
+
+fn peghole() -> Command {
+    Command::cargo_bin("peghole").expect("the peghole binary is built")
+}
+
+fn json_of(output: &std::process::Output) -> Value {
+    serde_json::from_slice(&output.stdout).unwrap_or_else(|e| {
+        panic!(
+            "stdout is not JSON ({e}):\n{}\nstderr:\n{}",
+            String::from_utf8_lossy(&output.stdout),
+            String::from_utf8_lossy(&output.stderr)
+        )
+    })
+}
+
+fn write(dir: &Path, name: &str, text: &str) -> std::path::PathBuf {
+    let path = dir.join(name);
+    std::fs::write(&path, text).expect("write temp file");
+    path
+}
+
+#[test]
+fn default_insertion_succeeds_and_logs_every_cycle() {
+    let dir = tempfile::tempdir().expect("tempdir");
+    let log = dir.path().join("run.mcap");
+    let output = peghole()
+        .args(["insert", "--sim", "--json", "--log"])
+        .arg(&log)
+        .output()
+        .expect("runs");
+    let j = json_of(&output);
+    assert_eq!(output.status.code(), Some(0), "{j:#}");
+    assert_eq!(j["success"], true, "{j:#}");
+
+    let scenario = Scenario::default();
+    let depth = j["final_depth_m"].as_f64().expect("final_depth_m");
+    assert!(depth >= scenario.task.target_depth_m, "{depth}");
+    // The wrist spring deflects under the 10 N push, so the true tip lags the flange-based
+    // estimate by F/k_z ≈ 10 N / 5e3 N/m = 2 mm at most (less while friction carries part).
+    let true_depth = j["true_depth_m"].as_f64().expect("true_depth_m");
+    let k_z = scenario.sim.wrist.linear_stiffness_n_per_m[2];
+    assert!(true_depth <= depth + 1e-4, "{true_depth} vs {depth}");
+    assert!(true_depth > depth - 20.0 / k_z, "{true_depth} vs {depth}");
+
+    let names: Vec<&str> = j["phases"]
+        .as_array()
+        .expect("phases")
+        .iter()
+        .map(|p| p["name"].as_str().expect("name"))
+        .collect();
+    assert_eq!(names.first(), Some(&"approach"), "{names:?}");
+    assert_eq!(names.last(), Some(&"done"), "{names:?}");
+    assert!(names.contains(&"orientation_adjustment"), "{names:?}");
+    // Spans are contiguous and ordered.
+    let phases = j["phases"].as_array().expect("phases");
+    for pair in phases.windows(2) {
+        assert_eq!(pair[0]["end_s"], pair[1]["start_s"], "{pair:?}");
+    }
+
+    // Below the controller's abort limit, and above the contact threshold.
+    let max_force = j["max_force_n"].as_f64().expect("max_force_n");
+    assert!(max_force > scenario.task.contact_force_n, "{max_force}");
+    assert!(
+        max_force < scenario.controller.limits.abort_force_n(),
+        "{max_force}"
+    );
+
+    let steps = j["steps"].as_u64().expect("steps");
+    let sim_time = j["sim_time_s"].as_f64().expect("sim_time_s");
+    assert!((sim_time - (steps - 1) as f64 * scenario.sim.solver.dt_s).abs() < 1e-9);
+    assert!(j["wall_time_s"].as_f64().expect("wall") > 0.0);
+    assert!(j["realtime_factor"].as_f64().expect("rtf") > 0.0);
+
+    assert_eq!(j["log"]["dropped"], 0, "{j:#}");
+    assert_eq!(j["log"]["cycles_written"].as_u64(), Some(steps));
+    let file = peghole_log::read::LogFile::open(&log).expect("log opens");
+    let cycles = file.cycles().expect("cycles decode");
+    assert_eq!(cycles.len() as u64, steps);
+    assert!(cycles.windows(2).all(|w| w[1].cycle == w[0].cycle + 1));
+    let last = cycles.last().expect("cycles");
+    assert!((last.depth_m - depth).abs() < 1e-12);
+}
+
+#[test]
+fn human_output_has_the_timeline_and_the_verdict() {
+    let output = peghole()
+        .args(["insert", "--sim", "--no-log"])
+        .output()
+        .expect("runs");
+    let text = String::from_utf8_lossy(&output.stdout);
+    assert_eq!(output.status.code(), Some(0), "{text}");
+    for needle in [
+        "approach",
+        "done",
+        "peak force",
+        "final force",
+        "depth",
+        "SUCCESS",
+        "real time",
+    ] {
+        assert!(text.contains(needle), "missing {needle:?} in\n{text}");
+    }
+}
+
+#[test]
+fn printed_scenario_parses_back_to_the_default() {
+    let output = peghole()
+        .args(["insert", "--sim", "--print-scenario"])
+        .output()
+        .expect("runs");
+    assert!(output.status.success());
+    let text = String::from_utf8(output.stdout).expect("utf-8");
+    let parsed = Scenario::from_toml_str(&text).expect("the printed scenario is valid");
+    let default = Scenario::default();
+    assert_eq!(parsed.sim, default.sim);
+    assert_eq!(parsed.task, default.task);
+    assert_eq!(parsed.controller.gains, default.controller.gains);
+    assert_eq!(parsed.controller.setpoint, default.controller.setpoint);
+
+    // Fed back with --scenario, it prints the same text.
+    let dir = tempfile::tempdir().expect("tempdir");
+    let path = write(dir.path(), "default.toml", &text);
+    let again = peghole()
+        .args(["insert", "--sim", "--print-scenario", "--scenario"])
+        .arg(&path)
+        .output()
+        .expect("runs");
+    assert!(again.status.success());
+    assert_eq!(String::from_utf8(again.stdout).expect("utf-8"), text);
+}
+
+#[test]
+fn bad_scenarios_fail_with_the_key_named() {
+    let dir = tempfile::tempdir().expect("tempdir");
+    let cases = [
+        (
+            "unknown.toml",
+            "[task]\napproach_sped_m_per_s = 0.01\n",
+            "approach_sped_m_per_s",
+        ),
+        (
+            "negative-clearance.toml",
+            "[sim.geometry]\npeg_diameter_m = 0.0252\nhole_diameter_m = 0.0251\n",
+            "geometry.hole_diameter_m",
+        ),
+        (
+            "negative-hole.toml",
+            "[sim.geometry]\nhole_diameter_m = -0.0251\n",
+            "geometry.hole_diameter_m",
+        ),
+        ("bad-task.toml", "[task]\ntimeout_s = 0\n", "task.timeout_s"),
+        ("not-toml.toml", "[task\n", "invalid scenario"),
+    ];
+    for (name, text, needle) in cases {
+        let path = write(dir.path(), name, text);
+        let output = peghole()
+            .args(["insert", "--sim", "--no-log", "--scenario"])
+            .arg(&path)
+            .output()
+            .expect("runs");
+        let stderr = String::from_utf8_lossy(&output.stderr);
+        assert_eq!(output.status.code(), Some(1), "{name}: {stderr}");
+        assert!(stderr.contains(needle), "{name}: {stderr}");
+        assert!(stderr.starts_with("error: "), "{name}: {stderr}");
+    }
+    let output = peghole()
+        .args([
+            "insert",
+            "--sim",
+            "--scenario",
+            "/nonexistent/scenario.toml",
+        ])
+        .output()
+        .expect("runs");
+    assert_eq!(output.status.code(), Some(1));
+    assert!(String::from_utf8_lossy(&output.stderr).contains("/nonexistent/scenario.toml"));
+}
+
+#[test]
+fn bad_flags_are_refused() {
+    // No plant.
+    let output = peghole()
+        .args(["insert", "--no-log"])
+        .output()
+        .expect("runs");
+    assert_eq!(output.status.code(), Some(1));
+    assert!(String::from_utf8_lossy(&output.stderr).contains("--sim"));
+    // --robot without a calibration refuses to start.
+    let output = peghole()
+        .args(["insert", "--robot", "127.0.0.1", "--ft", "127.0.0.1"])
+        .output()
+        .expect("runs");
+    assert_eq!(output.status.code(), Some(1));
+    assert!(String::from_utf8_lossy(&output.stderr).contains("calibration"));
+    // Usage errors (clap): --robot without --ft, --sim with --robot, --log with --no-log.
+    for args in [
+        &["insert", "--robot", "127.0.0.1"][..],
+        &["insert", "--sim", "--robot", "h", "--ft", "h"],
+        &["insert", "--sim", "--log", "x.mcap", "--no-log"],
+        &["insert", "--sim", "--seed", "minus-one"],
+    ] {
+        let output = peghole().args(args).output().expect("runs");
+        assert!(!output.status.success(), "{args:?}");
+        assert!(!output.stderr.is_empty(), "{args:?}");
+    }
+}
+
+#[test]
+fn a_peg_beyond_the_chamfer_fails_with_exit_2() {
+    // 2 mm off the axis: the tip lands on the flat top face, far outside the 0.5 mm chamfer,
+    // and the task cannot enter without a search — it must report a failure, not hang.
+    let dir = tempfile::tempdir().expect("tempdir");
+    let path = write(
+        dir.path(),
+        "off.toml",
+        "[sim.initial]\nlateral_error_in_base_m = [0.002, 0.0]\n[task]\njam_window_s = 0.5\n",
+    );
+    let output = peghole()
+        .args(["insert", "--sim", "--json", "--no-log", "--scenario"])
+        .arg(&path)
+        .output()
+        .expect("runs");
+    let j = json_of(&output);
+    assert_eq!(output.status.code(), Some(2), "{j:#}");
+    assert_eq!(j["success"], false);
+    assert!(
+        j["failure"].as_str().expect("failure").contains("jammed"),
+        "{j:#}"
+    );
+    assert_eq!(
+        j["phases"]
+            .as_array()
+            .and_then(|p| p.last())
+            .map(|p| &p["name"]),
+        Some(&Value::from("failed"))
+    );
+}
+
+#[test]
+fn sweep_reports_rates_and_forces() {
+    let output = peghole()
+        .args([
+            "sweep",
+            "--sim",
+            "--n",
+            "2",
+            "--json",
+            "--tilt-max-deg",
+            "1.0",
+            "--lateral-max-mm",
+            "0.3",
+        ])
+        .output()
+        .expect("runs");
+    let j = json_of(&output);
+    assert_eq!(output.status.code(), Some(0), "{j:#}");
+    assert_eq!(j["n"], 2);
+    assert_eq!(j["runs"].as_array().map(Vec::len), Some(2));
+    let successes = j["successes"].as_u64().expect("successes");
+    assert!((j["success_rate"].as_f64().expect("rate") - successes as f64 / 2.0).abs() < 1e-12);
+    assert!(
+        j["peak_force"]["max_n"].as_f64().expect("max")
+            >= j["peak_force"]["p50_n"].as_f64().expect("p50")
+    );
+    // Not a terminal: no progress bar escape codes on stderr.
+    assert!(!String::from_utf8_lossy(&output.stderr).contains('\u{1b}'));
+
+    let bad = peghole()
+        .args([
+            "sweep",
+            "--sim",
+            "--n",
+            "2",
+            "--friction-min",
+            "0.6",
+            "--friction-max",
+            "0.2",
+        ])
+        .output()
+        .expect("runs");
+    assert_eq!(bad.status.code(), Some(1));
+    assert!(String::from_utf8_lossy(&bad.stderr).contains("--friction-min"));
+}
