@@ -52,8 +52,8 @@ pub struct GeometryConfig {
     /// R(1/cos(π/N) − 1) ≈ Rπ²/(2N²) further into a facet corner (3.8 µm at N = 128, 0.95 µm
     /// at 256, against a 50 µm radial gap; sim-rapier.md §4.2); cost grows linearly with N.
     pub bore_staves: u32,
-    /// Radial thickness of each stave and of the bottom plate, m (≥ 3 mm keeps parry's EPA
-    /// away from thin-plate failures, sim-rapier.md §4.3).
+    /// Thickness of the floor plate under the bore, m (≥ 3 mm keeps parry's EPA away from
+    /// thin-plate failures, sim-rapier.md §4.3).
     pub wall_thickness_m: f64,
     /// Hole entry centre in the robot base frame, m. The hole axis points down (−z of the base).
     pub hole_entry_in_base_m: [f64; 3],

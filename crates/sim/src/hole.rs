@@ -1,8 +1,17 @@
-//! The hole block as a compound of flat staves (sim-rapier.md §4.3): N bore staves, N chamfer
-//! staves, N top-surface staves and a bottom plate, all in the hole frame {H} (origin at the
-//! entry centre, z down the bore axis, material at z > 0).
+//! The hole block as a compound of N convex staves (sim-rapier.md §4.3) and a floor plate, in
+//! the hole frame {H} (origin at the entry centre, z down the bore axis, material at z > 0).
+//!
+//! Each stave is a prism whose inner profile, in the (radial, axial) plane at its azimuth, is
+//! the bore wall (r = R, c ≤ z ≤ depth), the 45° chamfer from (R, c) to (R + c, 0) and the top
+//! face (z = 0) out to R + c + 15 mm. A stave lies wholly on the material side of its own
+//! facet planes, so however wide it is made tangentially it never reaches into the open
+//! polygonal bore; it is made wide (and radially deep) on purpose: parry's EPA picks the
+//! least-penetration direction, and a stave thinner than a rim penetration in any direction
+//! gets a contact normal along that thin direction. With 0.6 mm-wide cuboid staves the tilted
+//! peg's rim, crossing the chamfer-to-bore edge, got tangential normals and sat 1.4 mm inside
+//! the wall for 0.2 s.
 
-use rapier3d_f64::math::{Pose, Rotation, Vector};
+use rapier3d_f64::math::{Matrix, Pose, Rotation, Vector};
 use rapier3d_f64::prelude::SharedShape;
 
 use crate::config::GeometryConfig;
@@ -11,79 +20,60 @@ use crate::config::GeometryConfig;
 /// misses the hole by several millimetres.
 const TOP_RING_WIDTH_M: f64 = 0.015;
 
-/// Each stave is this much wider than the facet it carries, so neighbours overlap behind the
-/// facet corner (the overlap stays inside the material, see `bore_staves`) and no crack opens.
-const STAVE_OVERLAP: f64 = 1.05;
+/// Tangential half-width of every stave, m, at least: far above any contact penetration
+/// (µm), so EPA never resolves a contact sideways (see the module doc).
+const MIN_STAVE_HALF_WIDTH_M: f64 = 0.0015;
 
 /// The compound's children, poses in {H}.
 pub(crate) fn hole_shapes(g: &GeometryConfig) -> Vec<(Pose, SharedShape)> {
     let radius = 0.5 * g.hole_diameter_m;
     let n = g.bore_staves as usize;
-    let t = g.wall_thickness_m;
     let c = g.chamfer_m;
+    let depth = g.hole_depth_m;
+    let outer = radius + c + TOP_RING_WIDTH_M;
     let half_angle = std::f64::consts::PI / n as f64;
-    let mut shapes = Vec::with_capacity(3 * n + 1);
+    // Wide enough to close the gaps between neighbours at the outer radius.
+    let half_width = (outer * half_angle.tan() * 1.05).max(MIN_STAVE_HALF_WIDTH_M);
 
-    // Without a chamfer the top ring's inner face is the upper bore wall; with one it sits
-    // behind the chamfer's outer edge.
-    let bore_top = if c > 0.0 { c } else { t.min(g.hole_depth_m) };
-    let bore_length = g.hole_depth_m - bore_top;
+    // The stave profile in its local frame: x radial (outward), y tangential, z axial.
+    let profile: Vec<(f64, f64)> = if c > 0.0 {
+        vec![
+            (radius, c),
+            (radius + c, 0.0),
+            (outer, 0.0),
+            (outer, depth),
+            (radius, depth),
+        ]
+    } else {
+        vec![(radius, 0.0), (outer, 0.0), (outer, depth), (radius, depth)]
+    };
+    let points: Vec<Vector> = profile
+        .iter()
+        .flat_map(|&(x, z)| {
+            [
+                Vector::new(x, -half_width, z),
+                Vector::new(x, half_width, z),
+            ]
+        })
+        .collect();
+    let stave = SharedShape::convex_hull(&points)
+        .expect("invariant: the stave profile is a non-degenerate convex prism");
 
+    let mut shapes = Vec::with_capacity(n + 1);
     for k in 0..n {
         // Facet normal direction φ_k: facet centres fall on ±x, ±y whenever N is a multiple
         // of 4, so contacts in those planes meet a facet centre, not a corner.
         let phi = 2.0 * std::f64::consts::PI * k as f64 / n as f64;
         let outward = Vector::new(phi.cos(), phi.sin(), 0.0);
         let tangent = Vector::new(-phi.sin(), phi.cos(), 0.0);
-        // Local x = outward, y = tangent, z = bore axis.
-        let facing = Rotation::from_mat3(&rapier3d_f64::math::Matrix::from_cols(
-            outward,
-            tangent,
-            Vector::Z,
-        ));
-
-        if bore_length > 0.0 {
-            let half_width = radius * half_angle.tan() * STAVE_OVERLAP;
-            let centre = outward * (radius + 0.5 * t) + Vector::Z * (bore_top + 0.5 * bore_length);
-            shapes.push((
-                Pose::from_parts(centre, facing),
-                SharedShape::cuboid(0.5 * t, half_width, 0.5 * bore_length),
-            ));
-        }
-
-        if c > 0.0 {
-            // 45° facet from (r, z) = (R, c) to (R + c, 0); the cuboid lies behind it, along
-            // the inward normal (outward + z)/√2.
-            let into_material = (outward + Vector::Z) * std::f64::consts::FRAC_1_SQRT_2;
-            let along = (Vector::Z - outward) * std::f64::consts::FRAC_1_SQRT_2;
-            let rot = Rotation::from_mat3(&rapier3d_f64::math::Matrix::from_cols(
-                into_material,
-                tangent,
-                along,
-            ));
-            let half_width = (radius + c) * half_angle.tan() * STAVE_OVERLAP;
-            let facet_mid = outward * (radius + 0.5 * c) + Vector::Z * (0.5 * c);
-            shapes.push((
-                Pose::from_parts(facet_mid + into_material * (0.5 * t), rot),
-                SharedShape::cuboid(0.5 * t, half_width, 0.5 * c * std::f64::consts::SQRT_2),
-            ));
-        }
-
-        let inner = radius + c;
-        let outer = inner + TOP_RING_WIDTH_M;
-        let half_width = outer * half_angle.tan() * STAVE_OVERLAP;
-        let depth = bore_top.max(t);
-        let centre = outward * (0.5 * (inner + outer)) + Vector::Z * (0.5 * depth);
-        shapes.push((
-            Pose::from_parts(centre, facing),
-            SharedShape::cuboid(0.5 * TOP_RING_WIDTH_M, half_width, 0.5 * depth),
-        ));
+        let facing = Rotation::from_mat3(&Matrix::from_cols(outward, tangent, Vector::Z));
+        shapes.push((Pose::from_rotation(facing), stave.clone()));
     }
 
-    let plate_half = radius + t;
+    let t = g.wall_thickness_m;
     shapes.push((
-        Pose::from_translation(Vector::Z * (g.hole_depth_m + 0.5 * t)),
-        SharedShape::cuboid(plate_half, plate_half, 0.5 * t),
+        Pose::from_translation(Vector::Z * (depth + 0.5 * t)),
+        SharedShape::cuboid(outer, outer, 0.5 * t),
     ));
     shapes
 }
