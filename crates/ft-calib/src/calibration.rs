@@ -336,7 +336,7 @@ impl TryFrom<CalibrationJson> for Calibration {
         }
         let dir = Vector3::from(j.gravity_dir_in_base);
         let norm = dir.norm();
-        if !((norm - 1.0).abs() <= ROTATION_TOLERANCE) {
+        if norm.is_nan() || (norm - 1.0).abs() > ROTATION_TOLERANCE {
             return Err(CalibError::InvalidCalibration {
                 field: "gravity_dir_in_base",
                 value: norm,

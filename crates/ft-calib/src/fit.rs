@@ -49,6 +49,11 @@ pub struct FitOptions {
     /// Condition number above which the fit is refused as degenerate. 1000 by default: ten times
     /// the rule-of-thumb limit of 100 above which a pose set is poor (and warned about).
     pub max_condition_number: f64,
+    /// Largest fraction of samples the robust fit may exclude. 0.25 by default: the design
+    /// case is up to 20 % contact samples, plus a margin for chance flags. When more are
+    /// flagged the residuals are systematic (the model does not fit: a sensor gain error,
+    /// hysteresis, drift), not contacts; then nothing is excluded and the report warns.
+    pub max_outlier_fraction: f64,
     /// Smallest accepted spread of gravity directions (flange frame), deg. 5° by default: below
     /// it the weight and the bias cannot be told apart to better than ~10 % (1 − cos 5° ≈ 0.4 %
     /// of G is all that separates them).
@@ -63,6 +68,7 @@ impl Default for FitOptions {
             outlier_family_alpha: 0.01,
             auto_alpha: 1e-3,
             max_condition_number: 1e3,
+            max_outlier_fraction: 0.25,
             min_gravity_spread_deg: 5.0,
         }
     }
@@ -246,6 +252,23 @@ pub fn fit(samples: &[Sample], options: &FitOptions) -> Result<CalibrationReport
             other => (all.clone(), other.map_err(|e| with_limits(e, options))?),
         }
     };
+    let mut warnings = Vec::new();
+    let excluded = obs.len() - inliers.len();
+    let (inliers, classified) = if excluded as f64 > options.max_outlier_fraction * obs.len() as f64
+    {
+        warnings.push(format!(
+            "the robust fit would exclude {excluded} of {} samples, more than {:.0} %: the \
+                 residuals are systematic, not contacts (the model does not fit these data), so \
+                 all samples were used",
+            obs.len(),
+            100.0 * options.max_outlier_fraction
+        ));
+        let kind = classified.0.calibration.model();
+        let refit = fit_model(&obs, &all, kind, None).map_err(|e| with_limits(e, options))?;
+        (all.clone(), refit)
+    } else {
+        (inliers, classified)
+    };
     let spread = gravity_spread_deg(
         &obs,
         &inliers,
@@ -274,21 +297,11 @@ pub fn fit(samples: &[Sample], options: &FitOptions) -> Result<CalibrationReport
         inliers.iter().for_each(|&i| is_in[i] = true);
         (0..obs.len()).filter(|&i| !is_in[i]).collect()
     };
-    let mut warnings = Vec::new();
     if chosen.condition_number > POOR_CONDITION_NUMBER {
         warnings.push(format!(
             "poor pose set: condition number {:.0} > {POOR_CONDITION_NUMBER:.0}; spread the \
              orientations more (see --plan)",
             chosen.condition_number
-        ));
-    }
-    if outliers.len() * 5 > obs.len() {
-        warnings.push(format!(
-            "{} of {} samples ({:.0} %) rejected as outliers, more than the 20 % the robust fit \
-             is designed for; check the data or the model",
-            outliers.len(),
-            obs.len(),
-            100.0 * outliers.len() as f64 / obs.len() as f64
         ));
     }
     if let Some(g) = &chosen.paper_gravity {
@@ -380,12 +393,15 @@ pub(crate) fn gravity_spread_deg(
         .to_degrees()
 }
 
+/// A fit and, for the full model, its force state (the warm start of the next robust round).
+type Classified = (ModelFit, Option<full::ForceState>);
+
 fn fit_model(
     obs: &[Obs],
     idx: &[usize],
     kind: ModelKind,
     warm: Option<full::ForceState>,
-) -> Result<(ModelFit, Option<full::ForceState>), CalibError> {
+) -> Result<Classified, CalibError> {
     let spread = gravity_spread_deg(obs, idx, &-Vector3::z_axis());
     match kind {
         ModelKind::Paper => paper::fit(obs, idx, spread).map(|f| (f, None)),
@@ -451,7 +467,7 @@ fn robust_inliers(
     obs: &[Obs],
     kind: ModelKind,
     options: &FitOptions,
-) -> Result<(Vec<usize>, (ModelFit, Option<full::ForceState>)), CalibError> {
+) -> Result<(Vec<usize>, Classified), CalibError> {
     let n = obs.len();
     let all: Vec<usize> = (0..n).collect();
     let mut inliers = robust_start(obs).unwrap_or_else(|| all.clone());

@@ -67,7 +67,7 @@ pub(crate) fn solve(a_rows: &[f64], b: &[f64], cols: usize) -> Result<LsSolution
         |i, j| if j >= i { r_factor[(i, j)] } else { 0.0 },
     );
     let condition_number = triangular_condition_number(&r);
-    if !(condition_number < SINGULAR_CONDITION_NUMBER) {
+    if condition_number.is_nan() || condition_number >= SINGULAR_CONDITION_NUMBER {
         return Err(Singular { condition_number });
     }
     let rhs = Mat::from_fn(rows, 1, |i, _| b[i]);

@@ -18,6 +18,9 @@ pub const PLAN_MAX_YAW_RAD: f64 = std::f64::consts::FRAC_PI_2;
 /// Fewest orientations a plan may have (the full model's minimum).
 pub const PLAN_MIN_POSES: usize = full::MIN_SAMPLES;
 
+/// `(√5 − 1)/2`: the low-discrepancy step of the yaw sequence.
+const GOLDEN_RATIO_CONJUGATE: f64 = 0.618_033_988_749_894_9;
+
 /// A pose plan.
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct PosePlan {
@@ -48,8 +51,10 @@ pub fn plan_poses(n: usize) -> Result<PosePlan, CalibError> {
         let tilt = (1.0 - t * (1.0 - cos_max)).clamp(-1.0, 1.0).acos();
         let azimuth = i as f64 * golden_angle;
         let tilt_axis = Vector3::new(azimuth.cos(), azimuth.sin(), 0.0);
-        // Alternate the sweep's sign so neighbours on the spiral differ in yaw as well.
-        let yaw = PLAN_MAX_YAW_RAD * (2.0 * ((i * 7) % n) as f64 / (n - 1) as f64 - 1.0);
+        // Yaw from the golden-ratio sequence: evenly spread for any n, and neighbours on the
+        // spiral differ in yaw as well as in tilt direction.
+        let yaw_fraction = (i as f64 * GOLDEN_RATIO_CONJUGATE).fract();
+        let yaw = PLAN_MAX_YAW_RAD * (2.0 * yaw_fraction - 1.0);
         let tilt_rot = Rotation3::new(tilt_axis * tilt);
         let yaw_rot = Rotation3::from_axis_angle(&Vector3::z_axis(), yaw);
         rotations.push(tilt_rot * tool_down * yaw_rot);

@@ -116,6 +116,16 @@ fn full_and_robust_fits_are_no_worse_held_out() {
         robust.residual_rms_force_n,
         robust.model_reason
     );
+    // The least-median start latches onto the 62 tool-up samples (rows 38–99) and would
+    // reject the 38 tool-down ones (rows 0–37), whose Fz sits ~1 N off that fit: a systematic
+    // misfit (z gain or hysteresis), not contacts. More than 25 % flagged, so nothing is
+    // excluded and the report says why.
+    assert!(robust.outliers.is_empty(), "{:?}", robust.outliers);
+    assert!(
+        robust.warnings.iter().any(|w| w.contains("systematic")),
+        "{:?}",
+        robust.warnings
+    );
     let cv = |model, robust_fit, not_scored: &[usize]| {
         cross_validate(&data, &options(model, robust_fit), folds, not_scored).expect("cv")
     };
@@ -132,20 +142,14 @@ fn full_and_robust_fits_are_no_worse_held_out() {
         full.rms_force_n <= paper.rms_force_n * penalty,
         "{full:?} vs {paper:?}"
     );
-    // Robust against plain, scored on the same samples (the robust fit's inliers).
-    let paper_in = cv(Model::Paper, false, &robust.outliers);
-    let auto_in = cv(Model::Auto, true, &robust.outliers);
+    let auto = cv(Model::Auto, true, &robust.outliers);
     eprintln!(
-        "held-out RMS on the {} inliers: paper plain {:.4} N / {:.5} N·m, auto robust {:.4} N / {:.5} N·m",
-        auto_in.samples_scored,
-        paper_in.rms_force_n,
-        paper_in.rms_torque_nm,
-        auto_in.rms_force_n,
-        auto_in.rms_torque_nm
+        "held-out RMS, auto robust: {:.4} N / {:.5} N·m",
+        auto.rms_force_n, auto.rms_torque_nm
     );
     assert!(
-        auto_in.rms_force_n <= paper_in.rms_force_n * penalty,
-        "{auto_in:?} vs {paper_in:?}"
+        auto.rms_force_n <= paper.rms_force_n * penalty,
+        "{auto:?} vs {paper:?}"
     );
 }
 
