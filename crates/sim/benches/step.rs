@@ -1,15 +1,32 @@
-//! `sim/step/default_insertion`: the default scenario (1.5° tilt, 0.4 mm lateral error onto
-//! the chamfer, μ 0.3, 128-stave bore) driven down at 5 mm/s with the passive wrist until the
-//! peg is 25 mm deep; one iteration is the whole insertion. Throughput is reported in steps/s;
-//! real-time factor = steps/s × dt.
+//! `sim/step/default_insertion`: the default cell (128-stave bore with chamfer, μ 0.3, default
+//! solver and tool) inserting a peg tilted 1.5° with 30 µm lateral error under a passive wrist
+//! compliance at the tip (2e4 N/m, 20 N·m/rad), the flange driven down at 5 mm/s until the peg
+//! is ~25 mm deep: one-point contact, two-point contact from ℓ ≈ 4 mm, sliding. One iteration
+//! is the whole insertion. Throughput is in steps/s; real-time factor = steps/s × dt.
+//!
+//! (The default initial error, 0.4 mm onto the chamfer, needs the admittance controller to
+//! enter; without one the passive wrist stalls on the chamfer edge, which is not the contact
+//! load of an insertion.)
 
 use admittance::Twist;
 use criterion::{Criterion, Throughput, criterion_group, criterion_main};
 use nalgebra::Vector3;
 use sim::{Sim, SimConfig};
 
-/// 5 mm above the entry + 25 mm + spring take-up, at 5 mm/s.
-const STEPS: u64 = 6500;
+/// 1 mm above the entry + 25 mm + spring take-up, at 5 mm/s.
+const STEPS: u64 = 5500;
+
+fn scene() -> SimConfig {
+    let mut c = SimConfig::default();
+    c.wrist.linear_stiffness_n_per_m = [2.0e4; 3];
+    c.wrist.angular_stiffness_n_m_per_rad = [20.0; 3];
+    c.wrist.linear_damping_n_s_per_m = [140.0; 3];
+    c.initial.tilt_rad = 1.5_f64.to_radians();
+    c.initial.tilt_axis_azimuth_rad = 0.0;
+    c.initial.lateral_error_in_base_m = [0.0, 30e-6];
+    c.initial.tip_height_m = 0.001;
+    c
+}
 
 fn insertion(config: &SimConfig) -> f64 {
     let mut sim = Sim::new(config, 1).expect("default scenario is valid");
@@ -21,7 +38,7 @@ fn insertion(config: &SimConfig) -> f64 {
 }
 
 fn bench(c: &mut Criterion) {
-    let config = SimConfig::default();
+    let config = scene();
     let depth = insertion(&config);
     let started = std::time::Instant::now();
     insertion(&config);

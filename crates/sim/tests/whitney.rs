@@ -66,13 +66,10 @@ fn check_case(friction: f64, tilt_deg: f64) {
             "μ {friction}, ℓ ∈ [{lo}, {hi}): F_z {fz} N vs Whitney {whitney} N"
         );
     }
-    // The peak comes at two-point onset (a brief wedge, θ₀ > c/μ); a quarter of the gap.
+    // Over the whole run, two-point onset included, the contact stays within 10 % of the gap.
     let max_pen = samples.last().unwrap().max_penetration_m;
     println!("μ {friction}: peak penetration {:.1} µm", max_pen * 1e6);
-    assert!(
-        max_pen < 12.5e-6,
-        "μ {friction}: peak penetration {max_pen} m"
-    );
+    assert!(max_pen < 5e-6, "μ {friction}: peak penetration {max_pen} m");
 }
 
 #[test]
