@@ -16,6 +16,14 @@
 //!
 //! Deterministic: the same scenario and seed give a bit-identical run.
 //!
+//! Fidelity (tests in `crates/sim/tests/`): resting penetration equals F/(Σm_eff·ω²) to four
+//! digits; in two-point contact the tilt follows ℓ sin θ + d cos θ = D within 3 % and the
+//! insertion force Whitney's F_z = μ[F_x(1 + μd/ℓ) + 2M/ℓ] within 7 % (μ 0.3 and 0.5,
+//! ℓ/d 0.3–0.5); a compliance centre 0.15 m above the tip jams, at the tip the peg slides in.
+//! Cost: ~2.7 k steps per CPU-second (2.7× real time at 1 kHz) for a two-point insertion on
+//! one core of a 2-core x86, dominated by the 128 stave–cylinder GJK queries and 10 PGS
+//! sweeps per substep that friction needs to converge (see `benches/step.rs`).
+//!
 //! ```
 //! use sim::{Sim, SimConfig};
 //! use admittance::Twist;

@@ -83,6 +83,7 @@ pub struct Diagnostics {
 
 /// The simulated cell: UR5 flange, wrist compliance, tool with peg, F/T sensor, hole block.
 pub struct Sim {
+    config: SimConfig,
     world: PhysicsWorld,
     tool: RigidBodyHandle,
     peg: ColliderHandle,
@@ -233,6 +234,7 @@ impl Sim {
 
         let w = &config.wrist;
         let mut sim = Sim {
+            config: config.clone(),
             world,
             tool,
             peg,
@@ -263,6 +265,11 @@ impl Sim {
         sim.check_clear_of_block(&base_from_flange)?;
         sim.spring = sim.compute_spring();
         Ok(sim)
+    }
+
+    /// The scenario this cell was built from.
+    pub fn config(&self) -> &SimConfig {
+        &self.config
     }
 
     /// Physics step = control period, s.
