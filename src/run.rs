@@ -10,12 +10,14 @@
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::Instant;
 
+use admittance::AdmittanceController;
 use ft_calib::{Calibration, Wrench};
 use nalgebra::Isometry3;
 use peghole_log::{CycleRecord, Level, LogHandle};
 use serde::Serialize;
 
 use crate::plant::{Observation, Plant, PlantError};
+use crate::scenario::Scenario;
 use crate::task::{ContactController, Failure, Phase, Task, TaskOutput};
 
 /// The phases in the order the log's `phase` index uses.
@@ -91,13 +93,44 @@ pub struct RunReport {
 
 /// A run that ended on a plant error (the arm has been stopped).
 #[derive(Debug, thiserror::Error)]
-#[error("run stopped at cycle {} (t = {:.3} s): {source}", report.steps, report.plant_time_s)]
+#[error("run stopped at cycle {} (t = {:.3} s)", report.steps, report.plant_time_s)]
 pub struct RunError {
     /// What the plant reported.
     #[source]
     pub source: PlantError,
     /// What was measured up to the error.
     pub report: Box<RunReport>,
+}
+
+/// Why an insertion could not run to its end.
+#[derive(Debug, thiserror::Error)]
+#[non_exhaustive]
+pub enum InsertionError {
+    /// The controller configuration was refused (e.g. for this plant's period).
+    #[error("building the controller: {0}")]
+    Controller(#[from] admittance::ConfigError),
+    /// The loop stopped on a plant error (the arm has been stopped).
+    #[error(transparent)]
+    Run(#[from] RunError),
+}
+
+/// Runs the scenario's insertion on any plant: the paper's admittance controller at the plant's
+/// period, the task with the scenario's thresholds and geometry, compensation by `calibration`.
+pub fn run_insertion<P: Plant>(
+    plant: &mut P,
+    scenario: &Scenario,
+    calibration: &Calibration,
+    log: &LogSink,
+    interrupt: Option<&AtomicBool>,
+) -> Result<RunReport, InsertionError> {
+    let controller =
+        AdmittanceController::new(scenario.controller_config(calibration), plant.period_s())?;
+    let mut task = Task::new(
+        scenario.task.clone(),
+        scenario.task_geometry(calibration),
+        controller,
+    );
+    Ok(run_task(plant, calibration, &mut task, log, interrupt)?)
 }
 
 /// Runs the task on `plant` until it is done or failed, or the plant fails.

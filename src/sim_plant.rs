@@ -7,15 +7,15 @@
 
 use std::sync::atomic::AtomicBool;
 
-use admittance::{AdmittanceController, Twist};
+use admittance::Twist;
 use ft_calib::Calibration;
 use nalgebra::Isometry3;
 use sim::{Diagnostics, Sim, SimConfig, SimError};
 
 use crate::plant::{Observation, Plant, PlantError};
-use crate::run::{LogSink, RunError, RunReport, run_task};
+use crate::run::{InsertionError, LogSink, RunReport, run_insertion};
 use crate::scenario::Scenario;
-use crate::task::{Task, TaskGeometry};
+use crate::task::TaskGeometry;
 
 /// A [`Plant`] backed by [`sim::Sim`].
 pub struct SimPlant {
@@ -134,16 +134,12 @@ pub enum SimRunError {
     /// The cell could not be built.
     #[error("building the simulated cell: {0}")]
     Sim(#[from] SimError),
-    /// The controller configuration was refused.
-    #[error("building the controller: {0}")]
-    Controller(#[from] admittance::ConfigError),
-    /// The loop stopped on a plant error (e.g. Ctrl-C).
+    /// The controller was refused, or the loop stopped on a plant error (e.g. Ctrl-C).
     #[error(transparent)]
-    Run(#[from] RunError),
+    Insertion(#[from] InsertionError),
 }
 
-/// Runs the scenario's insertion in a fresh simulated cell: the task with the paper's
-/// admittance controller in the loop, compensation by `calibration`.
+/// Runs the scenario's insertion in a fresh simulated cell (see [`run_insertion`]).
 pub fn run_sim_insertion(
     scenario: &Scenario,
     seed: u64,
@@ -152,14 +148,7 @@ pub fn run_sim_insertion(
     interrupt: Option<&AtomicBool>,
 ) -> Result<SimRun, SimRunError> {
     let mut plant = SimPlant::new(&scenario.sim, seed)?;
-    let controller =
-        AdmittanceController::new(scenario.controller_config(calibration), plant.period_s())?;
-    let mut task = Task::new(
-        scenario.task.clone(),
-        scenario.task_geometry(calibration),
-        controller,
-    );
-    let report = run_task(&mut plant, calibration, &mut task, log, interrupt)?;
+    let report = run_insertion(&mut plant, scenario, calibration, log, interrupt)?;
     Ok(SimRun {
         report,
         diagnostics: plant.sim().diagnostics(),

@@ -16,9 +16,10 @@ use peghole_log::{LogSummary, Logger, RunMeta, SceneGeometry};
 use serde::Serialize;
 
 use crate::calib_sim::{self, CalibSimOptions};
-use crate::run::{LogSink, PhaseSpan, RunReport, phase_names, pose_array};
+use crate::robot_plant::{CountsSource, RobotConfig, RobotPlant};
+use crate::run::{LogSink, PhaseSpan, RunReport, phase_names, pose_array, run_insertion};
 use crate::scenario::Scenario;
-use crate::sim_plant::{SimRun, SimRunError, run_sim_insertion};
+use crate::sim_plant::run_sim_insertion;
 
 /// Flags of `peghole insert`.
 #[derive(Debug, clap::Args)]
@@ -55,6 +56,9 @@ pub struct Args {
     /// Do not write a run log.
     #[arg(long)]
     pub no_log: bool,
+    /// Robot and sensor ports (with `--robot`).
+    #[command(flatten)]
+    pub ports: RobotPorts,
 }
 
 /// Runs `peghole insert`.
@@ -67,79 +71,177 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
         print!("{}", scenario.to_toml()?);
         return Ok(ExitCode::SUCCESS);
     }
-    if args.robot.is_some() {
-        if args.calibration.is_none() {
-            bail!(
-                "--robot needs a sensor calibration: run `peghole calibrate --robot HOST --ft HOST \
-                 -o cal.json` and pass `--calibration cal.json`"
-            );
-        }
-        bail!(
-            "`peghole insert --robot` is not yet supported: the robot plant (src/robot_plant.rs) \
-             has not landed; use --sim"
-        );
-    }
-    if !args.sim {
+    let robot = match (&args.robot, &args.ft) {
+        (Some(robot), Some(ft)) => Some(robot_config(&args.ports, robot, ft)?),
+        _ => None,
+    };
+    if robot.is_none() && !args.sim {
         bail!("choose a plant: --sim (simulator) or --robot HOST --ft HOST");
     }
 
-    let calibration = match &args.calibration {
-        Some(path) => CalibrationSource::File {
+    let calibration = match (&args.calibration, &robot) {
+        (Some(path), _) => CalibrationSource::File {
             path: path.clone(),
-            calibration: load_calibration(path)?,
+            calibration: Box::new(load_calibration(path)?),
         },
-        None => simulated_calibration(&scenario, args.seed)?,
+        (None, Some(_)) => bail!(
+            "--robot refuses to start without a sensor calibration: run `peghole calibrate \
+             --robot HOST --ft HOST -o cal.json` and pass `--calibration cal.json`"
+        ),
+        (None, None) => simulated_calibration(&scenario, args.seed)?,
     };
 
+    let command = if robot.is_some() {
+        "insert --robot"
+    } else {
+        "insert --sim"
+    };
     let log_path = log_path(args.log.as_deref(), args.no_log)?;
     let logger = match &log_path {
-        Some(path) => Some(
-            Logger::create(path, &run_meta(&scenario, args.seed, calibration.get())?)
-                .with_context(|| format!("creating the run log {}", path.display()))?,
-        ),
+        Some(path) => {
+            let meta = run_meta(
+                &scenario,
+                command,
+                args.seed,
+                calibration.get(),
+                robot.is_some(),
+            )?;
+            Some(
+                Logger::create(path, &meta)
+                    .with_context(|| format!("creating the run log {}", path.display()))?,
+            )
+        }
         None => None,
     };
     let sink = LogSink {
         handle: logger.as_ref().map(Logger::handle),
-        lossless: true,
+        // A simulation is not real-time: wait for the logger rather than drop. A robot loop
+        // never blocks on the log.
+        lossless: robot.is_none(),
     };
 
     let interrupt = ctrl_c_flag();
-    let result = run_sim_insertion(
-        &scenario,
-        args.seed,
-        calibration.get(),
-        &sink,
-        Some(&interrupt),
-    );
+    let result = match &robot {
+        Some(config) => run_robot(config, &scenario, calibration.get(), &sink, &interrupt),
+        None => run_sim_insertion(
+            &scenario,
+            args.seed,
+            calibration.get(),
+            &sink,
+            Some(&interrupt),
+        )
+        .map(|run| (run.report, Some(run.diagnostics)))
+        .map_err(anyhow::Error::new),
+    };
     drop(sink);
     // Finish the log whatever happened, so a failed or interrupted run is still readable.
     let summary = match logger {
         Some(logger) => Some(logger.finish().context("finishing the run log")?),
         None => None,
     };
-    let run = match result {
+    let (report, diagnostics) = match result {
         Ok(run) => run,
-        Err(SimRunError::Run(e)) => {
+        Err(e) => {
             let log_note = summary
                 .map(|s| format!(" (log: {})", s.path.display()))
                 .unwrap_or_default();
-            return Err(anyhow::Error::new(e).context(format!("insertion aborted{log_note}")));
+            return Err(e.context(format!("insertion aborted{log_note}")));
         }
-        Err(e) => return Err(e.into()),
     };
 
-    let summary_out = Summary::new(&run, &calibration, summary.as_ref(), args.seed);
+    let out = Summary::new(
+        command,
+        &report,
+        diagnostics.as_ref(),
+        &calibration,
+        summary.as_ref(),
+        args.seed,
+    );
     if args.json {
-        println!("{}", serde_json::to_string_pretty(&summary_out)?);
+        println!("{}", serde_json::to_string_pretty(&out)?);
     } else {
-        print_table(&summary_out, &run.report);
+        print_table(&out, &report);
     }
-    Ok(if run.report.success {
+    Ok(if report.success {
         ExitCode::SUCCESS
     } else {
         ExitCode::from(2)
     })
+}
+
+/// Ports of the robot controller and the sensor box (defaults: the standard ones; the
+/// emulator can serve others).
+#[derive(Debug, Clone, clap::Args)]
+pub struct RobotPorts {
+    /// RTDE port of the controller.
+    #[arg(long, default_value_t = 30004)]
+    pub rtde_port: u16,
+    /// Script port the control program is uploaded to.
+    #[arg(long, default_value_t = 30002)]
+    pub script_port: u16,
+    /// Dashboard port.
+    #[arg(long, default_value_t = 29999)]
+    pub dashboard_port: u16,
+    /// Net F/T RDT (UDP) port.
+    #[arg(long, default_value_t = 49152)]
+    pub netft_port: u16,
+    /// Net F/T HTTP port for the counts per unit.
+    #[arg(long, default_value_t = 80, conflicts_with = "netft_tcp_port")]
+    pub netft_http_port: u16,
+    /// Read the counts per unit over the Net F/T TCP interface on this port instead of HTTP.
+    #[arg(long)]
+    pub netft_tcp_port: Option<u16>,
+    /// An RTDE stall: no state package for this many control periods.
+    #[arg(long, default_value_t = 5)]
+    pub rtde_stall_cycles: u32,
+    /// An F/T stall: the newest sensor record older than this, ms.
+    #[arg(long, default_value_t = 10.0)]
+    pub ft_stall_ms: f64,
+}
+
+fn robot_config(ports: &RobotPorts, robot: &str, ft: &str) -> anyhow::Result<RobotConfig> {
+    if !(ports.ft_stall_ms.is_finite() && ports.ft_stall_ms > 0.0) {
+        bail!(
+            "--ft-stall-ms must be finite and > 0, got {}",
+            ports.ft_stall_ms
+        );
+    }
+    if ports.rtde_stall_cycles == 0 {
+        bail!("--rtde-stall-cycles must be at least 1");
+    }
+    let mut c = RobotConfig::new(robot, ft);
+    c.rtde_stall_cycles = ports.rtde_stall_cycles;
+    c.ft_stall_s = ports.ft_stall_ms * 1e-3;
+    c.rtde_port = ports.rtde_port;
+    c.script_port = ports.script_port;
+    c.dashboard_port = ports.dashboard_port;
+    c.netft_port = ports.netft_port;
+    c.counts = match ports.netft_tcp_port {
+        Some(port) => CountsSource::Tcp { port },
+        None => CountsSource::Http {
+            port: ports.netft_http_port,
+        },
+    };
+    Ok(c)
+}
+
+/// The insertion over the wire: connect, run the same loop, and the plant stops the arm on
+/// every exit path (`run_task` calls `stop`, and dropping the plant stops it again).
+fn run_robot(
+    config: &RobotConfig,
+    scenario: &Scenario,
+    calibration: &Calibration,
+    log: &LogSink,
+    interrupt: &AtomicBool,
+) -> anyhow::Result<(RunReport, Option<sim::Diagnostics>)> {
+    let mut plant = RobotPlant::connect(config.clone()).with_context(|| {
+        format!(
+            "connecting to the robot at {} and the sensor at {}",
+            config.robot_host, config.ft_host
+        )
+    })?;
+    let report = run_insertion(&mut plant, scenario, calibration, log, Some(interrupt))?;
+    Ok((report, None))
 }
 
 /// Where the compensation came from.
@@ -147,7 +249,7 @@ enum CalibrationSource {
     Simulated(Box<calib_sim::SimCalibration>),
     File {
         path: PathBuf,
-        calibration: Calibration,
+        calibration: Box<Calibration>,
     },
 }
 
@@ -220,13 +322,19 @@ fn utc_timestamp() -> String {
 }
 
 /// The log's run description.
-fn run_meta(scenario: &Scenario, seed: u64, calibration: &Calibration) -> anyhow::Result<RunMeta> {
+fn run_meta(
+    scenario: &Scenario,
+    command: &str,
+    seed: u64,
+    calibration: &Calibration,
+    robot: bool,
+) -> anyhow::Result<RunMeta> {
     let geometry = scenario.task_geometry(calibration);
     let g = &scenario.sim.geometry;
     Ok(RunMeta {
-        command: "insert --sim".to_owned(),
+        command: command.to_owned(),
         version: env!("CARGO_PKG_VERSION").to_owned(),
-        seed: Some(seed),
+        seed: (!robot).then_some(seed),
         phase_names: phase_names(),
         config_toml: scenario.to_toml()?,
         gains_json: serde_json::to_string(&scenario.controller.gains)?,
@@ -240,7 +348,15 @@ fn run_meta(scenario: &Scenario, seed: u64, calibration: &Calibration) -> anyhow
             flange_from_sensor: pose_array(&geometry.flange_from_sensor),
             flange_from_tip: pose_array(&geometry.flange_from_tip),
         },
-        time_offset_ns: 0,
+        // Simulated runs: deterministic files. Robot runs: wall-clock log times.
+        time_offset_ns: if robot {
+            std::time::SystemTime::now()
+                .duration_since(std::time::UNIX_EPOCH)
+                .map(|d| d.as_nanos() as u64)
+                .unwrap_or(0)
+        } else {
+            0
+        },
     })
 }
 
@@ -269,20 +385,24 @@ fn ctrl_c_flag() -> Arc<AtomicBool> {
 /// The `--json` output.
 #[derive(Debug, Serialize)]
 struct Summary {
+    command: String,
     success: bool,
     failure: Option<String>,
     /// Tip depth below the hole entry from the measured flange pose (what the task sees), m.
     final_depth_m: f64,
-    /// The simulator's true tip depth (the wrist deflection makes it differ), m.
-    true_depth_m: f64,
+    /// The simulator's true tip depth (the wrist deflection makes it differ), m; sim only.
+    true_depth_m: Option<f64>,
     /// Largest compensated external force magnitude, N.
     max_force_n: f64,
     max_force_time_s: f64,
     final_force_n: f64,
     max_torque_at_tip_nm: f64,
-    final_tilt_deg: f64,
-    max_penetration_m: f64,
+    /// The simulator's true final tilt of the peg from the hole axis, deg; sim only.
+    final_tilt_deg: Option<f64>,
+    /// The simulator's deepest contact penetration over the run, m; sim only.
+    max_penetration_m: Option<f64>,
     phases: Vec<PhaseSpan>,
+    /// Plant time of the run (simulated time in `--sim`), s.
     sim_time_s: f64,
     wall_time_s: f64,
     realtime_factor: f64,
@@ -312,8 +432,14 @@ struct LogOut {
 }
 
 impl Summary {
-    fn new(run: &SimRun, cal: &CalibrationSource, log: Option<&LogSummary>, seed: u64) -> Self {
-        let r = &run.report;
+    fn new(
+        command: &str,
+        r: &RunReport,
+        truth: Option<&sim::Diagnostics>,
+        cal: &CalibrationSource,
+        log: Option<&LogSummary>,
+        seed: u64,
+    ) -> Self {
         let c = cal.get();
         let calibration = match cal {
             CalibrationSource::Simulated(s) => CalibrationSummary {
@@ -335,16 +461,17 @@ impl Summary {
         };
         let pose = pose_array(&r.final_base_from_flange);
         Self {
+            command: command.to_owned(),
             success: r.success,
             failure: r.failure.as_ref().map(ToString::to_string),
             final_depth_m: r.final_depth_m,
-            true_depth_m: run.diagnostics.inserted_depth_m,
+            true_depth_m: truth.map(|d| d.inserted_depth_m),
             max_force_n: r.max_force_n,
             max_force_time_s: r.max_force_time_s,
             final_force_n: r.final_force_n,
             max_torque_at_tip_nm: r.max_torque_at_tip_nm,
-            final_tilt_deg: run.diagnostics.tilt_rad.to_degrees(),
-            max_penetration_m: run.diagnostics.max_penetration_m,
+            final_tilt_deg: truth.map(|d| d.tilt_rad.to_degrees()),
+            max_penetration_m: truth.map(|d| d.max_penetration_m),
             phases: r.phases.clone(),
             sim_time_s: r.plant_time_s,
             wall_time_s: r.wall_time_s,
@@ -363,7 +490,7 @@ impl Summary {
 }
 
 fn print_table(s: &Summary, report: &RunReport) {
-    println!("peghole insert --sim (seed {})", s.seed);
+    println!("peghole {} (seed {})", s.command, s.seed);
     let c = &s.calibration;
     match (c.true_mounting_angle_deg, c.true_mass_kg) {
         (Some(theta), Some(mass)) => println!(
@@ -384,18 +511,20 @@ fn print_table(s: &Summary, report: &RunReport) {
         s.max_force_n, s.max_force_time_s
     );
     println!("final force  {:.2} N", s.final_force_n);
-    println!(
-        "depth        {:.2} mm measured, {:.2} mm true (tilt {:.3}°)",
-        s.final_depth_m * 1e3,
-        s.true_depth_m * 1e3,
-        s.final_tilt_deg
-    );
+    match (s.true_depth_m, s.final_tilt_deg) {
+        (Some(depth), Some(tilt)) => println!(
+            "depth        {:.2} mm measured, {:.2} mm true (tilt {tilt:.3}°)",
+            s.final_depth_m * 1e3,
+            depth * 1e3
+        ),
+        _ => println!("depth        {:.2} mm measured", s.final_depth_m * 1e3),
+    }
     match &s.failure {
         None => println!("result       SUCCESS"),
         Some(f) => println!("result       FAILED: {f}"),
     }
     println!(
-        "time         {:.3} s simulated, {:.3} s wall ({:.1}× real time), {} steps",
+        "time         {:.3} s plant, {:.3} s wall ({:.1}× real time), {} steps",
         s.sim_time_s, s.wall_time_s, s.realtime_factor, s.steps
     );
     if let Some(l) = &s.log {
