@@ -5,9 +5,10 @@
 mod common;
 
 use common::{Rng, full_truth, samples};
-use criterion::{BenchmarkId, Criterion, black_box, criterion_group, criterion_main};
+use criterion::{BenchmarkId, Criterion, criterion_group, criterion_main};
 use ft_calib::{FitOptions, Model, Sample, fit, plan_poses};
 use nalgebra::UnitQuaternion;
+use std::hint::black_box;
 
 fn data(n: usize, outlier_every: usize) -> Vec<Sample> {
     let mut rng = Rng(42);

@@ -605,15 +605,15 @@ fn choose_model(
         paper::fit(obs, inliers, spread)
     };
     let full_fit = classified;
-    if full_fit.condition_number > options.max_condition_number {
-        if let Ok(p) = paper_fit {
-            let reason = format!(
-                "paper: the full model is poorly determined by these poses (condition number \
-                 {:.0} > {:.0})",
-                full_fit.condition_number, options.max_condition_number
-            );
-            return Ok((p, reason));
-        }
+    if full_fit.condition_number > options.max_condition_number
+        && let Ok(p) = paper_fit
+    {
+        let reason = format!(
+            "paper: the full model is poorly determined by these poses (condition number \
+             {:.0} > {:.0})",
+            full_fit.condition_number, options.max_condition_number
+        );
+        return Ok((p, reason));
     }
     let paper_fit = match paper_fit {
         Ok(p) => p,
