@@ -1,0 +1,644 @@
+//! The emulated UR controller: registers, the running program, safety state and the arm.
+//!
+//! No sockets here: the servers call [`Controller::load_script`], [`Controller::write_inputs`]
+//! and [`Controller::dashboard`], the ticker calls [`Controller::tick`] once per controller
+//! cycle and publishes the returned [`Snapshot`] to every RTDE connection.
+
+use ur_io::dashboard::{DashboardCommand, RobotMode, SafetyMode};
+use ur_io::rtde::{ControllerVersion, Value};
+use ur_io::script::{self, ControlMode, ControlProgramParams, Program, Statement};
+
+use super::physics::{ArmPhysics, ArmState, MotionCommand};
+
+/// The controller clock at power-up, s. URCL's `isRobotBooted()` waits a second unless
+/// `timestamp ≥ 40` (protocols.md §1.7 rule 9), so the emulated controller has been up 40 s.
+pub const BOOT_TIMESTAMP_S: f64 = 40.0;
+
+/// `runtime_state` values (ur_rtde `rtde_control_interface.h`).
+pub mod runtime_state {
+    /// No program running.
+    pub const STOPPED: u32 = 1;
+    /// A program runs.
+    pub const PLAYING: u32 = 2;
+}
+
+/// What the controller is running.
+#[derive(Debug, Clone, PartialEq)]
+enum Running {
+    /// peghole's control program (§2.3 register semantics).
+    Peghole {
+        params: ControlProgramParams,
+        watchdog_last_s: f64,
+    },
+    /// A one-line `speedl`, until `until_s` (or until the speed is reached when `None`).
+    Speedl {
+        xd: [f64; 6],
+        a: f64,
+        until_s: Option<f64>,
+    },
+    /// A one-line `stopl`: decelerate, then end.
+    Stopl { a: f64 },
+    /// Any other program: accepted, logged, runs until replaced or stopped.
+    Other,
+}
+
+/// The controller model. Physics is behind [`ArmPhysics`].
+pub struct Controller {
+    physics: Box<dyn ArmPhysics>,
+    version: ControllerVersion,
+    period_s: f64,
+    ticks: u64,
+    arm: ArmState,
+    input_int: [i32; 48],
+    input_double: [f64; 48],
+    output_int: [i32; 48],
+    output_double: [f64; 48],
+    speed_slider_fraction: f64,
+    running: Option<Running>,
+    twist_cmd: [f64; 6],
+    accel: f64,
+    safety_mode: SafetyMode,
+    /// When peghole's program first started, controller time s (the fault plan's clock).
+    first_program_start_s: Option<f64>,
+    /// Scripts received, for logs and tests.
+    pub scripts_received: u64,
+    /// Why the last program stopped, for the log.
+    pub last_stop_reason: Option<String>,
+}
+
+impl std::fmt::Debug for Controller {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("Controller")
+            .field("time_s", &self.time_s())
+            .field("running", &self.running)
+            .field("safety_mode", &self.safety_mode)
+            .finish_non_exhaustive()
+    }
+}
+
+/// Everything an RTDE output recipe can ask for, frozen at the end of one controller cycle.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Snapshot {
+    /// Controller cycle number.
+    pub tick: u64,
+    /// `timestamp`, s since controller start.
+    pub timestamp_s: f64,
+    /// Arm and sensor state.
+    pub arm: ArmState,
+    /// `actual_TCP_pose` `[x, y, z, rx, ry, rz]`.
+    pub tcp_pose: [f64; 6],
+    /// Target pose (= actual: the emulated arm tracks perfectly at the pose level).
+    pub target_tcp_pose: [f64; 6],
+    /// `target_TCP_speed` = the commanded twist.
+    pub target_tcp_speed: [f64; 6],
+    /// Input registers (read back).
+    pub input_int: [i32; 48],
+    /// Input double registers.
+    pub input_double: [f64; 48],
+    /// Output integer registers.
+    pub output_int: [i32; 48],
+    /// Output double registers.
+    pub output_double: [f64; 48],
+    /// `runtime_state`.
+    pub runtime_state: u32,
+    /// `robot_mode`.
+    pub robot_mode: i32,
+    /// `safety_mode`.
+    pub safety_mode: i32,
+    /// `safety_status_bits`.
+    pub safety_status_bits: u32,
+    /// `robot_status_bits`.
+    pub robot_status_bits: u32,
+    /// `speed_scaling`.
+    pub speed_scaling: f64,
+    /// Seconds since peghole's control program first started (`None` before): the clock of
+    /// scheduled faults.
+    pub run_elapsed_s: Option<f64>,
+}
+
+impl Controller {
+    /// A powered, idle arm in normal safety mode with no program (runtime_state STOPPED, as
+    /// ur_rtde needs before its upload, protocols.md §1.8).
+    pub fn new(physics: Box<dyn ArmPhysics>, version: ControllerVersion) -> Self {
+        let period_s = 1.0 / version.max_output_hz();
+        let arm = physics.state();
+        Self {
+            physics,
+            version,
+            period_s,
+            ticks: 0,
+            arm,
+            input_int: [0; 48],
+            input_double: [0.0; 48],
+            output_int: [0; 48],
+            output_double: [0.0; 48],
+            speed_slider_fraction: 1.0,
+            running: None,
+            twist_cmd: [0.0; 6],
+            accel: 1.0,
+            safety_mode: SafetyMode::Normal,
+            first_program_start_s: None,
+            scripts_received: 0,
+            last_stop_reason: None,
+        }
+    }
+
+    /// Controller cycle, s (2 ms e-Series, 8 ms CB3).
+    pub fn period_s(&self) -> f64 {
+        self.period_s
+    }
+
+    /// The controller version this emulator impersonates.
+    pub fn version(&self) -> ControllerVersion {
+        self.version
+    }
+
+    /// Controller time, s.
+    pub fn time_s(&self) -> f64 {
+        BOOT_TIMESTAMP_S + self.ticks as f64 * self.period_s
+    }
+
+    /// The latest arm state.
+    pub fn arm(&self) -> &ArmState {
+        &self.arm
+    }
+
+    /// Whether a program runs.
+    pub fn is_running(&self) -> bool {
+        self.running.is_some()
+    }
+
+    fn stop_program(&mut self, reason: impl Into<String>) {
+        if self.running.take().is_some() {
+            let reason = reason.into();
+            tracing::info!(%reason, "emulator: program stopped");
+            self.last_stop_reason = Some(reason);
+        }
+        self.twist_cmd = [0.0; 6];
+    }
+
+    /// A script received on 30001–30003. A new program replaces the running one
+    /// (protocols.md §2.1). Refused (logged) while not in normal safety mode.
+    pub fn load_script(&mut self, text: &str) {
+        self.scripts_received += 1;
+        if self.safety_mode != SafetyMode::Normal {
+            tracing::warn!(
+                safety_mode = self.safety_mode.name(),
+                "emulator: script refused, robot not in normal safety mode"
+            );
+            return;
+        }
+        let now = self.time_s();
+        match script::classify(text) {
+            Ok(Program::PegholeControl(params)) => {
+                tracing::info!(?params, "emulator: peghole control program started");
+                self.stop_program("replaced by a new program");
+                self.output_int[script::STATE_REGISTER] = 0;
+                self.first_program_start_s.get_or_insert(now);
+                self.running = Some(Running::Peghole {
+                    params,
+                    watchdog_last_s: now,
+                });
+            }
+            Ok(Program::Statement(Statement::Speedl { xd, a, t })) => {
+                self.stop_program("replaced by speedl");
+                self.running = Some(Running::Speedl {
+                    xd,
+                    a,
+                    until_s: t.map(|t| now + t),
+                });
+            }
+            Ok(Program::Statement(Statement::Stopl { a })) => {
+                self.running = Some(Running::Stopl { a });
+            }
+            Ok(Program::RtdeControl) | Ok(Program::Other { .. }) => {
+                tracing::info!(
+                    bytes = text.len(),
+                    "emulator: program accepted (not interpreted)"
+                );
+                self.stop_program("replaced by a new program");
+                self.running = Some(Running::Other);
+            }
+            Err(e) => tracing::warn!(error = %e, "emulator: script ignored"),
+        }
+    }
+
+    /// Values of an RTDE input recipe, applied in the cycle they arrive in (RTDE guide).
+    pub fn write_inputs(&mut self, fields: &[(String, Value)]) {
+        let now = self.time_s();
+        for (name, value) in fields {
+            if let Some(n) = register(name, "input_int_register_") {
+                if let Value::Int32(v) = value {
+                    self.input_int[n] = *v;
+                    if n == script::MODE_REGISTER {
+                        if let Some(Running::Peghole {
+                            watchdog_last_s, ..
+                        }) = &mut self.running
+                        {
+                            *watchdog_last_s = now;
+                        }
+                    }
+                }
+            } else if let Some(n) = register(name, "input_double_register_") {
+                if let Value::Double(v) = value {
+                    self.input_double[n] = *v;
+                }
+            } else if name == "speed_slider_fraction" {
+                if let Value::Double(v) = value {
+                    self.speed_slider_fraction = v.clamp(0.0, 1.0);
+                }
+            }
+        }
+    }
+
+    /// Enters protective stop: the program stops and the arm halts (the real controller brakes
+    /// along the path within its stop time; here within one physics step's acceleration).
+    pub fn protective_stop(&mut self) {
+        if self.safety_mode != SafetyMode::ProtectiveStop {
+            tracing::warn!("emulator: protective stop");
+            self.safety_mode = SafetyMode::ProtectiveStop;
+            self.stop_program("protective stop");
+        }
+    }
+
+    /// Runs one controller cycle: the program logic, then the physics substeps.
+    pub fn tick(&mut self) -> Snapshot {
+        let now = self.time_s();
+        let mut end: Option<String> = None;
+        match &mut self.running {
+            Some(Running::Peghole {
+                params,
+                watchdog_last_s,
+            }) => {
+                let watchdog_s = 1.0 / params.watchdog_min_hz;
+                self.output_int[script::ECHO_REGISTER] = self.input_int[script::COUNTER_REGISTER];
+                let a = self.input_double[script::ACCEL_REGISTER];
+                self.accel = if a > 0.0 { a } else { params.default_accel };
+                if now - *watchdog_last_s > watchdog_s {
+                    // rtde_set_watchdog(..., "stop"): the program stops, the arm decelerates.
+                    end = Some(format!(
+                        "RTDE watchdog: input_int_register_{} not updated for {:.1} ms (limit {:.1} ms)",
+                        script::MODE_REGISTER,
+                        (now - *watchdog_last_s) * 1e3,
+                        watchdog_s * 1e3
+                    ));
+                } else {
+                    match ControlMode::from_code(self.input_int[script::MODE_REGISTER]) {
+                        ControlMode::Speedl => {
+                            let mut xd = [0.0; 6];
+                            xd.copy_from_slice(
+                                &self.input_double[script::XD_REGISTER..script::XD_REGISTER + 6],
+                            );
+                            self.twist_cmd = if xd.iter().all(|v| v.is_finite()) {
+                                xd
+                            } else {
+                                [0.0; 6]
+                            };
+                            self.output_int[script::STATE_REGISTER] = 1;
+                        }
+                        ControlMode::Stop => {
+                            self.twist_cmd = [0.0; 6];
+                            let moving =
+                                self.arm.twist_flange_in_base.iter().any(|v| v.abs() > 1e-9);
+                            self.output_int[script::STATE_REGISTER] = if moving { 2 } else { 0 };
+                        }
+                        ControlMode::End => end = Some("program ended (mode 2)".into()),
+                    }
+                }
+            }
+            Some(Running::Speedl { xd, a, until_s }) => {
+                self.twist_cmd = *xd;
+                self.accel = *a;
+                let reached = self
+                    .arm
+                    .twist_flange_in_base
+                    .iter()
+                    .zip(xd.iter())
+                    .all(|(v, t)| (v - t).abs() < 1e-9);
+                if until_s.map_or(reached, |u| now >= u) {
+                    end = Some("speedl finished".into());
+                }
+            }
+            Some(Running::Stopl { a }) => {
+                self.twist_cmd = [0.0; 6];
+                self.accel = *a;
+                if self.arm.twist_flange_in_base.iter().all(|v| v.abs() < 1e-9) {
+                    end = Some("stopl finished".into());
+                }
+            }
+            Some(Running::Other) | None => {}
+        }
+        if let Some(reason) = end {
+            self.stop_program(reason);
+            self.output_int[script::STATE_REGISTER] = 0;
+        }
+        if self.running.is_none() {
+            self.twist_cmd = [0.0; 6];
+        }
+        // A protective stop brakes hard: far above any speedl acceleration a run uses.
+        let accel = if self.safety_mode == SafetyMode::Normal {
+            self.accel
+        } else {
+            10.0
+        };
+        let scaled: [f64; 6] = self.twist_cmd.map(|v| v * self.speed_slider_fraction);
+        let command = MotionCommand {
+            twist_in_base: scaled,
+            accel,
+        };
+        let substeps = (self.period_s / self.physics.dt_s()).round().max(1.0) as usize;
+        for _ in 0..substeps {
+            self.arm = self.physics.step(&command);
+        }
+        self.ticks += 1;
+        self.snapshot()
+    }
+
+    /// The state as RTDE outputs it.
+    pub fn snapshot(&self) -> Snapshot {
+        let pose = pose_vector(&self.arm);
+        let program_running = self.running.is_some();
+        let safety_status_bits = match self.safety_mode {
+            SafetyMode::Normal => 1,
+            SafetyMode::ProtectiveStop => (1 << 2) | (1 << 10),
+            _ => 1 << 10,
+        };
+        Snapshot {
+            tick: self.ticks,
+            timestamp_s: self.time_s(),
+            arm: self.arm,
+            tcp_pose: pose,
+            target_tcp_pose: pose,
+            target_tcp_speed: self.twist_cmd,
+            input_int: self.input_int,
+            input_double: self.input_double,
+            output_int: self.output_int,
+            output_double: self.output_double,
+            runtime_state: if program_running {
+                runtime_state::PLAYING
+            } else {
+                runtime_state::STOPPED
+            },
+            robot_mode: RobotMode::Running.code(),
+            safety_mode: self.safety_mode.code(),
+            safety_status_bits,
+            robot_status_bits: 1 | (u32::from(program_running) << 1),
+            speed_scaling: self.speed_slider_fraction,
+            run_elapsed_s: self.first_program_start_s.map(|t0| self.time_s() - t0),
+        }
+    }
+
+    /// Answers one dashboard line (protocols.md §3).
+    pub fn dashboard(&mut self, command: &DashboardCommand) -> String {
+        let v = self.version;
+        match command {
+            DashboardCommand::PolyscopeVersion => {
+                format!(
+                    "URSoftware {}.{}.{}.1101534 (Jun 16 2022)",
+                    v.major, v.minor, v.bugfix
+                )
+            }
+            DashboardCommand::GetSerialNumber => "20185500571".into(),
+            DashboardCommand::GetRobotModel => "UR5".into(),
+            DashboardCommand::IsInRemoteControl => "true".into(),
+            DashboardCommand::Play => {
+                if self.safety_mode == SafetyMode::Normal {
+                    "Starting program".into()
+                } else {
+                    "Failed to execute: play".into()
+                }
+            }
+            DashboardCommand::Stop => {
+                self.stop_program("dashboard stop");
+                "Stopped".into()
+            }
+            DashboardCommand::Pause => "Pausing program".into(),
+            DashboardCommand::Load(f) => format!("Loading program: {f}"),
+            DashboardCommand::UnlockProtectiveStop => {
+                if self.safety_mode == SafetyMode::ProtectiveStop {
+                    self.safety_mode = SafetyMode::Normal;
+                }
+                "Protective stop releasing".into()
+            }
+            DashboardCommand::Running => format!("Program running: {}", self.running.is_some()),
+            DashboardCommand::RobotMode => format!("Robotmode: {}", RobotMode::Running.name()),
+            DashboardCommand::SafetyMode => format!("Safetymode: {}", self.safety_mode.name()),
+            DashboardCommand::SafetyStatus => format!("Safetystatus: {}", self.safety_mode.name()),
+            DashboardCommand::ProgramState => {
+                if self.running.is_some() {
+                    "PLAYING <remote>".into()
+                } else {
+                    "STOPPED <unnamed>".into()
+                }
+            }
+            DashboardCommand::PowerOn => "Powering on".into(),
+            DashboardCommand::BrakeRelease => "Brake releasing".into(),
+            DashboardCommand::Other(line) => format!("could not understand: '{line}'"),
+        }
+    }
+}
+
+fn register(name: &str, prefix: &str) -> Option<usize> {
+    let n: usize = name.strip_prefix(prefix)?.parse().ok()?;
+    (n < 48).then_some(n)
+}
+
+fn pose_vector(arm: &ArmState) -> [f64; 6] {
+    let t = arm.base_from_flange.translation.vector;
+    let r = arm.base_from_flange.rotation.scaled_axis();
+    [t.x, t.y, t.z, r.x, r.y, r.z]
+}
+
+/// Rotates a sensor wrench into the base frame (the emulated `actual_TCP_force`; the sensor
+/// frame is taken as the flange frame, about the flange origin).
+fn wrench_in_base(arm: &ArmState) -> [f64; 6] {
+    let w = &arm.wrench_raw_in_sensor;
+    let r = arm.base_from_flange.rotation;
+    let f = r * nalgebra::Vector3::new(w[0], w[1], w[2]);
+    let t = r * nalgebra::Vector3::new(w[3], w[4], w[5]);
+    [f.x, f.y, f.z, t.x, t.y, t.z]
+}
+
+impl Snapshot {
+    /// The value of output variable `name`, or `None` if the controller has no such output.
+    /// Variables the emulator does not model (joint data, currents, temperatures) read as
+    /// zero of their type.
+    pub fn value(&self, name: &str) -> Option<Value> {
+        let data_type = ur_io::output_type(name)?;
+        if let Some(n) = register(name, "output_int_register_") {
+            return Some(Value::Int32(self.output_int[n]));
+        }
+        if let Some(n) = register(name, "output_double_register_") {
+            return Some(Value::Double(self.output_double[n]));
+        }
+        if let Some(n) = register(name, "input_int_register_") {
+            return Some(Value::Int32(self.input_int[n]));
+        }
+        if let Some(n) = register(name, "input_double_register_") {
+            return Some(Value::Double(self.input_double[n]));
+        }
+        Some(match name {
+            "timestamp" => Value::Double(self.timestamp_s),
+            "actual_TCP_pose" => Value::Vector6d(self.tcp_pose),
+            "target_TCP_pose" => Value::Vector6d(self.target_tcp_pose),
+            "actual_TCP_speed" => Value::Vector6d(self.arm.twist_flange_in_base),
+            "target_TCP_speed" => Value::Vector6d(self.target_tcp_speed),
+            "actual_TCP_force" => Value::Vector6d(wrench_in_base(&self.arm)),
+            "ft_raw_wrench" => Value::Vector6d(self.arm.wrench_raw_in_sensor),
+            "runtime_state" => Value::Uint32(self.runtime_state),
+            "robot_mode" => Value::Int32(self.robot_mode),
+            "safety_mode" | "safety_status" => Value::Int32(self.safety_mode),
+            "safety_status_bits" => Value::Uint32(self.safety_status_bits),
+            "robot_status_bits" => Value::Uint32(self.robot_status_bits),
+            "speed_scaling" | "target_speed_fraction" => Value::Double(self.speed_scaling),
+            "joint_mode" => Value::Vector6Int32([253; 6]), // JOINT_RUNNING_MODE (URCL datatypes.h)
+            "actual_main_voltage" | "actual_robot_voltage" => Value::Double(48.0),
+            _ => data_type.zero(),
+        })
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::emulate::physics::KinematicArm;
+
+    fn controller() -> Controller {
+        Controller::new(
+            Box::new(KinematicArm::new(0.002, KinematicArm::default_pose())),
+            ControllerVersion {
+                major: 5,
+                minor: 12,
+                bugfix: 2,
+                build: 0,
+            },
+        )
+    }
+
+    fn modes(c: &mut Controller, mode: i32, xd: [f64; 6], counter: i32) {
+        let mut fields = vec![
+            ("input_int_register_24".to_string(), Value::Int32(mode)),
+            ("input_int_register_25".to_string(), Value::Int32(counter)),
+            ("input_double_register_30".to_string(), Value::Double(2.0)),
+        ];
+        for (i, v) in xd.iter().enumerate() {
+            fields.push((
+                format!("input_double_register_{}", 24 + i),
+                Value::Double(*v),
+            ));
+        }
+        c.write_inputs(&fields);
+    }
+
+    #[test]
+    fn starts_stopped_and_runs_peghole_program() {
+        let mut c = controller();
+        assert_eq!(c.snapshot().runtime_state, runtime_state::STOPPED);
+        assert!(c.snapshot().timestamp_s >= 40.0);
+        c.load_script(&script::control_program(&ControlProgramParams::default()));
+        let xd = [0.01, 0.0, 0.0, 0.0, 0.0, 0.0];
+        let mut s = c.snapshot();
+        for k in 0..100 {
+            modes(&mut c, 1, xd, k);
+            s = c.tick();
+        }
+        assert_eq!(s.runtime_state, runtime_state::PLAYING);
+        assert_eq!(s.robot_status_bits, 0b11);
+        assert_eq!(s.output_int[24], 99, "counter echoed");
+        assert_eq!(s.output_int[25], 1, "moving");
+        assert!((s.arm.twist_flange_in_base[0] - 0.01).abs() < 1e-12);
+    }
+
+    #[test]
+    fn watchdog_stops_the_program_when_updates_stop() {
+        let mut c = controller();
+        c.load_script(&script::control_program(&ControlProgramParams {
+            watchdog_min_hz: 50.0,
+            ..Default::default()
+        }));
+        modes(&mut c, 1, [0.05, 0.0, 0.0, 0.0, 0.0, 0.0], 0);
+        // 20 ms limit = 10 cycles at 2 ms; the 11th cycle without an update trips it.
+        for _ in 0..10 {
+            assert_eq!(c.tick().runtime_state, runtime_state::PLAYING);
+        }
+        let mut stopped_at = None;
+        for k in 0..5 {
+            if c.tick().runtime_state == runtime_state::STOPPED {
+                stopped_at = Some(k);
+                break;
+            }
+        }
+        assert!(stopped_at.is_some(), "watchdog never tripped");
+        assert!(
+            c.last_stop_reason
+                .as_deref()
+                .is_some_and(|r| r.contains("watchdog"))
+        );
+        // And the arm decelerates to rest.
+        for _ in 0..200 {
+            c.tick();
+        }
+        assert!(c.arm().twist_flange_in_base.iter().all(|v| v.abs() < 1e-12));
+    }
+
+    #[test]
+    fn protective_stop_stops_program_and_reports_safety_mode() {
+        let mut c = controller();
+        c.load_script(&script::control_program(&ControlProgramParams::default()));
+        modes(&mut c, 1, [0.05, 0.0, 0.0, 0.0, 0.0, 0.0], 0);
+        c.tick();
+        c.protective_stop();
+        let s = c.tick();
+        assert_eq!(s.safety_mode, 3);
+        assert_eq!(s.safety_status_bits & (1 << 2), 1 << 2);
+        assert_eq!(s.runtime_state, runtime_state::STOPPED);
+        assert_eq!(
+            c.dashboard(&DashboardCommand::SafetyMode),
+            "Safetymode: PROTECTIVE_STOP"
+        );
+        c.dashboard(&DashboardCommand::UnlockProtectiveStop);
+        assert_eq!(c.snapshot().safety_mode, 1);
+    }
+
+    #[test]
+    fn one_line_speedl_runs_for_t_then_stops() {
+        let mut c = controller();
+        c.load_script(&script::speedl_line(
+            &[0.0, 0.0, 0.01, 0.0, 0.0, 0.0],
+            1.0,
+            0.02,
+        ));
+        assert_eq!(c.tick().runtime_state, runtime_state::PLAYING);
+        let mut ticks = 1;
+        while c.tick().runtime_state == runtime_state::PLAYING {
+            ticks += 1;
+            assert!(ticks < 100, "speedl with t = 20 ms never ended");
+        }
+        // t = 20 ms = 10 cycles.
+        assert!((10..=11).contains(&ticks), "{ticks}");
+        c.load_script(&script::stopl_line(1.0));
+        for _ in 0..50 {
+            c.tick();
+        }
+        assert!(!c.is_running());
+    }
+
+    #[test]
+    fn snapshot_values_have_their_table_types() {
+        let c = controller();
+        let s = c.snapshot();
+        for name in [
+            "timestamp",
+            "actual_TCP_pose",
+            "joint_mode",
+            "runtime_state",
+            "actual_digital_input_bits",
+            "payload_cog",
+            "output_int_register_24",
+        ] {
+            let v = s.value(name).expect("known output");
+            assert_eq!(Some(v.data_type()), ur_io::output_type(name), "{name}");
+        }
+        assert_eq!(s.value("no_such_variable"), None);
+    }
+}

@@ -1,0 +1,712 @@
+//! A real UR arm with an ATI Net F/T sensor (or `peghole emulate`) behind the [`Plant`] seam.
+//!
+//! The model: a tokio runtime inside the plant runs two reader tasks, one per stream. The RTDE
+//! reader decodes each state package at the controller rate (500 Hz e-Series) and hands it,
+//! stamped with its arrival time, to the control thread through a channel; the Net F/T reader
+//! keeps only the newest record. `observe()` blocks for the next RTDE package, drains any
+//! backlog to the newest, pairs it with the newest F/T record and checks both for staleness
+//! and faults; `command()` writes the `speedl` twist into the input registers of peghole's
+//! control program ([`ur_io::script::control_program`]) at once, from the calling thread.
+//!
+//! Safety layers, outermost first: the controller-side RTDE watchdog stops the program if no
+//! input arrives for 1/`watchdog_min_hz` s (the PC or the link died); the RTDE reader task
+//! commands stop itself when the control thread has sent nothing for `hold_after_cycles`
+//! cycles (the control thread is stuck, the process is alive); `observe()` turns stalls,
+//! sensor status bits and safety modes into [`PlantError`]s, on which the task calls
+//! [`Plant::stop`].
+
+use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
+use std::sync::mpsc;
+use std::sync::{Arc, Mutex};
+use std::time::{Duration, Instant};
+
+use admittance::Twist;
+use ft_calib::Wrench;
+use nalgebra::{Isometry3, Translation3, UnitQuaternion, Vector3};
+use ur_io::dashboard::{RobotMode, SafetyMode};
+use ur_io::netft::CountsPerUnit;
+use ur_io::rtde::{ControllerVersion, Recipe, Value};
+use ur_io::script::{self, ControlMode, ControlProgramParams};
+use ur_io::{
+    ClientError, DashboardClient, NetFtClient, NetFtSample, RtdeClient, RtdeWriter, ScriptClient,
+};
+
+use crate::plant::{Observation, Plant, PlantError};
+
+/// Where the Net F/T counts per unit come from.
+#[derive(Debug, Clone, PartialEq)]
+pub enum CountsSource {
+    /// The box's HTTP page `/netftapi2.xml` on this port (80 on a real box; pynetft's way).
+    Http {
+        /// TCP port.
+        port: u16,
+    },
+    /// READCALINFO over the TCP command interface on this port (49151).
+    Tcp {
+        /// TCP port.
+        port: u16,
+    },
+    /// Given values (no query).
+    Fixed(CountsPerUnit),
+}
+
+/// How to reach and supervise the robot and the sensor.
+#[derive(Debug, Clone, PartialEq)]
+pub struct RobotConfig {
+    /// Controller host name or address.
+    pub robot_host: String,
+    /// Net F/T box host name or address.
+    pub ft_host: String,
+    /// RTDE port (30004).
+    pub rtde_port: u16,
+    /// Script port for the control program (30002 secondary; 30003 works too).
+    pub script_port: u16,
+    /// Dashboard port (29999).
+    pub dashboard_port: u16,
+    /// Net F/T RDT port (49152).
+    pub netft_port: u16,
+    /// Counts-per-unit source.
+    pub counts: CountsSource,
+    /// RTDE output rate, Hz; `None` = the controller's maximum (500 e-Series, 125 CB3).
+    pub rtde_frequency_hz: Option<f64>,
+    /// An RTDE stall: no state package for this many control periods (5 = 10 ms at 500 Hz).
+    pub rtde_stall_cycles: u32,
+    /// An F/T stall: the newest record older than this, s. At the 500 Hz RDT rate 10 ms is
+    /// five missed records.
+    pub ft_stall_s: f64,
+    /// The RTDE reader task commands stop when the control thread has not commanded for this
+    /// many periods.
+    pub hold_after_cycles: u32,
+    /// `speedl` acceleration, m/s² (rad/s² rotational): above what the admittance law asks
+    /// for in one cycle, so the arm tracks the command rather than its own ramp.
+    pub accel_m_per_s2: f64,
+    /// `stopl` deceleration, m/s².
+    pub stop_accel_m_per_s2: f64,
+    /// Parameters of the uploaded control program (speedl time, watchdog rate).
+    pub program: ControlProgramParams,
+    /// Limit for every connect and setup reply.
+    pub connect_timeout: Duration,
+    /// Refuse to start unless the dashboard reports remote control (e-Series).
+    pub require_remote_control: bool,
+}
+
+impl RobotConfig {
+    /// Defaults for a robot at `robot_host` and a sensor at `ft_host`, on the standard ports.
+    pub fn new(robot_host: impl Into<String>, ft_host: impl Into<String>) -> Self {
+        Self {
+            robot_host: robot_host.into(),
+            ft_host: ft_host.into(),
+            rtde_port: 30004,
+            script_port: 30002,
+            dashboard_port: 29999,
+            netft_port: 49152,
+            counts: CountsSource::Http { port: 80 },
+            rtde_frequency_hz: None,
+            rtde_stall_cycles: 5,
+            ft_stall_s: 0.010,
+            hold_after_cycles: 5,
+            accel_m_per_s2: 1.0,
+            stop_accel_m_per_s2: 1.0,
+            program: ControlProgramParams::default(),
+            connect_timeout: Duration::from_secs(2),
+            require_remote_control: true,
+        }
+    }
+}
+
+/// Why the plant could not connect.
+#[derive(Debug, thiserror::Error)]
+#[non_exhaustive]
+pub enum ConnectError {
+    /// A client call failed.
+    #[error("{what}: {source}")]
+    Client {
+        /// The step.
+        what: &'static str,
+        /// The error.
+        #[source]
+        source: ClientError,
+    },
+    /// The robot is not ready to run a program.
+    #[error("robot not ready: {0}")]
+    NotReady(String),
+    /// A setting is invalid.
+    #[error("invalid robot configuration: {0}")]
+    Invalid(String),
+}
+
+fn client(what: &'static str) -> impl FnOnce(ClientError) -> ConnectError {
+    move |source| ConnectError::Client { what, source }
+}
+
+/// Output variables, in recipe order.
+const OUTPUTS: [&str; 8] = [
+    "timestamp",
+    "actual_TCP_pose",
+    "robot_mode",
+    "safety_mode",
+    "safety_status_bits",
+    "runtime_state",
+    "output_int_register_24",
+    "output_int_register_25",
+];
+
+/// Input variables, in recipe order: mode, counter, xd (6), a.
+fn input_names() -> Vec<String> {
+    let mut v = vec![
+        format!("input_int_register_{}", script::MODE_REGISTER),
+        format!("input_int_register_{}", script::COUNTER_REGISTER),
+    ];
+    v.extend((0..6).map(|i| format!("input_double_register_{}", script::XD_REGISTER + i)));
+    v.push(format!("input_double_register_{}", script::ACCEL_REGISTER));
+    v
+}
+
+/// One decoded RTDE state package.
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct RobotState {
+    arrival: Instant,
+    timestamp_s: f64,
+    tcp_pose: [f64; 6],
+    robot_mode: i32,
+    safety_mode: i32,
+    runtime_state: u32,
+}
+
+impl RobotState {
+    fn decode(recipe: &Recipe, payload: &[u8], arrival: Instant) -> Result<Self, String> {
+        let v = recipe.decode(payload).map_err(|e| e.to_string())?;
+        let bad = |name: &str| format!("RTDE field {name} has the wrong type");
+        Ok(Self {
+            arrival,
+            timestamp_s: v[0].as_f64().ok_or_else(|| bad("timestamp"))?,
+            tcp_pose: v[1].as_vector6d().ok_or_else(|| bad("actual_TCP_pose"))?,
+            robot_mode: v[2].as_i32().ok_or_else(|| bad("robot_mode"))?,
+            safety_mode: v[3].as_i32().ok_or_else(|| bad("safety_mode"))?,
+            runtime_state: v[5].as_u32().ok_or_else(|| bad("runtime_state"))?,
+        })
+    }
+}
+
+enum RtdeEvent {
+    State(RobotState),
+    Lost(String),
+}
+
+#[derive(Debug, Default)]
+struct FtLatest {
+    sample: Option<(Instant, NetFtSample)>,
+    fault: Option<String>,
+    lost: u64,
+    reordered: u64,
+}
+
+/// Loop-timing figures, for the benchmark and the log.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct LoopStats {
+    /// Per command: time from the RTDE package's arrival to the command's send, µs.
+    pub latency_us: Vec<f64>,
+    /// RTDE packages never seen by `observe()` because a newer one was already there.
+    pub skipped_packages: u64,
+    /// Controller cycles missed: gaps in the RTDE timestamp beyond one period.
+    pub missed_cycles: u64,
+    /// Cycles observed.
+    pub cycles: u64,
+}
+
+/// A UR arm and a Net F/T sensor over the wire.
+pub struct RobotPlant {
+    config: RobotConfig,
+    rt: tokio::runtime::Runtime,
+    writer: Arc<tokio::sync::Mutex<RtdeWriter>>,
+    input_recipe: Recipe,
+    rtde_rx: mpsc::Receiver<RtdeEvent>,
+    ft: Arc<Mutex<FtLatest>>,
+    script: ScriptClient,
+    period_s: f64,
+    counter: i32,
+    last_arrival: Option<Instant>,
+    last_timestamp_s: Option<f64>,
+    last_command_ns: Arc<AtomicU64>,
+    epoch: Instant,
+    stopped: Arc<AtomicBool>,
+    version: ControllerVersion,
+    stats: LoopStats,
+}
+
+impl std::fmt::Debug for RobotPlant {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("RobotPlant")
+            .field("robot", &self.config.robot_host)
+            .field("ft", &self.config.ft_host)
+            .field("version", &self.version)
+            .field("period_s", &self.period_s)
+            .finish_non_exhaustive()
+    }
+}
+
+fn inputs(
+    recipe: &Recipe,
+    mode: ControlMode,
+    counter: i32,
+    xd: [f64; 6],
+    a: f64,
+) -> ur_io::rtde::DataPackage {
+    let mut values = vec![Value::Int32(mode.code()), Value::Int32(counter)];
+    values.extend(xd.iter().map(|v| Value::Double(*v)));
+    values.push(Value::Double(a));
+    // The recipe is ours (input_names), so the values always fit it.
+    recipe.encode(&values).unwrap_or(ur_io::rtde::DataPackage {
+        recipe_id: Some(recipe.id),
+        payload: Vec::new(),
+    })
+}
+
+impl RobotPlant {
+    /// Connects to the dashboard, the Net F/T box and RTDE, uploads the control program and
+    /// waits until it runs. Refuses a robot that is not in remote control (if required), not
+    /// in normal safety mode, or not running (robot mode).
+    pub fn connect(config: RobotConfig) -> Result<RobotPlant, ConnectError> {
+        if !(config.accel_m_per_s2 > 0.0 && config.stop_accel_m_per_s2 > 0.0) {
+            return Err(ConnectError::Invalid(
+                "accelerations must be positive".into(),
+            ));
+        }
+        if !(config.ft_stall_s > 0.0) || config.rtde_stall_cycles == 0 {
+            return Err(ConnectError::Invalid(
+                "stall limits must be positive".into(),
+            ));
+        }
+        let rt = tokio::runtime::Builder::new_multi_thread()
+            .worker_threads(2)
+            .enable_all()
+            .thread_name("robot-io")
+            .build()
+            .map_err(|e| ConnectError::Invalid(format!("tokio runtime: {e}")))?;
+        let t = config.connect_timeout;
+        let c = config.clone();
+        let setup = rt.block_on(async move {
+            // 1. Dashboard: is the arm ready for a network program?
+            let mut dash = DashboardClient::connect(&c.robot_host, c.dashboard_port, t)
+                .await
+                .map_err(client("dashboard"))?;
+            if c.require_remote_control
+                && !dash
+                    .is_in_remote_control()
+                    .await
+                    .map_err(client("dashboard"))?
+            {
+                return Err(ConnectError::NotReady(
+                    "the robot is not in remote control mode".into(),
+                ));
+            }
+            let safety = dash
+                .safety_mode()
+                .await
+                .map_err(client("dashboard safetymode"))?;
+            if safety != SafetyMode::Normal {
+                return Err(ConnectError::NotReady(format!(
+                    "safety mode is {}",
+                    safety.name()
+                )));
+            }
+            let mode = dash
+                .robot_mode()
+                .await
+                .map_err(client("dashboard robotmode"))?;
+            if mode != RobotMode::Running {
+                return Err(ConnectError::NotReady(format!(
+                    "robot mode is {} (power on and release the brakes)",
+                    mode.name()
+                )));
+            }
+            // 2. Net F/T: counts per unit, then the stream.
+            let counts = match &c.counts {
+                CountsSource::Http { port } => ur_io::fetch_counts_http(&c.ft_host, *port, t)
+                    .await
+                    .map_err(client("Net F/T configuration"))?,
+                CountsSource::Tcp { port } => ur_io::fetch_counts_tcp(&c.ft_host, *port, t)
+                    .await
+                    .map_err(client("Net F/T READCALINFO"))?,
+                CountsSource::Fixed(cpu) => cpu.clone(),
+            };
+            let mut ft = NetFtClient::connect(&c.ft_host, c.netft_port, counts)
+                .await
+                .map_err(client("Net F/T"))?;
+            ft.start_streaming()
+                .await
+                .map_err(client("Net F/T start"))?;
+            let first = ft.recv(t).await.map_err(client("Net F/T first record"))?;
+            // 3. RTDE.
+            let mut rtde = RtdeClient::connect(&c.robot_host, c.rtde_port, t)
+                .await
+                .map_err(client("RTDE"))?;
+            rtde.negotiate_v2().await.map_err(client("RTDE"))?;
+            let version = rtde.controller_version().await.map_err(client("RTDE"))?;
+            let frequency = c
+                .rtde_frequency_hz
+                .unwrap_or(version.max_output_hz())
+                .min(version.max_output_hz());
+            let output = rtde
+                .setup_outputs(frequency, &OUTPUTS)
+                .await
+                .map_err(client("RTDE outputs"))?;
+            let names = input_names();
+            let refs: Vec<&str> = names.iter().map(String::as_str).collect();
+            let input = rtde
+                .setup_inputs(&refs)
+                .await
+                .map_err(client("RTDE inputs"))?;
+            rtde.send_data(inputs(
+                &input,
+                ControlMode::Stop,
+                0,
+                [0.0; 6],
+                c.stop_accel_m_per_s2,
+            ))
+            .await
+            .map_err(client("RTDE"))?;
+            rtde.start().await.map_err(client("RTDE start"))?;
+            // 4. Upload the control program and wait until it runs, feeding its watchdog.
+            let mut script = ScriptClient::connect(&c.robot_host, c.script_port, t)
+                .await
+                .map_err(client("script port"))?;
+            script
+                .send(&script::control_program(&c.program))
+                .await
+                .map_err(client("script upload"))?;
+            let deadline = tokio::time::Instant::now() + t;
+            loop {
+                let d = rtde.recv_data().await.map_err(client("RTDE stream"))?;
+                let s = RobotState::decode(&output, &d.payload, Instant::now())
+                    .map_err(|e| ConnectError::NotReady(format!("RTDE state: {e}")))?;
+                if s.runtime_state == crate::emulate::runtime_state::PLAYING {
+                    break;
+                }
+                if tokio::time::Instant::now() > deadline {
+                    return Err(ConnectError::NotReady(format!(
+                        "control program not running {:.1} s after upload (runtime_state {})",
+                        t.as_secs_f64(),
+                        s.runtime_state
+                    )));
+                }
+                rtde.send_data(inputs(
+                    &input,
+                    ControlMode::Stop,
+                    0,
+                    [0.0; 6],
+                    c.stop_accel_m_per_s2,
+                ))
+                .await
+                .map_err(client("RTDE"))?;
+            }
+            Ok((rtde, output, input, version, ft, first, script, frequency))
+        });
+        let (rtde, output, input, version, mut ft_client, first, script, frequency) = setup?;
+        let period_s = 1.0 / frequency;
+        let (reader, writer) = rtde.into_split();
+        let writer = Arc::new(tokio::sync::Mutex::new(writer));
+        let (tx, rtde_rx) = mpsc::channel();
+        let epoch = Instant::now();
+        let last_command_ns = Arc::new(AtomicU64::new(0));
+        let stopped = Arc::new(AtomicBool::new(false));
+
+        // RTDE reader: decode, stamp, forward; command stop if the control thread is stuck.
+        {
+            let mut reader = reader;
+            let writer = writer.clone();
+            let input = input.clone();
+            let last_command_ns = last_command_ns.clone();
+            let hold_ns = (config.hold_after_cycles.max(1) as f64 * period_s * 1e9) as u64;
+            let stop_a = config.stop_accel_m_per_s2;
+            rt.spawn(async move {
+                loop {
+                    let reply = match reader.recv(Duration::from_secs(3600)).await {
+                        Ok(r) => r,
+                        Err(e) => {
+                            let _ = tx.send(RtdeEvent::Lost(e.to_string()));
+                            return;
+                        }
+                    };
+                    let arrival = Instant::now();
+                    let ur_io::rtde::Reply::Data(d) = reply else {
+                        continue;
+                    };
+                    match RobotState::decode(&output, &d.payload, arrival) {
+                        Ok(s) => {
+                            if tx.send(RtdeEvent::State(s)).is_err() {
+                                return;
+                            }
+                        }
+                        Err(e) => {
+                            let _ = tx.send(RtdeEvent::Lost(e));
+                            return;
+                        }
+                    }
+                    let since_ns = (arrival - epoch).as_nanos() as u64;
+                    let last = last_command_ns.load(Ordering::Relaxed);
+                    if since_ns.saturating_sub(last) > hold_ns {
+                        let stop = inputs(&input, ControlMode::Stop, 0, [0.0; 6], stop_a);
+                        let _ = writer
+                            .lock()
+                            .await
+                            .send_data(&stop, Duration::from_millis(100))
+                            .await;
+                    }
+                }
+            });
+        }
+        // Net F/T reader: newest record wins; faults and loss counts for observe().
+        let ft = Arc::new(Mutex::new(FtLatest {
+            sample: Some((Instant::now(), first)),
+            ..Default::default()
+        }));
+        {
+            let ft = ft.clone();
+            rt.spawn(async move {
+                loop {
+                    let r = ft_client.recv(Duration::from_secs(1)).await;
+                    let mut latest = ft.lock().unwrap_or_else(|p| p.into_inner());
+                    latest.lost = ft_client.sequence().lost;
+                    latest.reordered = ft_client.sequence().reordered;
+                    match r {
+                        Ok(s) => latest.sample = Some((Instant::now(), s)),
+                        // Silence is judged by observe() from the sample's age.
+                        Err(ClientError::Timeout { .. }) => {}
+                        Err(e) => {
+                            latest.fault = Some(e.to_string());
+                            if !matches!(e, ClientError::SensorFault { .. }) {
+                                return;
+                            }
+                        }
+                    }
+                }
+            });
+        }
+        last_command_ns.store(
+            (Instant::now() - epoch).as_nanos() as u64,
+            Ordering::Relaxed,
+        );
+        Ok(RobotPlant {
+            config,
+            rt,
+            writer,
+            input_recipe: input,
+            rtde_rx,
+            ft,
+            script,
+            period_s,
+            counter: 0,
+            last_arrival: None,
+            last_timestamp_s: None,
+            last_command_ns,
+            epoch,
+            stopped,
+            version,
+            stats: LoopStats::default(),
+        })
+    }
+
+    /// The controller version.
+    pub fn controller_version(&self) -> ControllerVersion {
+        self.version
+    }
+
+    /// Loop-timing figures so far.
+    pub fn loop_stats(&self) -> &LoopStats {
+        &self.stats
+    }
+
+    /// F/T records lost and reordered so far.
+    pub fn ft_sequence_counts(&self) -> (u64, u64) {
+        let l = self.ft.lock().unwrap_or_else(|p| p.into_inner());
+        (l.lost, l.reordered)
+    }
+
+    fn send(&mut self, mode: ControlMode, xd: [f64; 6], a: f64) -> Result<(), PlantError> {
+        self.counter = self.counter.wrapping_add(1);
+        let data = inputs(&self.input_recipe, mode, self.counter, xd, a);
+        let writer = self.writer.clone();
+        let r = self.rt.block_on(async move {
+            writer
+                .lock()
+                .await
+                .send_data(&data, Duration::from_millis(20))
+                .await
+        });
+        let now = Instant::now();
+        self.last_command_ns
+            .store((now - self.epoch).as_nanos() as u64, Ordering::Relaxed);
+        if let Some(arrival) = self.last_arrival {
+            self.stats
+                .latency_us
+                .push((now - arrival).as_secs_f64() * 1e6);
+        }
+        r.map_err(|e| PlantError::Disconnected {
+            peer: self.config.robot_host.clone(),
+            detail: e.to_string(),
+        })
+    }
+}
+
+fn pose_to_isometry(p: &[f64; 6]) -> Isometry3<f64> {
+    Isometry3::from_parts(
+        Translation3::new(p[0], p[1], p[2]),
+        UnitQuaternion::from_scaled_axis(Vector3::new(p[3], p[4], p[5])),
+    )
+}
+
+impl Plant for RobotPlant {
+    fn period_s(&self) -> f64 {
+        self.period_s
+    }
+
+    fn observe(&mut self) -> Result<Observation, PlantError> {
+        let limit =
+            Duration::from_secs_f64(self.period_s * f64::from(self.config.rtde_stall_cycles));
+        let waited_from = self.last_arrival.unwrap_or_else(Instant::now);
+        let remaining = limit.saturating_sub(waited_from.elapsed());
+        let mut state = match self.rtde_rx.recv_timeout(remaining) {
+            Ok(RtdeEvent::State(s)) => s,
+            Ok(RtdeEvent::Lost(detail)) => {
+                return Err(PlantError::Disconnected {
+                    peer: self.config.robot_host.clone(),
+                    detail,
+                });
+            }
+            Err(mpsc::RecvTimeoutError::Timeout) => {
+                return Err(PlantError::Stalled {
+                    stream: "rtde",
+                    stalled_ms: waited_from.elapsed().as_secs_f64() * 1e3,
+                    limit_ms: limit.as_secs_f64() * 1e3,
+                });
+            }
+            Err(mpsc::RecvTimeoutError::Disconnected) => {
+                return Err(PlantError::Disconnected {
+                    peer: self.config.robot_host.clone(),
+                    detail: "RTDE reader ended".into(),
+                });
+            }
+        };
+        // Newest sample wins: a late observe() must not act on stale state.
+        while let Ok(ev) = self.rtde_rx.try_recv() {
+            match ev {
+                RtdeEvent::State(s) => {
+                    self.stats.skipped_packages += 1;
+                    state = s;
+                }
+                RtdeEvent::Lost(detail) => {
+                    return Err(PlantError::Disconnected {
+                        peer: self.config.robot_host.clone(),
+                        detail,
+                    });
+                }
+            }
+        }
+        if let Some(t0) = self.last_timestamp_s {
+            let gap = ((state.timestamp_s - t0) / self.period_s).round() as i64;
+            if gap > 1 {
+                self.stats.missed_cycles += (gap - 1) as u64;
+            }
+        }
+        self.stats.cycles += 1;
+        self.last_timestamp_s = Some(state.timestamp_s);
+        self.last_arrival = Some(state.arrival);
+
+        if state.safety_mode != SafetyMode::Normal.code() {
+            let name = SafetyMode::from_code(state.safety_mode).map_or("unknown", |m| m.name());
+            return Err(PlantError::Fault {
+                source_name: "robot",
+                detail: format!("safety mode {name} ({})", state.safety_mode),
+            });
+        }
+        if state.robot_mode != RobotMode::Running.code() {
+            let name = RobotMode::from_code(state.robot_mode).map_or("unknown", |m| m.name());
+            return Err(PlantError::Fault {
+                source_name: "robot",
+                detail: format!("robot mode {name}"),
+            });
+        }
+        if !self.stopped.load(Ordering::Relaxed)
+            && state.runtime_state != crate::emulate::runtime_state::PLAYING
+        {
+            return Err(PlantError::Fault {
+                source_name: "robot",
+                detail: format!(
+                    "control program no longer running (runtime_state {}; watchdog or stop)",
+                    state.runtime_state
+                ),
+            });
+        }
+        let (sample, age) = {
+            let ft = self.ft.lock().unwrap_or_else(|p| p.into_inner());
+            if let Some(f) = &ft.fault {
+                return Err(PlantError::Fault {
+                    source_name: "netft",
+                    detail: f.clone(),
+                });
+            }
+            let Some((at, s)) = ft.sample else {
+                return Err(PlantError::Stalled {
+                    stream: "netft",
+                    stalled_ms: f64::INFINITY,
+                    limit_ms: self.config.ft_stall_s * 1e3,
+                });
+            };
+            (s, state.arrival.saturating_duration_since(at))
+        };
+        if age.as_secs_f64() > self.config.ft_stall_s {
+            return Err(PlantError::Stalled {
+                stream: "netft",
+                stalled_ms: age.as_secs_f64() * 1e3,
+                limit_ms: self.config.ft_stall_s * 1e3,
+            });
+        }
+        Ok(Observation {
+            time_s: state.timestamp_s,
+            base_from_flange: pose_to_isometry(&state.tcp_pose),
+            wrench_raw_in_sensor: Wrench::from_array(sample.wrench_raw_in_sensor),
+        })
+    }
+
+    fn command(&mut self, twist_cmd_in_base: &Twist) -> Result<(), PlantError> {
+        if self.stopped.load(Ordering::Relaxed) {
+            return self.send(ControlMode::Stop, [0.0; 6], self.config.stop_accel_m_per_s2);
+        }
+        if !twist_cmd_in_base.is_finite() {
+            let _ = self.stop();
+            return Err(PlantError::Fault {
+                source_name: "robot",
+                detail: "non-finite twist command refused".into(),
+            });
+        }
+        self.send(
+            ControlMode::Speedl,
+            twist_cmd_in_base.to_array(),
+            self.config.accel_m_per_s2,
+        )
+    }
+
+    fn stop(&mut self) -> Result<(), PlantError> {
+        self.stopped.store(true, Ordering::Relaxed);
+        let a = self.config.stop_accel_m_per_s2;
+        let via_rtde = self.send(ControlMode::Stop, [0.0; 6], a);
+        // Also a one-line stopl on the script port: it works when RTDE is the broken link,
+        // and replaces (ends) the control program.
+        let line = script::stopl_line(a);
+        let script = &mut self.script;
+        let via_script = self.rt.block_on(script.send(&line));
+        match (via_rtde, via_script) {
+            (Ok(()), _) | (_, Ok(())) => Ok(()),
+            (Err(e), Err(_)) => Err(e),
+        }
+    }
+}
+
+impl Drop for RobotPlant {
+    fn drop(&mut self) {
+        if !self.stopped.load(Ordering::Relaxed) {
+            let _ = self.stop();
+        }
+    }
+}

@@ -1,0 +1,234 @@
+//! `RobotPlant` against the in-process emulator: the [`Plant`] seam over the wire, and every
+//! fault path (F/T stall, RTDE stall, saturation, protective stop, dropped connection).
+
+use std::sync::atomic::Ordering;
+use std::time::Duration;
+
+use admittance::Twist;
+use nalgebra::Vector3;
+use peghole::emulate::{Emulator, EmulatorConfig, FaultPlan, KinematicArm, Ports};
+use peghole::plant::{Plant, PlantError};
+use peghole::robot_plant::{CountsSource, RobotConfig, RobotPlant};
+
+/// Standard gravity (the kinematic arm's 1 kg tool weighs this many newtons).
+const G: f64 = 9.806_65;
+
+fn start(faults: FaultPlan) -> Emulator {
+    let ports = Ports {
+        rtde: 0,
+        primary: 0,
+        secondary: 0,
+        realtime: 0,
+        dashboard: 0,
+        netft_rdt: 0,
+        netft_http: 0,
+        netft_tcp: 0,
+    };
+    let config = EmulatorConfig {
+        ports,
+        faults,
+        ..EmulatorConfig::default()
+    };
+    Emulator::start(
+        config,
+        Box::new(KinematicArm::new(0.002, KinematicArm::default_pose())),
+    )
+    .expect("emulator starts")
+}
+
+fn config_for(e: &Emulator) -> RobotConfig {
+    let a = e.addresses();
+    let host = a.rtde.ip().to_string();
+    let mut c = RobotConfig::new(host.clone(), host);
+    c.rtde_port = a.rtde.port();
+    c.script_port = a.secondary.port();
+    c.dashboard_port = a.dashboard.port();
+    c.netft_port = a.netft_rdt.port();
+    c.counts = CountsSource::Tcp {
+        port: a.netft_tcp.port(),
+    };
+    // Generous stall limits: this machine is shared by several builds, and a 10 ms stall
+    // limit would trip on scheduling hiccups. The fault tests stall for ever, so the limit
+    // only sets how fast they notice.
+    c.rtde_stall_cycles = 50;
+    c.ft_stall_s = 0.1;
+    c.hold_after_cycles = 50;
+    c.program.watchdog_min_hz = 5.0;
+    c
+}
+
+/// Runs `cycles` control cycles commanding `twist`; returns the first error.
+fn run(
+    plant: &mut RobotPlant,
+    cycles: usize,
+    twist: &Twist,
+) -> Result<Vec<peghole::plant::Observation>, PlantError> {
+    let mut out = Vec::new();
+    for _ in 0..cycles {
+        out.push(plant.observe()?);
+        plant.command(twist)?;
+    }
+    Ok(out)
+}
+
+#[test]
+fn robot_plant_moves_the_arm_and_reads_the_sensor() {
+    let e = start(FaultPlan::default());
+    let mut plant = RobotPlant::connect(config_for(&e)).expect("connects");
+    assert_eq!(plant.period_s(), 0.002);
+    assert_eq!(plant.controller_version().major, 5);
+    let vz = 0.01;
+    let obs = run(
+        &mut plant,
+        250,
+        &Twist::new(Vector3::new(0.0, 0.0, vz), Vector3::zeros()),
+    )
+    .expect("healthy run");
+    let first = obs.first().expect("cycles ran");
+    let last = obs.last().expect("cycles ran");
+    let dz = last.base_from_flange.translation.z - first.base_from_flange.translation.z;
+    let dt = last.time_s - first.time_s;
+    // Ramp at a = 1 m/s² costs vz²/(2a) = 50 µm of distance against constant speed; a command
+    // takes effect one or two cycles late (0.02 mm at 10 mm/s). Bound: vz·dt minus those.
+    let expected = vz * dt - vz * vz / 2.0;
+    assert!(
+        (dz - expected).abs() < vz * 0.006,
+        "moved {dz} m in {dt} s, expected ≈ {expected}"
+    );
+    assert!(
+        (last.wrench_raw_in_sensor.force.z - G).abs() < 1e-6,
+        "{:?}",
+        last.wrench_raw_in_sensor
+    );
+    // Timestamps advance one cycle per observation, apart from cycles this loaded machine
+    // missed (counted, not hidden).
+    let stats = plant.loop_stats();
+    assert_eq!(stats.cycles, 250);
+    assert_eq!(stats.latency_us.len(), 250);
+    plant.stop().expect("stop");
+    std::thread::sleep(Duration::from_millis(100));
+    assert_eq!(e.snapshot().arm.twist_flange_in_base, [0.0; 6], "stopped");
+}
+
+fn run_until_error(plant: &mut RobotPlant) -> PlantError {
+    for _ in 0..5000 {
+        if let Err(e) = plant.observe().and_then(|_| plant.command(&Twist::zero())) {
+            return e;
+        }
+    }
+    panic!("no fault within 5000 cycles");
+}
+
+#[test]
+fn netft_stall_is_detected() {
+    let e = start(FaultPlan::default());
+    let mut plant = RobotPlant::connect(config_for(&e)).expect("connects");
+    run(&mut plant, 20, &Twist::zero()).expect("healthy");
+    e.faults().ft_stalled.store(true, Ordering::SeqCst);
+    let err = run_until_error(&mut plant);
+    assert!(
+        matches!(
+            err,
+            PlantError::Stalled {
+                stream: "netft",
+                ..
+            }
+        ),
+        "{err}"
+    );
+    plant.stop().expect("stop over RTDE");
+}
+
+#[test]
+fn rtde_stall_is_detected() {
+    let e = start(FaultPlan::default());
+    let mut plant = RobotPlant::connect(config_for(&e)).expect("connects");
+    run(&mut plant, 20, &Twist::zero()).expect("healthy");
+    e.faults().rtde_stalled.store(true, Ordering::SeqCst);
+    let err = run_until_error(&mut plant);
+    match err {
+        PlantError::Stalled {
+            stream: "rtde",
+            stalled_ms,
+            limit_ms,
+        } => {
+            assert!(stalled_ms >= limit_ms, "{stalled_ms} < {limit_ms}");
+        }
+        other => panic!("expected an RTDE stall, got {other}"),
+    }
+    plant.stop().expect("stop");
+}
+
+#[test]
+fn saturation_bit_is_a_fault() {
+    let e = start(FaultPlan::default());
+    let mut plant = RobotPlant::connect(config_for(&e)).expect("connects");
+    run(&mut plant, 20, &Twist::zero()).expect("healthy");
+    e.faults().ft_saturated.store(true, Ordering::SeqCst);
+    let err = run_until_error(&mut plant);
+    assert!(
+        matches!(&err, PlantError::Fault { source_name: "netft", detail } if detail.contains("saturation")),
+        "{err}"
+    );
+}
+
+#[test]
+fn scheduled_protective_stop_is_a_robot_fault() {
+    let e = start(FaultPlan {
+        protective_stop_after_s: Some(0.2),
+        ..FaultPlan::default()
+    });
+    let mut plant = RobotPlant::connect(config_for(&e)).expect("connects");
+    let err = run_until_error(&mut plant);
+    assert!(
+        matches!(&err, PlantError::Fault { source_name: "robot", detail } if detail.contains("PROTECTIVE_STOP")),
+        "{err}"
+    );
+    assert!(e.snapshot().run_elapsed_s.is_some_and(|t| t >= 0.2));
+}
+
+#[test]
+fn dropped_rtde_connection_is_reported() {
+    let e = start(FaultPlan::default());
+    let mut plant = RobotPlant::connect(config_for(&e)).expect("connects");
+    run(&mut plant, 20, &Twist::zero()).expect("healthy");
+    e.faults().close_rtde_connections();
+    let err = run_until_error(&mut plant);
+    assert!(matches!(err, PlantError::Disconnected { .. }), "{err}");
+    // stop() still reaches the arm through the script port.
+    plant.stop().expect("stopl over the script port");
+}
+
+#[test]
+fn stalled_control_thread_is_held_by_the_io_thread_then_the_watchdog() {
+    let e = start(FaultPlan::default());
+    let mut plant = RobotPlant::connect(config_for(&e)).expect("connects");
+    run(
+        &mut plant,
+        50,
+        &Twist::new(Vector3::new(0.02, 0.0, 0.0), Vector3::zeros()),
+    )
+    .expect("healthy");
+    // The control thread stops calling command(): after hold_after_cycles the reader task
+    // commands stop, so the arm comes to rest although the process is alive.
+    std::thread::sleep(Duration::from_millis(400));
+    assert_eq!(e.snapshot().arm.twist_flange_in_base, [0.0; 6]);
+    assert_eq!(
+        e.snapshot().runtime_state,
+        2,
+        "the program keeps running: the reader feeds it"
+    );
+    // Dropping the plant ends everything with stopl.
+    drop(plant);
+    std::thread::sleep(Duration::from_millis(300));
+    assert_eq!(e.snapshot().runtime_state, 1);
+}
+
+#[test]
+fn connect_refuses_a_robot_in_protective_stop() {
+    let e = start(FaultPlan::default());
+    e.faults().protective_stop();
+    std::thread::sleep(Duration::from_millis(50));
+    let err = RobotPlant::connect(config_for(&e)).expect_err("refused");
+    assert!(err.to_string().contains("PROTECTIVE_STOP"), "{err}");
+}

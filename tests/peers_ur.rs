@@ -1,0 +1,201 @@
+//! Third-party clients against `peghole emulate`, unmodified: SDU ur_rtde's
+//! `RTDEReceiveInterface` reads the pose the emulator serves, and pynetft (netft-cpp) streams
+//! and biases wrenches. Both come from PyPI into `.venv` (tests/peers/requirements.txt); a
+//! missing venv or module fails the test loudly.
+//!
+//! Each test serves on its own loopback address because ur_rtde fixes port 30004 and the
+//! Net F/T box's 49152 is the peers' default.
+
+use std::io::{BufRead, BufReader};
+use std::path::PathBuf;
+use std::process::{Child, Command, Stdio};
+use std::time::{Duration, Instant};
+
+use peghole::emulate::KinematicArm;
+
+/// Standard gravity (the kinematic arm's 1 kg tool weighs this many newtons).
+const G: f64 = 9.806_65;
+
+fn python() -> PathBuf {
+    let root = PathBuf::from(env!("CARGO_MANIFEST_DIR"));
+    let py = root.join(".venv/bin/python");
+    assert!(
+        py.exists(),
+        "peer tests need the Python venv at {}: create it with \
+         `python3 -m venv .venv && .venv/bin/pip install -r tests/peers/requirements.txt` \
+         at the repository root",
+        py.display()
+    );
+    py
+}
+
+struct Emulate(Child);
+
+impl Drop for Emulate {
+    fn drop(&mut self) {
+        let _ = self.0.kill();
+        let _ = self.0.wait();
+    }
+}
+
+/// Starts `peghole emulate` and waits for its ready line.
+fn emulate(args: &[&str]) -> Emulate {
+    let mut child = Command::new(env!("CARGO_BIN_EXE_peghole"))
+        .arg("emulate")
+        .args(args)
+        .args(["--duration-s", "120"])
+        .stdout(Stdio::piped())
+        .stderr(Stdio::inherit())
+        .spawn()
+        .expect("peghole emulate starts");
+    let stdout = child.stdout.take().expect("stdout piped");
+    let (tx, rx) = std::sync::mpsc::channel();
+    std::thread::spawn(move || {
+        for line in BufReader::new(stdout).lines().map_while(Result::ok) {
+            let _ = tx.send(line);
+        }
+    });
+    let guard = Emulate(child);
+    match rx.recv_timeout(Duration::from_secs(30)) {
+        Ok(line) if line.contains("ready on") => guard,
+        other => panic!("peghole emulate did not report ready: {other:?}"),
+    }
+}
+
+/// Runs a peer script with a timeout (ur_rtde blocks forever without data) and parses the
+/// JSON object it prints.
+fn run_peer(script: &str, args: &[&str], timeout: Duration) -> serde_json::Value {
+    let path = PathBuf::from(env!("CARGO_MANIFEST_DIR"))
+        .join("tests/peers")
+        .join(script);
+    let mut child = Command::new(python())
+        .arg(&path)
+        .args(args)
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .expect("python starts");
+    let start = Instant::now();
+    loop {
+        match child.try_wait().expect("wait on python") {
+            Some(_) => break,
+            None if start.elapsed() > timeout => {
+                let _ = child.kill();
+                let out = child.wait_with_output().expect("collect output");
+                panic!(
+                    "{script} timed out after {timeout:?}\nstdout: {}\nstderr: {}",
+                    String::from_utf8_lossy(&out.stdout),
+                    String::from_utf8_lossy(&out.stderr)
+                );
+            }
+            None => std::thread::sleep(Duration::from_millis(20)),
+        }
+    }
+    let out = child.wait_with_output().expect("collect output");
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        out.status.success(),
+        "{script} failed ({}); if a module is missing, reinstall the venv: \
+         `.venv/bin/pip install -r tests/peers/requirements.txt`\nstdout: {stdout}\nstderr: {stderr}",
+        out.status
+    );
+    let line = stdout.lines().last().unwrap_or("");
+    serde_json::from_str(line)
+        .unwrap_or_else(|e| panic!("{script} printed no JSON ({e}): {stdout}\nstderr: {stderr}"))
+}
+
+fn f(v: &serde_json::Value) -> f64 {
+    v.as_f64().unwrap_or_else(|| panic!("not a number: {v}"))
+}
+
+#[test]
+fn ur_rtde_receive_interface_reads_the_served_pose() {
+    let _e = emulate(&[
+        "--host",
+        "127.0.0.21",
+        "--kinematic",
+        "--netft-http-port",
+        "18021",
+    ]);
+    let out = run_peer(
+        "ur_rtde_receive.py",
+        &["127.0.0.21"],
+        Duration::from_secs(30),
+    );
+    let expected = KinematicArm::default_pose();
+    let t = expected.translation.vector;
+    let r = expected.rotation.scaled_axis();
+    let want = [t.x, t.y, t.z, r.x, r.y, r.z];
+    let pose: Vec<f64> = out["pose"]
+        .as_array()
+        .expect("pose list")
+        .iter()
+        .map(f)
+        .collect();
+    assert_eq!(pose.len(), 6);
+    for (got, want) in pose.iter().zip(want) {
+        // The idle kinematic arm does not move: the pose is exact, bit for bit through RTDE.
+        assert_eq!(*got, want, "actual_TCP_pose {pose:?}");
+    }
+    assert!(f(&out["timestamp"]) >= 40.0);
+    assert_eq!(out["robot_mode"], 7);
+    assert_eq!(out["safety_mode"], 1);
+    assert_eq!(out["runtime_state"], 1, "no program: STOPPED");
+    // 1 s of polling every 10 ms sees the stream move (500 Hz).
+    assert!(
+        out["distinct_timestamps"].as_u64().is_some_and(|n| n > 20),
+        "{out}"
+    );
+}
+
+#[test]
+fn pynetft_streams_and_biases_wrenches() {
+    let _e = emulate(&[
+        "--host",
+        "127.0.0.22",
+        "--kinematic",
+        "--netft-http-port",
+        "18022",
+    ]);
+    let out = run_peer(
+        "pynetft_stream.py",
+        &["127.0.0.22", "18022"],
+        Duration::from_secs(30),
+    );
+    assert_eq!(out["product"], "Emulated Net F/T (peghole)");
+    assert_eq!(out["force_unit"], "N");
+    assert!(out["n_before"].as_u64().is_some_and(|n| n >= 100), "{out}");
+    assert!(out["n_after"].as_u64().is_some_and(|n| n >= 50), "{out}");
+    let before: Vec<f64> = out["before"]
+        .as_array()
+        .expect("mean")
+        .iter()
+        .map(f)
+        .collect();
+    let after: Vec<f64> = out["after"]
+        .as_array()
+        .expect("mean")
+        .iter()
+        .map(f)
+        .collect();
+    // 1 kg tool hanging from a downward flange: +G along z_sensor, 1 µN count resolution.
+    assert!((before[2] - G).abs() < 1e-6, "before bias {before:?}");
+    assert!(
+        before[..2]
+            .iter()
+            .chain(&before[3..])
+            .all(|w| w.abs() < 1e-6),
+        "{before:?}"
+    );
+    assert!(after.iter().all(|w| w.abs() < 1e-6), "after bias {after:?}");
+    for counter in [
+        "lost",
+        "malformed",
+        "ft_stalls",
+        "ft_backward",
+        "device_errors",
+    ] {
+        assert_eq!(out[counter], 0, "{counter}: {out}");
+    }
+}
