@@ -4,8 +4,10 @@
 
 pub mod cli;
 pub mod plant;
+pub mod task;
 pub mod calib_sim;
 pub mod run;
 pub mod scenario;
 pub mod sim_plant;
-pub mod task;
+pub mod emulate;
+pub mod robot_plant;
