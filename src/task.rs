@@ -25,7 +25,7 @@
 //! nominal hole frame), so it includes the wrist's elastic deflection exactly as it would on the
 //! robot.
 
-use admittance::{AdmittanceController, ControlInput, ControlOutput, Twist};
+use admittance::{AdmittanceController, ControlInput, ControlOutput, Setpoint, Twist};
 use ft_calib::Wrench;
 use nalgebra::{Isometry3, Vector3};
 use serde::{Deserialize, Serialize};
@@ -44,6 +44,14 @@ pub struct TaskConfig {
     /// k_wrist · v · 0.04 s ≈ 4 N with a 2·10⁴ N/m wrist — well below the 10 N the controller
     /// then holds, instead of the paper's 76 N spike.
     pub approach_speed_m_per_s: f64,
+    /// During the approach the tool axis is turned toward the taught hole axis at this rate
+    /// (angular velocity = gain × the axis-angle error, rotating about the tip), 1/s; 0
+    /// disables it. The paper's approach is position control that leaves "a small pose
+    /// error"; Whitney's wedging condition (sim-rapier.md §11.3) asks for a tilt below
+    /// c/μ ≈ 0.76° (μ = 0.3) before two-point contact. 2/s takes a few-degree error below 0.2°
+    /// within the ~1 s approach; tilt the task cannot see (a grasp error) is still the
+    /// admittance's job.
+    pub approach_align_gain_per_s: f64,
     /// Contact is declared when the low-passed contact force magnitude at the tip exceeds this,
     /// N. 3 N: an order of magnitude above the calibration residual and sensor noise of an
     /// ATI Mini45-class sensor (≈ 0.1 N), and well below F_d = 10 N.
@@ -69,6 +77,14 @@ pub struct TaskConfig {
     /// a peg that is sliding in has been aligned by the contact itself (Whitney two-point
     /// contact fixes θ = cD/ℓ). 2 mm is past the two-point onset for tilts ≳ 3°.
     pub insertion_progress_m: f64,
+    /// On contact, `F_d` ramps linearly from `contact_force_n` to the controller's full value
+    /// over this time, s. Switching straight to the paper's 10 N makes the admittance (free
+    /// speed F_d/B = 62.5 mm/s) slam the tip down the chamfer; its lateral speed then carries
+    /// it across the hole axis, past the 0.05 mm radial clearance, onto the opposite bore edge,
+    /// where it sits on its face and never enters. 0.5 s is several admittance time constants
+    /// (M/B = 6 ms) and robot lags (T_R + T_d ≈ 12 ms) long, so the peg slides over the chamfer
+    /// quasi-statically.
+    pub force_ramp_s: f64,
     /// Target depth of the tip below the hole entry, m. 25 mm of the 30 mm bore: deep enough to
     /// be a completed fit, short of the bottom so bottoming out is not needed to succeed.
     pub target_depth_m: f64,
@@ -86,6 +102,7 @@ impl Default for TaskConfig {
     fn default() -> Self {
         Self {
             approach_speed_m_per_s: 0.005,
+            approach_align_gain_per_s: 2.0,
             contact_force_n: 3.0,
             contact_confirm_cycles: 3,
             approach_max_travel_m: 0.05,
@@ -94,6 +111,7 @@ impl Default for TaskConfig {
             settled_lateral_force_n: 2.0,
             settled_hold_s: 0.2,
             insertion_progress_m: 0.002,
+            force_ramp_s: 0.5,
             target_depth_m: 0.025,
             jam_window_s: 2.0,
             jam_min_progress_m: 0.0005,
@@ -109,6 +127,14 @@ pub enum TaskConfigError {
     /// A key that must be finite and positive is not.
     #[error("task.{key} must be finite and > 0, got {value}")]
     NotPositive {
+        /// The scenario key (under `[task]`).
+        key: &'static str,
+        /// The value given.
+        value: f64,
+    },
+    /// A key that must be finite and ≥ 0 is not.
+    #[error("task.{key} must be finite and >= 0, got {value}")]
+    Negative {
         /// The scenario key (under `[task]`).
         key: &'static str,
         /// The value given.
@@ -131,11 +157,18 @@ impl TaskConfig {
             ("settled_lateral_force_n", self.settled_lateral_force_n),
             ("settled_hold_s", self.settled_hold_s),
             ("insertion_progress_m", self.insertion_progress_m),
+            ("force_ramp_s", self.force_ramp_s),
             ("target_depth_m", self.target_depth_m),
             ("jam_window_s", self.jam_window_s),
             ("jam_min_progress_m", self.jam_min_progress_m),
             ("timeout_s", self.timeout_s),
         ];
+        if !(self.approach_align_gain_per_s.is_finite() && self.approach_align_gain_per_s >= 0.0) {
+            return Err(TaskConfigError::Negative {
+                key: "approach_align_gain_per_s",
+                value: self.approach_align_gain_per_s,
+            });
+        }
         for (key, value) in positive {
             if !(value.is_finite() && value > 0.0) {
                 return Err(TaskConfigError::NotPositive { key, value });
@@ -272,11 +305,21 @@ pub trait ContactController {
     /// One control cycle: compensated wrench and flange pose in, `speedl` twist out (or a
     /// latched fault, with a zero twist).
     fn step(&mut self, input: &ControlInput) -> ControlOutput;
+    /// The current `F_d`, `V_d`.
+    fn setpoint(&self) -> Setpoint;
+    /// Switches `F_d`, `V_d` without a jump in the commanded velocity.
+    fn set_setpoint(&mut self, setpoint: Setpoint);
 }
 
 impl ContactController for AdmittanceController {
     fn reset(&mut self) {
         AdmittanceController::reset(self);
+    }
+    fn setpoint(&self) -> Setpoint {
+        self.config().setpoint
+    }
+    fn set_setpoint(&mut self, setpoint: Setpoint) {
+        AdmittanceController::set_setpoint(self, setpoint);
     }
     fn step(&mut self, input: &ControlInput) -> ControlOutput {
         AdmittanceController::step(self, input)
@@ -304,6 +347,12 @@ pub struct Task<C> {
     contact_cycles: u32,
     /// Depth when contact was declared, m.
     contact_depth_m: f64,
+    /// Time contact was declared, s.
+    contact_time_s: f64,
+    /// The controller's full set-point, taken when contact is declared.
+    full_setpoint: Option<Setpoint>,
+    /// True while `F_d` is still ramping up.
+    ramping: bool,
     /// Since when the tip wrench has been below the settling limits, s.
     settled_since_s: Option<f64>,
     /// Jam detector checkpoint: time and depth of the last real progress.
@@ -327,6 +376,9 @@ impl<C: ContactController> Task<C> {
             wrench_ext_at_control: Wrench::zero(),
             contact_cycles: 0,
             contact_depth_m: 0.0,
+            contact_time_s: 0.0,
+            full_setpoint: None,
+            ramping: false,
             settled_since_s: None,
             progress_time_s: 0.0,
             progress_depth_m: 0.0,
@@ -424,7 +476,11 @@ impl<C: ContactController> Task<C> {
             self.progress_time_s = now_s;
             self.progress_depth_m = depth_m;
             self.settled_since_s = None;
+            self.contact_time_s = now_s;
             self.controller.reset();
+            let full = *self.full_setpoint.get_or_insert(self.controller.setpoint());
+            self.ramping = true;
+            self.ramp_setpoint(&full, now_s);
             return self.comply(now_s, depth_m, obs, wrench_ext_in_sensor);
         }
         let travel_m = depth_m - self.start_depth_m;
@@ -437,13 +493,16 @@ impl<C: ContactController> Task<C> {
                 depth_m,
             );
         }
-        // Pure translation along the hole axis: the flange and the tip move alike.
+        // The tip moves along the hole axis while the tool axis turns toward it about the tip:
+        // v_flange = v_tip − ω × r, r = tip − flange origin in {B}.
         let hole_axis_in_base = self.geometry.base_from_hole.rotation * Vector3::z();
-        let twist = Twist::new(
-            hole_axis_in_base * self.config.approach_speed_m_per_s,
-            Vector3::zeros(),
-        );
-        self.output(twist, depth_m)
+        let base_from_tip = obs.base_from_flange * self.geometry.flange_from_tip;
+        let tool_axis_in_base = base_from_tip.rotation * Vector3::z();
+        let angular =
+            tool_axis_in_base.cross(&hole_axis_in_base) * self.config.approach_align_gain_per_s;
+        let r = obs.base_from_flange.rotation * self.geometry.flange_from_tip.translation.vector;
+        let linear = hole_axis_in_base * self.config.approach_speed_m_per_s - angular.cross(&r);
+        self.output(Twist::new(linear, angular), depth_m)
     }
 
     fn comply(
@@ -453,6 +512,11 @@ impl<C: ContactController> Task<C> {
         obs: &Observation,
         wrench_ext_in_sensor: &Wrench,
     ) -> TaskOutput {
+        if self.ramping
+            && let Some(full) = self.full_setpoint
+        {
+            self.ramp_setpoint(&full, now_s);
+        }
         let control = self.controller.step(&ControlInput {
             base_from_flange: obs.base_from_flange,
             wrench_ext_in_sensor: *wrench_ext_in_sensor,
@@ -499,6 +563,29 @@ impl<C: ContactController> Task<C> {
             }
         }
         self.output(twist, depth_m)
+    }
+
+    /// `F_d` on the ramp from `contact_force_n` (along the set-point's direction) to `full`.
+    fn ramp_setpoint(&mut self, full: &Setpoint, now_s: f64) {
+        let full_wrench = full.wrench_desired();
+        let magnitude = full_wrench.to_vector6().norm();
+        let start = if magnitude > 0.0 {
+            (self.config.contact_force_n / magnitude).min(1.0)
+        } else {
+            1.0
+        };
+        let progress = ((now_s - self.contact_time_s) / self.config.force_ramp_s).clamp(0.0, 1.0);
+        let scale = start + (1.0 - start) * progress;
+        if progress >= 1.0 {
+            self.ramping = false;
+            self.controller.set_setpoint(*full);
+            return;
+        }
+        let v = full_wrench.to_vector6() * scale;
+        // Finite by construction: a scaled finite set-point.
+        if let Ok(sp) = Setpoint::new(Wrench::from_vector6(&v), full.twist_desired()) {
+            self.controller.set_setpoint(sp);
+        }
     }
 
     /// First-order low-pass of the contact wrench at the tip in {T}: `W_c = −W_ext` moved from
@@ -548,11 +635,21 @@ mod tests {
         resets: u32,
         steps: u32,
         fail_after_steps: Option<u32>,
+        setpoint: Option<Setpoint>,
+        setpoint_history: Vec<f64>,
     }
 
     impl ContactController for ScriptedController {
         fn reset(&mut self) {
             self.resets += 1;
+        }
+        fn setpoint(&self) -> Setpoint {
+            self.setpoint.unwrap_or_default()
+        }
+        fn set_setpoint(&mut self, setpoint: Setpoint) {
+            self.setpoint = Some(setpoint);
+            self.setpoint_history
+                .push(setpoint.wrench_desired().force.z);
         }
         fn step(&mut self, input: &ControlInput) -> ControlOutput {
             self.steps += 1;
@@ -709,6 +806,38 @@ mod tests {
         assert!(*travel_m <= config.approach_max_travel_m + step_m + 1e-12);
         assert_eq!(task.controller.resets, 0, "controller never engaged");
         assert_eq!(last.twist_cmd_in_base, Twist::zero());
+    }
+
+    #[test]
+    fn approach_turns_the_tool_toward_the_hole_axis_about_the_tip() {
+        let g = geometry();
+        let config = TaskConfig::default();
+        let mut task = Task::new(config.clone(), g, controller_pushing(0.0));
+        // Tool tilted 2° about the hole's x axis, rotated about the tip.
+        let tilt = 2.0_f64.to_radians();
+        let hole_from_tip = Isometry3::from_parts(
+            Translation3::new(0.0, 0.0, -0.01),
+            UnitQuaternion::from_euler_angles(tilt, 0.0, 0.0),
+        );
+        let base_from_flange = g.base_from_hole * hole_from_tip * g.flange_from_tip.inverse();
+        let obs = Observation {
+            time_s: 0.0,
+            base_from_flange,
+            wrench_raw_in_sensor: Wrench::zero(),
+        };
+        let out = task.step(&obs, &Wrench::zero());
+        let hole_axis = g.base_from_hole.rotation * Vector3::z();
+        let tool_axis = (base_from_flange * g.flange_from_tip).rotation * Vector3::z();
+        let omega = out.twist_cmd_in_base.angular;
+        // |ω| = gain · sin(tilt), and turning by ω reduces the angle to the hole axis.
+        let expected = config.approach_align_gain_per_s * tilt.sin();
+        assert!((omega.norm() - expected).abs() < 1e-12, "{omega:?}");
+        let turned = UnitQuaternion::from_scaled_axis(omega * 0.01) * tool_axis;
+        assert!(turned.angle(&hole_axis) < tool_axis.angle(&hole_axis));
+        // The tip itself moves along the hole axis at the approach speed: v_tip = v + ω × r.
+        let r = base_from_flange.rotation * g.flange_from_tip.translation.vector;
+        let v_tip = out.twist_cmd_in_base.linear + omega.cross(&r);
+        assert!((v_tip - hole_axis * config.approach_speed_m_per_s).norm() < 1e-12);
     }
 
     #[test]
