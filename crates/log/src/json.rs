@@ -116,14 +116,17 @@ impl CalibSampleJson {
     }
 }
 
+// Plain `"number"`, not `["number", "null"]`: Foxglove's schema parser for field
+// autocomplete is not known to accept type arrays. A NaN is written as `null` (JSON has no
+// NaN), as the schema description says; viewers do not validate messages.
 fn number(description: &str) -> Value {
-    json!({ "type": ["number", "null"], "description": description })
+    json!({ "type": "number", "description": description })
 }
 
 fn array(n: usize, description: &str) -> Value {
     json!({
         "type": "array",
-        "items": { "type": ["number", "null"] },
+        "items": { "type": "number" },
         "minItems": n,
         "maxItems": n,
         "description": description,
