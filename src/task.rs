@@ -40,9 +40,9 @@ use crate::plant::Observation;
 #[serde(deny_unknown_fields, default)]
 pub struct TaskConfig {
     /// Approach speed of the tip along the hole axis, m/s. 5 mm/s: after the contact is detected
-    /// the robot keeps moving for its lag plus delay (≈ 40 ms on a UR), so the overshoot is about
-    /// k_wrist · v · 0.04 s ≈ 4 N with a 2·10⁴ N/m wrist — well below the 10 N the controller
-    /// then holds, instead of the paper's 76 N spike.
+    /// the robot keeps moving for its lag, delay and the detection filter (≈ 40 ms all told), so
+    /// the overshoot is about k_wrist · v · 0.04 s ≈ 1 N with the default 5·10³ N/m wrist (4 N
+    /// at 2·10⁴) — below the 10 N the controller then holds, instead of the paper's 76 N spike.
     pub approach_speed_m_per_s: f64,
     /// During the approach the tool axis is turned toward the taught hole axis at this rate
     /// (angular velocity = gain × the axis-angle error, rotating about the tip), 1/s; 0
