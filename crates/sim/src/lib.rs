@@ -48,6 +48,7 @@ mod hole;
 mod sensor;
 mod sim;
 mod speedl;
+mod ur5;
 
 pub use config::{
     ContactConfig, GeometryConfig, InitialConfig, RobotConfig, SensorConfig, SimConfig,
@@ -55,3 +56,4 @@ pub use config::{
 };
 pub use error::SimError;
 pub use sim::{Diagnostics, SensorTruth, Sim, SimObservation};
+pub use ur5::{IkError, Ur5};
