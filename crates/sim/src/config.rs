@@ -4,6 +4,7 @@
 //! Each section is `#[serde(default, deny_unknown_fields)]`: a scenario file may give only the
 //! keys it changes, and a misspelt key is an error rather than a silently ignored value.
 
+use nalgebra::{Isometry3, Translation3, UnitQuaternion, Vector3};
 use serde::{Deserialize, Serialize};
 
 use crate::error::SimError;
@@ -504,6 +505,33 @@ impl SimConfig {
     /// Diametral clearance D − d, m.
     pub fn clearance_m(&self) -> f64 {
         self.geometry.hole_diameter_m - self.geometry.peg_diameter_m
+    }
+
+    /// The sensor frame {S} in the flange frame: yaw θ about the flange z (paper eq. 9), then
+    /// the pitch and roll misalignment, at `sensor.origin_in_flange_m` (what `Sim` builds).
+    pub fn flange_from_sensor(&self) -> Isometry3<f64> {
+        let n = &self.sensor;
+        Isometry3::from_parts(
+            Translation3::from(Vector3::from(n.origin_in_flange_m)),
+            UnitQuaternion::from_axis_angle(&Vector3::z_axis(), n.theta_rad)
+                * UnitQuaternion::from_axis_angle(&Vector3::y_axis(), n.pitch_rad)
+                * UnitQuaternion::from_axis_angle(&Vector3::x_axis(), n.roll_rad),
+        )
+    }
+
+    /// The nominal peg-tip frame {T} in the flange frame: `tool.tip_offset_m` along the
+    /// flange z, axes parallel to the flange.
+    pub fn flange_from_tip(&self) -> Isometry3<f64> {
+        Isometry3::translation(0.0, 0.0, self.tool.tip_offset_m)
+    }
+
+    /// The hole entry frame in the base: origin at `geometry.hole_entry_in_base_m`, z into
+    /// the hole (−z of the base).
+    pub fn base_from_hole(&self) -> Isometry3<f64> {
+        Isometry3::from_parts(
+            Translation3::from(Vector3::from(self.geometry.hole_entry_in_base_m)),
+            UnitQuaternion::from_axis_angle(&Vector3::x_axis(), std::f64::consts::PI),
+        )
     }
 }
 

@@ -136,13 +136,6 @@ fn from_glam(v: Vector) -> Vector3<f64> {
     Vector3::new(v.x, v.y, v.z)
 }
 
-fn rotation_from_flange_config(theta: f64, roll: f64, pitch: f64) -> UnitQuaternion<f64> {
-    // Yaw θ about the flange z (paper eq. 9), then the mounting misalignment.
-    UnitQuaternion::from_axis_angle(&Vector3::z_axis(), theta)
-        * UnitQuaternion::from_axis_angle(&Vector3::y_axis(), pitch)
-        * UnitQuaternion::from_axis_angle(&Vector3::x_axis(), roll)
-}
-
 impl Sim {
     /// Build the cell from a validated scenario. `seed` drives the sensor noise only: the
     /// same scenario and seed give a bit-identical run.
@@ -177,12 +170,7 @@ impl Sim {
             ..IntegrationParameters::default()
         };
 
-        let entry = Vector3::from(g.hole_entry_in_base_m);
-        // Hole frame: z into the hole = −z of the base.
-        let base_from_hole = Isometry3::from_parts(
-            Translation3::from(entry),
-            UnitQuaternion::from_axis_angle(&Vector3::x_axis(), std::f64::consts::PI),
-        );
+        let base_from_hole = config.base_from_hole();
         let hole_body =
             world.insert_body(RigidBodyBuilder::fixed().pose(Pose::from(base_from_hole)));
         let hole = world.insert_collider(
@@ -194,14 +182,10 @@ impl Sim {
         );
 
         let t = &config.tool;
-        let flange_from_tip = Isometry3::translation(0.0, 0.0, t.tip_offset_m);
+        let flange_from_tip = config.flange_from_tip();
         let flange_from_compliance =
             Isometry3::translation(0.0, 0.0, t.tip_offset_m - config.wrist.centre_above_tip_m);
-        let n = &config.sensor;
-        let flange_from_sensor = Isometry3::from_parts(
-            Translation3::from(Vector3::from(n.origin_in_flange_m)),
-            rotation_from_flange_config(n.theta_rad, n.roll_rad, n.pitch_rad),
-        );
+        let flange_from_sensor = config.flange_from_sensor();
 
         let base_from_flange = initial_flange_pose(config, &base_from_hole, &flange_from_tip);
         let centroid_in_flange = Vector3::from(t.centroid_in_flange_m);
