@@ -1,0 +1,121 @@
+//! `peghole insert --robot` over the wire against `peghole emulate`: the same task and loop as
+//! `--sim`, through RTDE, the script port, the dashboard and Net F/T on loopback, completes the
+//! default insertion and logs every cycle; without a calibration it refuses to start.
+
+use std::io::{BufRead, BufReader};
+use std::process::{Child, Command as StdCommand, Stdio};
+
+use assert_cmd::Command;
+use assert_cmd::cargo::cargo_bin;
+use ft_calib::FitOptions;
+use peghole::calib_sim::{self, CalibSimOptions};
+use peghole::scenario::Scenario;
+
+/// A loopback address of its own: peers fix ports 30004/49152, so each test that serves them
+/// takes a distinct 127.0.0.x (the emulator's `--host` advice).
+const HOST: &str = "127.0.0.61";
+
+/// Kills the emulator when the test ends, however it ends.
+struct Emulator(Child);
+
+impl Drop for Emulator {
+    fn drop(&mut self) {
+        let _ = self.0.kill();
+        let _ = self.0.wait();
+    }
+}
+
+fn start_emulator() -> Emulator {
+    let mut child = StdCommand::new(cargo_bin("peghole"))
+        .args([
+            "emulate",
+            "--host",
+            HOST,
+            "--netft-http-port",
+            "0",
+            "--duration-s",
+            "60",
+        ])
+        .stdout(Stdio::piped())
+        .stderr(Stdio::inherit())
+        .spawn()
+        .expect("emulator starts");
+    let stdout = child.stdout.take().expect("piped stdout");
+    let mut line = String::new();
+    BufReader::new(stdout)
+        .read_line(&mut line)
+        .expect("emulator prints its ready line");
+    assert!(line.contains("ready"), "emulator said {line:?}");
+    Emulator(child)
+}
+
+#[test]
+fn robot_insertion_against_the_emulator_succeeds_and_logs() {
+    let dir = tempfile::tempdir().expect("tempdir");
+    // The calibration a user would bring from `peghole calibrate`: here the simulated one.
+    let scenario = Scenario::default();
+    let mut sim = sim::Sim::new(&scenario.sim, 0).expect("default cell");
+    let cal = calib_sim::calibrate(
+        &mut sim,
+        &CalibSimOptions::default(),
+        &FitOptions::default(),
+        |_, _| {},
+    )
+    .expect("calibrates")
+    .report
+    .calibration;
+    let cal_path = dir.path().join("cal.json");
+    std::fs::write(&cal_path, serde_json::to_string(&cal).expect("json")).expect("write");
+    let log = dir.path().join("robot.mcap");
+
+    let _emulator = start_emulator();
+    // Refuses without a calibration, before touching the arm.
+    let refused = Command::cargo_bin("peghole")
+        .expect("binary")
+        .args(["insert", "--robot", HOST, "--ft", HOST, "--no-log"])
+        .output()
+        .expect("runs");
+    assert_eq!(refused.status.code(), Some(1));
+    assert!(String::from_utf8_lossy(&refused.stderr).contains("calibration"));
+
+    // Generous stall limits: this machine is shared by parallel builds, and the default
+    // 10 ms would trip on a scheduling hiccup; the stall paths are tested in emulator_plant.rs.
+    let output = Command::cargo_bin("peghole")
+        .expect("binary")
+        .args([
+            "insert",
+            "--robot",
+            HOST,
+            "--ft",
+            HOST,
+            "--netft-tcp-port",
+            "49151",
+        ])
+        .args([
+            "--rtde-stall-cycles",
+            "250",
+            "--ft-stall-ms",
+            "500",
+            "--json",
+            "--calibration",
+        ])
+        .arg(&cal_path)
+        .arg("--log")
+        .arg(&log)
+        .output()
+        .expect("runs");
+    let j: serde_json::Value = serde_json::from_slice(&output.stdout).unwrap_or_else(|e| {
+        panic!(
+            "not JSON ({e}): {}",
+            String::from_utf8_lossy(&output.stderr)
+        )
+    });
+    assert_eq!(output.status.code(), Some(0), "{j:#}");
+    assert_eq!(j["success"], true, "{j:#}");
+    assert_eq!(j["command"], "insert --robot");
+    assert!(j["final_depth_m"].as_f64().expect("depth") >= scenario.task.target_depth_m);
+    assert_eq!(j["log"]["dropped"], 0, "{j:#}");
+    assert_eq!(j["log"]["cycles_written"], j["steps"]);
+    // Ground truth is not available over the wire.
+    assert!(j["true_depth_m"].is_null());
+}
