@@ -22,7 +22,7 @@ use std::path::{Path, PathBuf};
 
 use admittance::AdmittanceConfig;
 use ft_calib::Calibration;
-use nalgebra::{Isometry3, Translation3, UnitQuaternion, Vector3};
+use nalgebra::Isometry3;
 use serde::{Deserialize, Serialize};
 use sim::SimConfig;
 
@@ -63,27 +63,10 @@ impl Default for Scenario {
 fn default_controller() -> AdmittanceConfig {
     let sim = SimConfig::default();
     AdmittanceConfig {
-        flange_from_sensor: flange_from_sensor_of(&sim),
-        flange_from_control: flange_from_tip_of(&sim),
+        flange_from_sensor: sim.flange_from_sensor(),
+        flange_from_control: sim.flange_from_tip(),
         ..AdmittanceConfig::default()
     }
-}
-
-/// The sensor frame in the flange frame that `sim` builds: yaw θ about the flange z (paper
-/// eq. 9), then pitch and roll, at `sensor.origin_in_flange_m`.
-pub fn flange_from_sensor_of(sim: &SimConfig) -> Isometry3<f64> {
-    let n = &sim.sensor;
-    Isometry3::from_parts(
-        Translation3::from(Vector3::from(n.origin_in_flange_m)),
-        UnitQuaternion::from_axis_angle(&Vector3::z_axis(), n.theta_rad)
-            * UnitQuaternion::from_axis_angle(&Vector3::y_axis(), n.pitch_rad)
-            * UnitQuaternion::from_axis_angle(&Vector3::x_axis(), n.roll_rad),
-    )
-}
-
-/// The peg-tip frame {T} in the flange frame: `tool.tip_offset_m` along the flange z.
-pub fn flange_from_tip_of(sim: &SimConfig) -> Isometry3<f64> {
-    Isometry3::translation(0.0, 0.0, sim.tool.tip_offset_m)
 }
 
 /// A scenario that cannot be read or used.
@@ -200,11 +183,8 @@ impl Scenario {
     /// (`sim.tool.tip_offset_m` along the flange z) and the calibrated sensor mounting.
     pub fn task_geometry(&self, calibration: &Calibration) -> TaskGeometry {
         TaskGeometry {
-            base_from_hole: Isometry3::from_parts(
-                Translation3::from(Vector3::from(self.sim.geometry.hole_entry_in_base_m)),
-                UnitQuaternion::from_axis_angle(&Vector3::x_axis(), std::f64::consts::PI),
-            ),
-            flange_from_tip: flange_from_tip_of(&self.sim),
+            base_from_hole: self.sim.base_from_hole(),
+            flange_from_tip: self.sim.flange_from_tip(),
             flange_from_sensor: self.flange_from_sensor(calibration),
         }
     }
@@ -229,7 +209,7 @@ mod tests {
             [0.0, 0.0, 10.0, 0.0, 0.0, 0.0]
         );
         // Compliance centre at the peg tip.
-        assert_eq!(s.controller.flange_from_control, flange_from_tip_of(&s.sim));
+        assert_eq!(s.controller.flange_from_control, s.sim.flange_from_tip());
         let clearance = s.sim.geometry.hole_diameter_m - s.sim.geometry.peg_diameter_m;
         assert!((clearance - 1e-4).abs() < 1e-12);
     }
