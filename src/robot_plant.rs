@@ -267,12 +267,16 @@ impl RobotPlant {
     /// waits until it runs. Refuses a robot that is not in remote control (if required), not
     /// in normal safety mode, or not running (robot mode).
     pub fn connect(config: RobotConfig) -> Result<RobotPlant, ConnectError> {
-        if !(config.accel_m_per_s2 > 0.0 && config.stop_accel_m_per_s2 > 0.0) {
+        if config.accel_m_per_s2.is_nan()
+            || config.stop_accel_m_per_s2.is_nan()
+            || config.accel_m_per_s2 <= 0.0
+            || config.stop_accel_m_per_s2 <= 0.0
+        {
             return Err(ConnectError::Invalid(
                 "accelerations must be positive".into(),
             ));
         }
-        if !(config.ft_stall_s > 0.0) || config.rtde_stall_cycles == 0 {
+        if config.ft_stall_s.is_nan() || config.ft_stall_s <= 0.0 || config.rtde_stall_cycles == 0 {
             return Err(ConnectError::Invalid(
                 "stall limits must be positive".into(),
             ));

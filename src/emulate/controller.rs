@@ -227,26 +227,28 @@ impl Controller {
     pub fn write_inputs(&mut self, fields: &[(String, Value)]) {
         let now = self.time_s();
         for (name, value) in fields {
-            if let Some(n) = register(name, "input_int_register_") {
-                if let Value::Int32(v) = value {
-                    self.input_int[n] = *v;
-                    if n == script::MODE_REGISTER {
-                        if let Some(Running::Peghole {
-                            watchdog_last_s, ..
-                        }) = &mut self.running
+            match (name.as_str(), value) {
+                (_, Value::Int32(v)) => {
+                    if let Some(n) = register(name, "input_int_register_") {
+                        self.input_int[n] = *v;
+                        if n == script::MODE_REGISTER
+                            && let Some(Running::Peghole {
+                                watchdog_last_s, ..
+                            }) = &mut self.running
                         {
                             *watchdog_last_s = now;
                         }
                     }
                 }
-            } else if let Some(n) = register(name, "input_double_register_") {
-                if let Value::Double(v) = value {
-                    self.input_double[n] = *v;
-                }
-            } else if name == "speed_slider_fraction" {
-                if let Value::Double(v) = value {
+                ("speed_slider_fraction", Value::Double(v)) => {
                     self.speed_slider_fraction = v.clamp(0.0, 1.0);
                 }
+                (_, Value::Double(v)) => {
+                    if let Some(n) = register(name, "input_double_register_") {
+                        self.input_double[n] = *v;
+                    }
+                }
+                _ => {}
             }
         }
     }

@@ -137,7 +137,7 @@ impl Connection {
             return;
         }
         let Some(out) = &self.output else { return };
-        if snapshot.tick % out.divider != 0 {
+        if !snapshot.tick.is_multiple_of(out.divider) {
             return;
         }
         if self.tx_pos < self.tx_buf.len() {

@@ -229,7 +229,7 @@ impl RdtRecord {
 
     /// Decodes a datagram of one or more records (buffered mode sends N × 36 bytes).
     pub fn decode_datagram(bytes: &[u8]) -> Result<Vec<RdtRecord>, DecodeError> {
-        if bytes.is_empty() || bytes.len() % RECORD_LEN != 0 {
+        if bytes.is_empty() || !bytes.len().is_multiple_of(RECORD_LEN) {
             return Err(DecodeError::WrongLength {
                 what: "RDT datagram (a multiple of 36 bytes)",
                 expected: (bytes.len() / RECORD_LEN).max(1) * RECORD_LEN,
@@ -343,7 +343,7 @@ fn newtons_per(unit: &str) -> Option<f64> {
         "N" => 1.0,
         "kN" => 1000.0,
         "lbf" => 4.448_221_615_260_5,
-        "klbf" => 4448.221_615_260_5,
+        "klbf" => 4_448.221_615_260_5,
         "kgf" | "kg" => 9.806_65,
         "g" => 9.806_65e-3,
         _ => return None,
