@@ -199,3 +199,35 @@ fn pynetft_streams_and_biases_wrenches() {
         assert_eq!(out[counter], 0, "{counter}: {out}");
     }
 }
+
+#[test]
+fn ur_rtde_receive_interface_works_with_a_cb3_personality() {
+    // 3.15: ur_rtde asks for 125 Hz and its 57-name list (protocols.md §1.8).
+    let _e = emulate(&[
+        "--host",
+        "127.0.0.23",
+        "--kinematic",
+        "--cb3",
+        "--netft-http-port",
+        "18023",
+    ]);
+    let out = run_peer(
+        "ur_rtde_receive.py",
+        &["127.0.0.23"],
+        Duration::from_secs(30),
+    );
+    let pose: Vec<f64> = out["pose"]
+        .as_array()
+        .expect("pose list")
+        .iter()
+        .map(f)
+        .collect();
+    let t = KinematicArm::default_pose().translation.vector;
+    assert_eq!(&pose[..3], &[t.x, t.y, t.z], "{out}");
+    assert_eq!(out["robot_mode"], 7);
+    // 125 Hz polled every 10 ms for 1 s.
+    assert!(
+        out["distinct_timestamps"].as_u64().is_some_and(|n| n > 20),
+        "{out}"
+    );
+}
