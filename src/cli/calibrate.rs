@@ -1,12 +1,400 @@
-//! `peghole calibrate` (not yet implemented).
+//! `peghole calibrate`: fit the wrist F/T sensor's calibration from static samples, or print a
+//! pose plan to record them at.
+//!
+//! The input source is an enum ([`Source`]) so that later sources (`--sim`, `--robot`,
+//! `--from-log`) only add a variant and a loader; the fit and the output ([`report_and_write`],
+//! [`print_report`]) are shared.
 
+use std::fmt::Write as _;
+use std::io::Write as _;
+use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 
+use anyhow::{Context, bail};
+use ft_calib::{Calibration, CalibrationReport, FitOptions, Model, Sample, Wrench};
+use nalgebra::{UnitQuaternion, Vector3};
+
 /// Flags of `peghole calibrate`.
-#[derive(Debug, clap::Args)]
-pub struct Args {}
+#[derive(Debug, Clone, clap::Args)]
+pub struct Args {
+    /// Static samples: CSV with a header row; columns found by name (extra columns ignored):
+    /// tcp_rx,tcp_ry,tcp_rz (flange rotation vector in the base, rad, as UR reports it) and
+    /// fx,fy,fz,tx,ty,tz (raw sensor reading in the sensor frame, N and N·m). tcp_x,tcp_y,tcp_z
+    /// may be present and are not needed.
+    #[arg(long, value_name = "FILE.csv", required_unless_present = "plan")]
+    pub samples: Option<PathBuf>,
+
+    /// Model: the paper's (level base, mounting angle about the flange axis only), the full
+    /// one (mounting rotation and base tilt), or auto (full only where an F-test needs it).
+    #[arg(long, value_enum, default_value_t = ModelArg::Auto)]
+    pub model: ModelArg,
+
+    /// Print the result as JSON instead of the readable report.
+    #[arg(long)]
+    pub json: bool,
+
+    /// Also write the result as JSON to FILE (atomically: nothing is written on failure).
+    #[arg(short = 'o', long = "output", value_name = "FILE")]
+    pub output: Option<PathBuf>,
+
+    /// Fit every sample by plain least squares, without outlier rejection.
+    #[arg(long)]
+    pub no_robust: bool,
+
+    /// Print N flange orientations (rotation vectors, rad) that make the fit well-conditioned,
+    /// instead of fitting.
+    #[arg(long, value_name = "N", conflicts_with = "samples")]
+    pub plan: Option<usize>,
+}
+
+/// `--model`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub enum ModelArg {
+    /// Level base, mounting angle θ about the flange z axis (Zou et al., eqs. 1–21).
+    Paper,
+    /// Full mounting rotation and gravity direction in the base.
+    Full,
+    /// Paper unless the residuals show the full model is needed.
+    Auto,
+}
+
+impl From<ModelArg> for Model {
+    fn from(m: ModelArg) -> Model {
+        match m {
+            ModelArg::Paper => Model::Paper,
+            ModelArg::Full => Model::Full,
+            ModelArg::Auto => Model::Auto,
+        }
+    }
+}
+
+/// Where the samples come from.
+#[derive(Debug, Clone, PartialEq)]
+#[non_exhaustive]
+pub enum Source {
+    /// A samples CSV (`--samples`).
+    SamplesCsv(PathBuf),
+}
+
+impl Args {
+    /// The fit options these flags ask for.
+    pub fn fit_options(&self) -> FitOptions {
+        FitOptions {
+            model: self.model.into(),
+            robust: !self.no_robust,
+            ..FitOptions::default()
+        }
+    }
+
+    /// The input source these flags name.
+    pub fn source(&self) -> anyhow::Result<Source> {
+        match &self.samples {
+            Some(path) => Ok(Source::SamplesCsv(path.clone())),
+            None => bail!("no input: give --samples FILE.csv (or --plan N for a pose plan)"),
+        }
+    }
+}
 
 /// Runs `peghole calibrate`.
-pub fn run(_args: Args) -> anyhow::Result<ExitCode> {
-    anyhow::bail!("`peghole calibrate` is not implemented yet")
+pub fn run(args: Args) -> anyhow::Result<ExitCode> {
+    if let Some(n) = args.plan {
+        print_plan(n, args.json)?;
+        return Ok(ExitCode::SUCCESS);
+    }
+    let samples = match args.source()? {
+        Source::SamplesCsv(path) => read_samples_csv(&path)?,
+    };
+    let report = ft_calib::fit(&samples, &args.fit_options()).context("calibration failed")?;
+    report_and_write(&report, &args, None)?;
+    Ok(ExitCode::SUCCESS)
+}
+
+/// Writes `-o FILE` (if given) and prints the report (JSON with `--json`), with the true
+/// calibration side by side when one is known (simulation).
+pub fn report_and_write(
+    report: &CalibrationReport,
+    args: &Args,
+    truth: Option<&Calibration>,
+) -> anyhow::Result<()> {
+    if let Some(path) = &args.output {
+        let text = report_json(report)?;
+        write_atomically(path, text.as_bytes())
+            .with_context(|| format!("cannot write {}", path.display()))?;
+    }
+    print_report(report, args.json, truth)
+}
+
+/// Prints the report on stdout: JSON (`json`) or the readable form, with `truth` side by side.
+pub fn print_report(
+    report: &CalibrationReport,
+    json: bool,
+    truth: Option<&Calibration>,
+) -> anyhow::Result<()> {
+    let text = if json {
+        report_json(report)?
+    } else {
+        format_report(report, truth)
+    };
+    let mut out = std::io::stdout().lock();
+    out.write_all(text.as_bytes())
+        .and_then(|()| out.flush())
+        .context("cannot write to stdout")
+}
+
+/// The report as pretty JSON with a trailing newline.
+pub fn report_json(report: &CalibrationReport) -> anyhow::Result<String> {
+    let mut text = serde_json::to_string_pretty(report).context("cannot encode the report")?;
+    text.push('\n');
+    Ok(text)
+}
+
+/// The readable report.
+pub fn format_report(report: &CalibrationReport, truth: Option<&Calibration>) -> String {
+    let c = &report.calibration;
+    let e = &report.std_err;
+    let mut s = String::new();
+    let _ = writeln!(s, "model: {} — {}", c.model().name(), report.model_reason);
+    let _ = write!(s, "samples: {} used", report.samples_used);
+    if report.outliers.is_empty() {
+        let _ = writeln!(s, ", no outliers");
+    } else {
+        let rows: Vec<String> = report.outliers.iter().map(usize::to_string).collect();
+        let _ = writeln!(
+            s,
+            ", {} outliers excluded (0-based data rows): {}",
+            report.outliers.len(),
+            rows.join(", ")
+        );
+    }
+    let _ = writeln!(
+        s,
+        "{:<28} {:>36}   {:>30}{}",
+        "parameter",
+        "identified",
+        "± std err",
+        if truth.is_some() { "   true" } else { "" }
+    );
+    let row3 = |s: &mut String, name: &str, v: [f64; 3], se: [f64; 3], t: Option<[f64; 3]>| {
+        let _ = write!(
+            s,
+            "{name:<28} [{:>10.5}, {:>10.5}, {:>10.5}]   [{:>8.2e}, {:>8.2e}, {:>8.2e}]",
+            v[0], v[1], v[2], se[0], se[1], se[2]
+        );
+        if let Some(t) = t {
+            let _ = write!(s, "   [{:.5}, {:.5}, {:.5}]", t[0], t[1], t[2]);
+        }
+        s.push('\n');
+    };
+    let row1 = |s: &mut String, name: &str, v: f64, se: f64, t: Option<f64>| {
+        let _ = write!(s, "{name:<28} {v:>36.6}   {se:>30.2e}");
+        if let Some(t) = t {
+            let _ = write!(s, "   {t:.6}");
+        }
+        s.push('\n');
+    };
+    let bias = c.bias_in_sensor();
+    row3(
+        &mut s,
+        "bias force (N)",
+        bias.force.into(),
+        e.bias_force,
+        truth.map(|t| t.bias_in_sensor().force.into()),
+    );
+    row3(
+        &mut s,
+        "bias torque (N·m)",
+        bias.torque.into(),
+        e.bias_torque,
+        truth.map(|t| t.bias_in_sensor().torque.into()),
+    );
+    row1(
+        &mut s,
+        "tool weight G (N)",
+        c.gravity_n(),
+        e.gravity_n,
+        truth.map(Calibration::gravity_n),
+    );
+    row1(
+        &mut s,
+        "tool mass (kg)",
+        c.mass_kg(),
+        e.mass_kg,
+        truth.map(Calibration::mass_kg),
+    );
+    row3(
+        &mut s,
+        "centroid in sensor (m)",
+        (*c.centroid_in_sensor_m()).into(),
+        e.centroid_m,
+        truth.map(|t| (*t.centroid_in_sensor_m()).into()),
+    );
+    row1(
+        &mut s,
+        "mounting angle θ (deg)",
+        c.mounting_angle_rad().to_degrees(),
+        e.mounting_angle_rad.to_degrees(),
+        truth.map(|t| t.mounting_angle_rad().to_degrees()),
+    );
+    let rpy = |q: &UnitQuaternion<f64>| {
+        let (r, p, y) = q.euler_angles();
+        [r.to_degrees(), p.to_degrees(), y.to_degrees()]
+    };
+    row3(
+        &mut s,
+        "R_SW roll/pitch/yaw (deg)",
+        rpy(c.sensor_from_wrist()),
+        e.rotation_sensor_from_wrist.map(f64::to_degrees),
+        truth.map(|t| rpy(t.sensor_from_wrist())),
+    );
+    row3(
+        &mut s,
+        "gravity dir in base",
+        c.gravity_dir_in_base().into_inner().into(),
+        e.gravity_dir_in_base.unwrap_or([0.0; 3]),
+        truth.map(|t| t.gravity_dir_in_base().into_inner().into()),
+    );
+    if let Some(g) = &report.paper_gravity {
+        let _ = writeln!(
+            s,
+            "paper's G estimates (eq. 18): {:.5} N from z, {:.5} N from x/y; kept {:.5} N (θ fixed)",
+            g.from_z_column_n, g.from_xy_columns_n, g.constrained_n
+        );
+    }
+    let _ = writeln!(
+        s,
+        "residual RMS: force {:.5} N, torque {:.6} N·m",
+        report.residual_rms_force_n, report.residual_rms_torque_nm
+    );
+    let _ = writeln!(
+        s,
+        "condition number {:.1}, gravity directions within {:.1}° of their mean",
+        report.condition_number, report.gravity_spread_deg
+    );
+    for w in &report.warnings {
+        let _ = writeln!(s, "warning: {w}");
+    }
+    s
+}
+
+fn print_plan(n: usize, json: bool) -> anyhow::Result<()> {
+    let plan = ft_calib::plan_poses(n).context("cannot plan poses")?;
+    let mut text = String::new();
+    if json {
+        text = serde_json::to_string_pretty(&plan).context("cannot encode the plan")?;
+        text.push('\n');
+    } else {
+        text.push_str("tcp_rx,tcp_ry,tcp_rz\n");
+        for rv in &plan.flange_rotation_vectors_in_base {
+            let _ = writeln!(text, "{:.6},{:.6},{:.6}", rv.x, rv.y, rv.z);
+        }
+        eprintln!(
+            "{n} flange orientations (UR rotation vectors, rad; tool pointing down, tilted up to \
+             {:.0}° and turned ±{:.0}° about its axis); full-model condition number {:.1}",
+            ft_calib::PLAN_MAX_TILT_RAD.to_degrees(),
+            ft_calib::PLAN_MAX_YAW_RAD.to_degrees(),
+            plan.condition_number
+        );
+    }
+    std::io::stdout()
+        .lock()
+        .write_all(text.as_bytes())
+        .context("cannot write to stdout")
+}
+
+/// Columns read from the samples CSV, in `Sample` order.
+const COLUMNS: [&str; 9] = [
+    "tcp_rx", "tcp_ry", "tcp_rz", "fx", "fy", "fz", "tx", "ty", "tz",
+];
+
+/// Reads a samples CSV. Errors name the data row (0-based, as outliers are reported), the
+/// file line, the column and the value.
+pub fn read_samples_csv(path: &Path) -> anyhow::Result<Vec<Sample>> {
+    let file = std::fs::File::open(path)
+        .with_context(|| format!("cannot read samples file {}", path.display()))?;
+    let mut reader = csv::ReaderBuilder::new()
+        .trim(csv::Trim::All)
+        .from_reader(std::io::BufReader::with_capacity(1 << 16, file));
+    let headers = reader
+        .byte_headers()
+        .with_context(|| format!("cannot read the header row of {}", path.display()))?
+        .clone();
+    let mut index = [0usize; 9];
+    for (slot, name) in index.iter_mut().zip(COLUMNS) {
+        *slot = headers
+            .iter()
+            .position(|h| h == name.as_bytes())
+            .with_context(|| {
+                format!(
+                    "{}: missing column `{name}` (header has: {})",
+                    path.display(),
+                    headers
+                        .iter()
+                        .map(String::from_utf8_lossy)
+                        .collect::<Vec<_>>()
+                        .join(",")
+                )
+            })?;
+    }
+    let mut samples = Vec::new();
+    let mut record = csv::ByteRecord::new();
+    let mut row = 0usize;
+    loop {
+        let more = reader
+            .read_byte_record(&mut record)
+            .with_context(|| format!("{}: data row {row}: malformed CSV", path.display()))?;
+        if !more {
+            break;
+        }
+        let line = record.position().map_or(0, |p| p.line());
+        let mut v = [0.0_f64; 9];
+        for ((value, &col), name) in v.iter_mut().zip(&index).zip(COLUMNS) {
+            let field = record.get(col).unwrap_or_default();
+            let text = std::str::from_utf8(field).unwrap_or("<not UTF-8>");
+            let parsed: f64 = text.parse().map_err(|_| {
+                anyhow::anyhow!(
+                    "{}: data row {row} (line {line}), column `{name}`: {text:?} is not a number",
+                    path.display()
+                )
+            })?;
+            if !parsed.is_finite() {
+                bail!(
+                    "{}: data row {row} (line {line}), column `{name}`: {text:?} is not finite",
+                    path.display()
+                );
+            }
+            *value = parsed;
+        }
+        samples.push(Sample {
+            base_from_flange_rotation: UnitQuaternion::from_scaled_axis(Vector3::new(
+                v[0], v[1], v[2],
+            )),
+            wrench_raw_in_sensor: Wrench::from_array([v[3], v[4], v[5], v[6], v[7], v[8]]),
+        });
+        row += 1;
+    }
+    Ok(samples)
+}
+
+/// Writes `bytes` to `path` through a temporary file in the same directory and a rename, so
+/// `path` is either left untouched or holds the complete new content.
+fn write_atomically(path: &Path, bytes: &[u8]) -> std::io::Result<()> {
+    let dir = match path.parent() {
+        Some(d) if !d.as_os_str().is_empty() => d.to_path_buf(),
+        _ => PathBuf::from("."),
+    };
+    let name = path
+        .file_name()
+        .map(|n| n.to_string_lossy().into_owned())
+        .unwrap_or_else(|| "output".into());
+    let tmp = dir.join(format!(".{name}.tmp-{}", std::process::id()));
+    let result = (|| {
+        let mut f = std::fs::File::create(&tmp)?;
+        f.write_all(bytes)?;
+        f.sync_all()?;
+        std::fs::rename(&tmp, path)
+    })();
+    if result.is_err() {
+        let _ = std::fs::remove_file(&tmp);
+    }
+    result
 }

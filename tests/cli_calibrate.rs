@@ -1,0 +1,245 @@
+//! `peghole calibrate`, run as a user would: the real binary on CSV files.
+
+use std::path::{Path, PathBuf};
+
+use assert_cmd::Command;
+use predicates::prelude::*;
+
+fn data(name: &str) -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("tests/data")
+        .join(name)
+}
+
+fn peghole() -> Command {
+    Command::cargo_bin("peghole").expect("binary built")
+}
+
+fn json_of(args: &[&str]) -> serde_json::Value {
+    let out = peghole().args(args).output().expect("runs");
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    serde_json::from_slice(&out.stdout).expect("stdout is JSON")
+}
+
+fn close(v: &serde_json::Value, expected: f64) -> bool {
+    v.as_f64().is_some_and(|x| (x - expected).abs() < 1e-9)
+}
+
+#[test]
+fn golden_csv_gives_the_hand_computed_calibration() {
+    let golden = data("calib-golden-6.csv");
+    let j = json_of(&["calibrate", "--samples", golden.to_str().unwrap(), "--json"]);
+    assert_eq!(j["model"], "paper", "{j}");
+    assert!(close(&j["gravity_n"], 10.0), "{j}");
+    assert!(close(&j["mass_kg"], 10.0 / 9.80665));
+    for (k, e) in [(0, 1.0), (1, 2.0), (2, 3.0)] {
+        assert!(close(&j["bias_force"][k], e));
+    }
+    for (k, e) in [(0, 0.1), (1, 0.2), (2, 0.3)] {
+        assert!(close(&j["bias_torque"][k], e));
+    }
+    assert!(close(&j["centroid_m"][2], 0.1));
+    assert!(close(&j["mounting_angle_rad"], 0.0));
+    assert!(close(&j["rotation_sensor_from_wrist"][0][0], 1.0));
+    assert!(close(&j["gravity_dir_in_base"][2], -1.0));
+    assert_eq!(j["outliers"], serde_json::json!([]));
+    assert_eq!(j["samples_used"], 6);
+    for key in [
+        "residual_rms_force_n",
+        "residual_rms_torque_nm",
+        "condition_number",
+        "std_err",
+    ] {
+        assert!(!j[key].is_null(), "missing {key}");
+    }
+    for key in [
+        "bias_force",
+        "bias_torque",
+        "gravity_n",
+        "mass_kg",
+        "centroid_m",
+        "mounting_angle_rad",
+        "rotation_sensor_from_wrist",
+    ] {
+        assert!(!j["std_err"][key].is_null(), "std_err lacks {key}");
+    }
+}
+
+#[test]
+fn readable_report_and_output_file() {
+    let dir = tempfile::tempdir().expect("tempdir");
+    let out = dir.path().join("calib.json");
+    peghole()
+        .args(["calibrate", "--samples"])
+        .arg(data("calib-golden-6.csv"))
+        .arg("-o")
+        .arg(&out)
+        .assert()
+        .success()
+        .stdout(
+            predicate::str::contains("tool weight G (N)")
+                .and(predicate::str::contains("residual RMS")),
+        );
+    let j: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&out).expect("written")).expect("JSON");
+    assert!(close(&j["gravity_n"], 10.0));
+    // The written file is a loadable calibration.
+    let c: ft_calib::Calibration = serde_json::from_value(j).expect("loads as a Calibration");
+    assert!((c.gravity_n() - 10.0).abs() < 1e-9);
+}
+
+#[test]
+fn every_model_flag_works_on_real_data() {
+    let real = data("ftcal-axia80/samples-100.csv");
+    for model in ["paper", "full", "auto"] {
+        let j = json_of(&[
+            "calibrate",
+            "--samples",
+            real.to_str().unwrap(),
+            "--model",
+            model,
+            "--json",
+        ]);
+        if model != "auto" {
+            assert_eq!(j["model"], model);
+        }
+        let rms = j["residual_rms_force_n"].as_f64().expect("number");
+        assert!(rms > 0.0 && rms < 1.0, "{model}: {rms}");
+    }
+}
+
+#[test]
+fn plan_prints_n_rotation_vectors() {
+    let out = peghole()
+        .args(["calibrate", "--plan", "12"])
+        .output()
+        .expect("runs");
+    assert!(out.status.success());
+    let text = String::from_utf8(out.stdout).expect("utf8");
+    let lines: Vec<&str> = text.lines().collect();
+    assert_eq!(lines[0], "tcp_rx,tcp_ry,tcp_rz");
+    assert_eq!(lines.len(), 13);
+    for l in &lines[1..] {
+        let v: Vec<f64> = l.split(',').map(|x| x.parse().expect("number")).collect();
+        assert_eq!(v.len(), 3);
+    }
+    let j = json_of(&["calibrate", "--plan", "12", "--json"]);
+    assert_eq!(
+        j["flange_rotation_vectors_in_base"]
+            .as_array()
+            .map(Vec::len),
+        Some(12)
+    );
+    assert!(j["condition_number"].as_f64().is_some_and(|k| k < 100.0));
+    peghole()
+        .args(["calibrate", "--plan", "2"])
+        .assert()
+        .failure()
+        .stderr(predicate::str::contains("at least 4"));
+}
+
+/// Runs the command on `csv` with `-o` pointing at an existing file, and checks it fails
+/// with `message` and leaves the file untouched.
+fn fails_without_touching_output(csv: &str, message: &str) {
+    let dir = tempfile::tempdir().expect("tempdir");
+    let input = dir.path().join("in.csv");
+    std::fs::write(&input, csv).expect("write input");
+    let out = dir.path().join("out.json");
+    std::fs::write(&out, "previous").expect("write output");
+    peghole()
+        .args(["calibrate", "--samples"])
+        .arg(&input)
+        .arg("-o")
+        .arg(&out)
+        .assert()
+        .failure()
+        .code(1)
+        .stderr(predicate::str::contains(message));
+    assert_eq!(
+        std::fs::read_to_string(&out).expect("still there"),
+        "previous"
+    );
+    let leftovers = std::fs::read_dir(dir.path()).expect("dir").count();
+    assert_eq!(leftovers, 2, "temporary file left behind");
+}
+
+fn golden_text() -> String {
+    std::fs::read_to_string(data("calib-golden-6.csv")).expect("fixture")
+}
+
+#[test]
+fn missing_column_is_named() {
+    let text = golden_text().replace(",fz,", ",force_z,");
+    fails_without_touching_output(&text, "missing column `fz`");
+}
+
+#[test]
+fn unparsable_number_names_row_column_and_value() {
+    let text = golden_text().replacen(",13,", ",1x3,", 1);
+    fails_without_touching_output(
+        &text,
+        "data row 4 (line 6), column `fz`: \"1x3\" is not a number",
+    );
+}
+
+#[test]
+fn non_finite_number_names_row_column_and_value() {
+    let text = golden_text().replacen(",-0.9,", ",NaN,", 1);
+    fails_without_touching_output(
+        &text,
+        "data row 1 (line 3), column `tx`: \"NaN\" is not finite",
+    );
+}
+
+#[test]
+fn too_few_samples_is_reported() {
+    let text: String = golden_text()
+        .lines()
+        .take(3)
+        .map(|l| format!("{l}\n"))
+        .collect();
+    fails_without_touching_output(
+        &text,
+        "too few samples for the paper model: 2 usable, at least 3",
+    );
+}
+
+#[test]
+fn degenerate_pose_set_is_reported() {
+    // The same orientation six times, tiny changes in the readings.
+    let mut text = String::from("tcp_rx,tcp_ry,tcp_rz,fx,fy,fz,tx,ty,tz\n");
+    for i in 0..6 {
+        let e = 0.001 * i as f64;
+        text.push_str(&format!("3.14159,0.001,0,{e},0,10,0,{e},0\n"));
+    }
+    fails_without_touching_output(&text, "degenerate pose set");
+}
+
+#[test]
+fn unreadable_file_is_reported() {
+    let dir = tempfile::tempdir().expect("tempdir");
+    let out = dir.path().join("out.json");
+    peghole()
+        .args(["calibrate", "--samples"])
+        .arg(dir.path().join("no-such.csv"))
+        .arg("-o")
+        .arg(&out)
+        .assert()
+        .failure()
+        .code(1)
+        .stderr(
+            predicate::str::contains("cannot read samples file")
+                .and(predicate::str::contains("no-such.csv")),
+        );
+    assert!(!out.exists());
+}
+
+#[test]
+fn ragged_row_is_reported() {
+    let text = format!("{}1,2,3\n", golden_text());
+    fails_without_touching_output(&text, "data row 6");
+}
