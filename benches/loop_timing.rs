@@ -116,7 +116,7 @@ fn main() {
     );
     println!("  F/T records lost: {lost}, reordered: {reordered}");
     println!(
-        "  of the missed cycles, skipped by the emulator's own ticker: {}",
+        "  cycles the emulator's own ticker skipped (host too busy; not in the count above): {}",
         emulator.skipped_cycles()
     );
     drop(plant);
