@@ -1,6 +1,6 @@
 //! Calibration of the simulated sensor: drive the simulated arm through `ft_calib::plan_poses`,
-//! hold each pose, average the raw readings, and fit — exactly what `peghole calibrate --robot`
-//! does on the real arm, so the compensation used by `insert --sim` comes from identified, not
+//! hold each pose, average the raw readings, and fit — what a calibration on the real arm does,
+//! so the compensation used by `insert --sim` comes from identified, not
 //! true, parameters.
 //!
 //! Each pose is a kinematic teleport (`Sim::set_flange_pose`) with the tool well clear of the

@@ -2,12 +2,12 @@
 //! (`ft-calib`, `admittance`), the simulator (`sim`), hardware I/O (`ur-io`) and the run log
 //! (`peghole-log`) into commands.
 
-pub mod cli;
-pub mod plant;
-pub mod task;
 pub mod calib_sim;
+pub mod cli;
+pub mod emulate;
+pub mod plant;
+pub mod robot_plant;
 pub mod run;
 pub mod scenario;
 pub mod sim_plant;
-pub mod emulate;
-pub mod robot_plant;
+pub mod task;

@@ -13,6 +13,10 @@ use std::process::ExitCode;
 use anyhow::{Context, bail};
 use ft_calib::{Calibration, CalibrationReport, FitOptions, Model, Sample, Wrench};
 use nalgebra::{UnitQuaternion, Vector3};
+use peghole_log::Logger;
+
+use crate::cli::calibrate_sources as sources;
+use crate::scenario::Scenario;
 
 /// Flags of `peghole calibrate`.
 #[derive(Debug, Clone, clap::Args)]
@@ -21,8 +25,42 @@ pub struct Args {
     /// tcp_rx,tcp_ry,tcp_rz (flange rotation vector in the base, rad, as UR reports it) and
     /// fx,fy,fz,tx,ty,tz (raw sensor reading in the sensor frame, N and N·m). tcp_x,tcp_y,tcp_z
     /// may be present and are not needed.
-    #[arg(long, value_name = "FILE.csv", required_unless_present = "plan")]
+    #[arg(long, value_name = "FILE.csv", required_unless_present_any = ["plan", "sim", "from_log"], conflicts_with_all = ["sim", "from_log"])]
     pub samples: Option<PathBuf>,
+
+    /// Calibrate the simulated cell: drive the simulated arm through a pose plan, record static
+    /// samples, fit, and print identified vs. true parameters side by side.
+    #[arg(long, conflicts_with = "from_log")]
+    pub sim: bool,
+
+    /// Re-run the calibration on the static samples a logged calibration run recorded.
+    #[arg(long, value_name = "FILE.mcap")]
+    pub from_log: Option<PathBuf>,
+
+    /// With --sim: the scenario file (default: the built-in cell).
+    #[arg(long, value_name = "FILE.toml", requires = "sim")]
+    pub scenario: Option<PathBuf>,
+
+    /// With --sim: the random seed (sensor noise).
+    #[arg(long, default_value_t = 1, requires = "sim")]
+    pub seed: u64,
+
+    /// With --sim: number of static poses to record.
+    #[arg(long, default_value_t = 24, requires = "sim")]
+    pub poses: usize,
+
+    /// With --sim: the run log to write (default: a timestamped file under ./runs/).
+    #[arg(
+        long,
+        value_name = "FILE.mcap",
+        requires = "sim",
+        conflicts_with = "no_log"
+    )]
+    pub log: Option<PathBuf>,
+
+    /// With --sim: write no run log.
+    #[arg(long, requires = "sim")]
+    pub no_log: bool,
 
     /// Model: the paper's (level base, mounting angle about the flange axis only), the full
     /// one (mounting rotation and base tilt), or auto (full only where an F-test needs it).
@@ -43,7 +81,7 @@ pub struct Args {
 
     /// Print N flange orientations (rotation vectors, rad) that make the fit well-conditioned,
     /// instead of fitting.
-    #[arg(long, value_name = "N", conflicts_with = "samples")]
+    #[arg(long, value_name = "N", conflicts_with_all = ["samples", "sim", "from_log"])]
     pub plan: Option<usize>,
 }
 
@@ -74,6 +112,10 @@ impl From<ModelArg> for Model {
 pub enum Source {
     /// A samples CSV (`--samples`).
     SamplesCsv(PathBuf),
+    /// The simulated cell (`--sim`).
+    Sim,
+    /// A run log's `/calib/sample` channel (`--from-log`).
+    Log(PathBuf),
 }
 
 impl Args {
@@ -88,9 +130,14 @@ impl Args {
 
     /// The input source these flags name.
     pub fn source(&self) -> anyhow::Result<Source> {
-        match &self.samples {
-            Some(path) => Ok(Source::SamplesCsv(path.clone())),
-            None => bail!("no input: give --samples FILE.csv (or --plan N for a pose plan)"),
+        match (&self.samples, self.sim, &self.from_log) {
+            (Some(path), _, _) => Ok(Source::SamplesCsv(path.clone())),
+            (None, true, _) => Ok(Source::Sim),
+            (None, false, Some(path)) => Ok(Source::Log(path.clone())),
+            (None, false, None) => bail!(
+                "no input: give --samples FILE.csv, --sim or --from-log FILE.mcap (or --plan N \
+                 for a pose plan)"
+            ),
         }
     }
 }
@@ -103,9 +150,65 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
     }
     let samples = match args.source()? {
         Source::SamplesCsv(path) => read_samples_csv(&path)?,
+        Source::Log(path) => sources::samples_from_log(&path)?,
+        Source::Sim => return run_sim(&args),
     };
     let report = ft_calib::fit(&samples, &args.fit_options()).context("calibration failed")?;
     report_and_write(&report, &args, None)?;
+    Ok(ExitCode::SUCCESS)
+}
+
+/// `--sim`: calibrate the simulated cell, log the run, print identified vs. true.
+fn run_sim(args: &Args) -> anyhow::Result<ExitCode> {
+    let scenario = match &args.scenario {
+        Some(path) => Scenario::load(path)?,
+        None => Scenario::default(),
+    };
+    let log_path = crate::cli::insert::log_path(args.log.as_deref(), args.no_log, "calibrate")?;
+    let logger = match &log_path {
+        Some(path) => {
+            let meta =
+                crate::cli::insert::run_meta(&scenario, "calibrate --sim", args.seed, None, false)?;
+            Some(
+                Logger::create(path, &meta)
+                    .with_context(|| format!("creating the run log {}", path.display()))?,
+            )
+        }
+        None => None,
+    };
+    let result = sources::calibrate_in_sim(
+        &scenario,
+        args.seed,
+        args.poses,
+        &args.fit_options(),
+        logger.as_ref(),
+    );
+    // Finish the log whatever happened: the samples recorded so far are kept.
+    if let Some(logger) = logger {
+        let summary = logger.finish().context("finishing the run log")?;
+        eprintln!("log: {}", summary.path.display());
+    }
+    let run = result?;
+    if let Some(path) = &args.output {
+        let text = report_json(&run.report)?;
+        write_atomically(path, text.as_bytes())
+            .with_context(|| format!("cannot write {}", path.display()))?;
+    }
+    if args.json {
+        let mut value = serde_json::to_value(&run.report).context("cannot encode the report")?;
+        let truth = serde_json::to_value(&run.truth).context("cannot encode the truth")?;
+        if let serde_json::Value::Object(map) = &mut value {
+            map.insert("truth".into(), truth);
+        }
+        let mut text = serde_json::to_string_pretty(&value).context("cannot encode the report")?;
+        text.push('\n');
+        std::io::stdout()
+            .lock()
+            .write_all(text.as_bytes())
+            .context("cannot write to stdout")?;
+    } else {
+        print_report(&run.report, false, Some(&run.truth))?;
+    }
     Ok(ExitCode::SUCCESS)
 }
 

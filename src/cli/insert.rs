@@ -20,6 +20,7 @@ use crate::robot_plant::{CountsSource, RobotConfig, RobotPlant};
 use crate::run::{LogSink, PhaseSpan, RunReport, phase_names, pose_array, run_insertion};
 use crate::scenario::Scenario;
 use crate::sim_plant::run_sim_insertion;
+use crate::task::TaskGeometry;
 
 /// Flags of `peghole insert`.
 #[derive(Debug, clap::Args)]
@@ -85,8 +86,10 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
             calibration: Box::new(load_calibration(path)?),
         },
         (None, Some(_)) => bail!(
-            "--robot refuses to start without a sensor calibration: run `peghole calibrate \
-             --robot HOST --ft HOST -o cal.json` and pass `--calibration cal.json`"
+            "--robot refuses to start without a sensor calibration: record static samples at the \
+             poses of `peghole calibrate --plan 24`, fit them with `peghole calibrate --samples \
+             FILE.csv -o cal.json` (against the emulator: `peghole calibrate --sim -o cal.json` \
+             with the emulator's scenario and seed) and pass `--calibration cal.json`"
         ),
         (None, None) => simulated_calibration(&scenario, args.seed)?,
     };
@@ -96,14 +99,14 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
     } else {
         "insert --sim"
     };
-    let log_path = log_path(args.log.as_deref(), args.no_log)?;
+    let log_path = log_path(args.log.as_deref(), args.no_log, "insert")?;
     let logger = match &log_path {
         Some(path) => {
             let meta = run_meta(
                 &scenario,
                 command,
                 args.seed,
-                calibration.get(),
+                Some(calibration.get()),
                 robot.is_some(),
             )?;
             Some(
@@ -284,8 +287,12 @@ fn simulated_calibration(scenario: &Scenario, seed: u64) -> anyhow::Result<Calib
     Ok(CalibrationSource::Simulated(Box::new(cal)))
 }
 
-/// The log file to write, creating `runs/` for the default name.
-fn log_path(explicit: Option<&Path>, no_log: bool) -> anyhow::Result<Option<PathBuf>> {
+/// The log file to write, creating `runs/` for the default name `runs/<command>-<UTC>.mcap`.
+pub(crate) fn log_path(
+    explicit: Option<&Path>,
+    no_log: bool,
+    command: &str,
+) -> anyhow::Result<Option<PathBuf>> {
     if no_log {
         return Ok(None);
     }
@@ -294,7 +301,9 @@ fn log_path(explicit: Option<&Path>, no_log: bool) -> anyhow::Result<Option<Path
     }
     let dir = PathBuf::from("runs");
     std::fs::create_dir_all(&dir).with_context(|| format!("creating {}", dir.display()))?;
-    Ok(Some(dir.join(format!("insert-{}.mcap", utc_timestamp()))))
+    Ok(Some(
+        dir.join(format!("{command}-{}.mcap", utc_timestamp())),
+    ))
 }
 
 /// `YYYYMMDDTHHMMSSZ` for now, UTC (civil-from-days, H. Hinnant's algorithm).
@@ -321,15 +330,23 @@ fn utc_timestamp() -> String {
     )
 }
 
-/// The log's run description.
-fn run_meta(
+/// The log's run description. `calibration` is `None` for a calibration run, which has none yet
+/// (the sensor frame is then the scenario's nominal mounting).
+pub(crate) fn run_meta(
     scenario: &Scenario,
     command: &str,
     seed: u64,
-    calibration: &Calibration,
+    calibration: Option<&Calibration>,
     robot: bool,
 ) -> anyhow::Result<RunMeta> {
-    let geometry = scenario.task_geometry(calibration);
+    let mut geometry = TaskGeometry {
+        base_from_hole: scenario.sim.base_from_hole(),
+        flange_from_tip: scenario.sim.flange_from_tip(),
+        flange_from_sensor: scenario.sim.flange_from_sensor(),
+    };
+    if let Some(calibration) = calibration {
+        geometry = scenario.task_geometry(calibration);
+    }
     let g = &scenario.sim.geometry;
     Ok(RunMeta {
         command: command.to_owned(),
@@ -338,7 +355,10 @@ fn run_meta(
         phase_names: phase_names(),
         config_toml: scenario.to_toml()?,
         gains_json: serde_json::to_string(&scenario.controller.gains)?,
-        calibration_json: serde_json::to_string(calibration)?,
+        calibration_json: match calibration {
+            Some(c) => serde_json::to_string(c)?,
+            None => String::new(),
+        },
         scene: SceneGeometry {
             peg_radius_m: 0.5 * g.peg_diameter_m,
             peg_length_m: g.peg_length_m,

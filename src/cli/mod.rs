@@ -8,6 +8,7 @@ use std::process::ExitCode;
 use clap::{Parser, Subcommand};
 
 pub mod calibrate;
+mod calibrate_sources;
 pub mod emulate;
 pub mod insert;
 pub mod log;

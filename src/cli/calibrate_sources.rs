@@ -1,0 +1,107 @@
+//! The sample sources of `peghole calibrate` beyond a CSV file: the simulated cell (`--sim`)
+//! and a run log that recorded static samples (`--from-log`).
+
+use std::path::Path;
+
+use anyhow::Context;
+use ft_calib::{
+    Calibration, CalibrationParts, CalibrationReport, FitOptions, ModelKind, Sample, Wrench,
+};
+use nalgebra::{Quaternion, Unit, UnitQuaternion};
+use peghole_log::{Level, Logger};
+use sim::{SensorTruth, Sim};
+
+use crate::calib_sim::{self, CalibSimOptions};
+use crate::run::pose_array;
+use crate::scenario::Scenario;
+
+/// A simulated calibration's result with the simulator's truth beside it.
+pub struct SimCalibrationRun {
+    /// The fit on the identified samples.
+    pub report: CalibrationReport,
+    /// The simulator's true sensor parameters, as a calibration of the same shape.
+    pub truth: Calibration,
+}
+
+/// Drives the simulated arm through the pose plan, logs every static sample to `logger` (when
+/// given), fits, and returns the fit with the truth.
+pub fn calibrate_in_sim(
+    scenario: &Scenario,
+    seed: u64,
+    poses: usize,
+    fit_options: &FitOptions,
+    logger: Option<&Logger>,
+) -> anyhow::Result<SimCalibrationRun> {
+    let mut sim = Sim::new(&scenario.sim, seed).context("building the simulated cell")?;
+    let handle = logger.map(Logger::handle);
+    let options = CalibSimOptions {
+        poses,
+        ..CalibSimOptions::default()
+    };
+    if let Some(h) = &handle {
+        h.log(
+            Level::Info,
+            format!("simulated calibration: {poses} static poses"),
+        );
+    }
+    let cal = calib_sim::calibrate(&mut sim, &options, fit_options, |pose, wrench| {
+        if let Some(h) = &handle {
+            h.calib_sample(pose_array(pose), wrench.to_array());
+        }
+    })
+    .context("simulated calibration")?;
+    Ok(SimCalibrationRun {
+        truth: truth_calibration(&cal.truth)?,
+        report: cal.report,
+    })
+}
+
+/// The simulator's truth expressed as a [`Calibration`] (full model: any mounting, any tilt).
+pub fn truth_calibration(truth: &SensorTruth) -> anyhow::Result<Calibration> {
+    let g = truth.gravity_in_base.norm();
+    Calibration::new(CalibrationParts {
+        model: ModelKind::Full,
+        bias_in_sensor: truth.bias,
+        gravity_n: truth.mass_kg * g,
+        centroid_in_sensor_m: truth.centroid_in_sensor,
+        sensor_from_wrist: truth.sensor_from_flange.rotation,
+        gravity_dir_in_base: Unit::new_normalize(truth.gravity_in_base),
+    })
+    .context("the simulator's truth is not a valid calibration")
+}
+
+/// Reads the static samples a logged calibration run recorded (`/calib/sample`).
+pub fn samples_from_log(path: &Path) -> anyhow::Result<Vec<Sample>> {
+    let logged = peghole_log::read::calib_samples(path)
+        .with_context(|| format!("reading calibration samples from {}", path.display()))?;
+    anyhow::ensure!(
+        !logged.is_empty(),
+        "{} has a /calib/sample channel but no samples in it",
+        path.display()
+    );
+    logged
+        .iter()
+        .enumerate()
+        .map(|(row, s)| {
+            let [_, _, _, qx, qy, qz, qw] = s.base_from_flange;
+            let q = Quaternion::new(qw, qx, qy, qz);
+            anyhow::ensure!(
+                q.coords.iter().all(|c| c.is_finite()) && q.norm() > 0.5,
+                "{}: calibration sample {row}: flange orientation {:?} is not a rotation",
+                path.display(),
+                [qx, qy, qz, qw]
+            );
+            let wrench = Wrench::from_array(s.wrench_raw_in_sensor);
+            anyhow::ensure!(
+                wrench.is_finite(),
+                "{}: calibration sample {row}: non-finite wrench {:?}",
+                path.display(),
+                s.wrench_raw_in_sensor
+            );
+            Ok(Sample {
+                base_from_flange_rotation: UnitQuaternion::from_quaternion(q),
+                wrench_raw_in_sensor: wrench,
+            })
+        })
+        .collect()
+}
