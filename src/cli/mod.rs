@@ -10,6 +10,7 @@ use clap::{Parser, Subcommand};
 pub mod calibrate;
 mod calibrate_sources;
 pub mod emulate;
+mod font;
 pub mod insert;
 pub mod log;
 pub mod plot;

@@ -15,6 +15,8 @@ use peghole_log::read::LogFile;
 use plotters::coord::Shift;
 use plotters::prelude::*;
 
+use crate::cli::font::{FONT_FAMILY, register_font};
+
 /// Flags of `peghole plot`.
 #[derive(Debug, clap::Args)]
 pub struct Args {
@@ -34,10 +36,6 @@ pub struct Args {
     #[arg(long, default_value_t = 800)]
     pub height: u32,
 }
-
-/// DejaVu Sans 2.37 (Bitstream Vera licence, `assets/fonts/LICENSE-DejaVu.txt`).
-static FONT: &[u8] = include_bytes!("../../assets/fonts/DejaVuSans.ttf");
-const FONT_FAMILY: &str = "sans-serif";
 
 /// At most this many points per trace: min/max decimation keeps peaks visible while an hour
 /// at 1 kHz (3.6 M cycles) stays a plot a browser can open.
@@ -99,11 +97,6 @@ enum Format {
 
 fn drawing_error(path: &Path, e: impl std::fmt::Display) -> anyhow::Error {
     anyhow!("drawing {}: {e}", path.display())
-}
-
-fn register_font() -> anyhow::Result<()> {
-    plotters::style::register_font(FONT_FAMILY, FontStyle::Normal, FONT)
-        .map_err(|_| anyhow!("the embedded font is not a valid TrueType font"))
 }
 
 struct Plot<'a> {

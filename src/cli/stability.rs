@@ -10,6 +10,8 @@ use admittance::stability::{self, BRange, LoopParams, Model, StabilityReport};
 use anyhow::{Context, anyhow};
 use plotters::prelude::*;
 
+use crate::cli::font::{FONT_FAMILY, register_font};
+
 /// Flags of `peghole stability`. Defaults: the paper's linear gains against a 2e4 N/m spring,
 /// with an illustrative UR lag (30 ms), delay (8 ms, one 125 Hz cycle) and filter (10 ms) —
 /// measure your robot's `T_R`, `T_d` before trusting the verdict.
@@ -190,14 +192,8 @@ fn table(r: &StabilityReport) -> String {
     s
 }
 
-/// DejaVu Sans 2.37 (Bitstream Vera licence, `assets/fonts/LICENSE-DejaVu.txt`); the same file
-/// `peghole plot` embeds, so SVG text needs no system fonts.
-static FONT: &[u8] = include_bytes!("../../assets/fonts/DejaVuSans.ttf");
-const FONT_FAMILY: &str = "sans-serif";
-
 fn write_bode_svg(path: &Path, r: &StabilityReport) -> anyhow::Result<()> {
-    plotters::style::register_font(FONT_FAMILY, FontStyle::Normal, FONT)
-        .map_err(|_| anyhow!("the embedded font is not a valid TrueType font"))?;
+    register_font()?;
     let drawing = |e: &dyn std::fmt::Display| anyhow!("drawing: {e}");
 
     // Two decades either side of the crossovers.
