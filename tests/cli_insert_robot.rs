@@ -96,6 +96,9 @@ fn robot_insertion_against_the_emulator_succeeds_and_logs() {
             "250",
             "--ft-stall-ms",
             "500",
+            // The controller-side watchdog too: 20 ms (50 Hz) trips on a loaded CI machine.
+            "--watchdog-min-hz",
+            "2",
             "--json",
             "--calibration",
         ])

@@ -86,6 +86,8 @@ fn ctrl_c_mid_approach_stops_the_arm_and_finishes_the_log() {
             "250",
             "--ft-stall-ms",
             "500",
+            "--watchdog-min-hz",
+            "2",
             "--calibration",
         ])
         .arg(&cal_path)

@@ -200,6 +200,10 @@ pub struct RobotPorts {
     /// An F/T stall: the newest sensor record older than this, ms.
     #[arg(long, default_value_t = 10.0)]
     pub ft_stall_ms: f64,
+    /// The controller-side watchdog of the uploaded program: it stops the arm when peghole's
+    /// command updates arrive at less than this rate, Hz (50 Hz: 20 ms without an update).
+    #[arg(long, default_value_t = 50.0)]
+    pub watchdog_min_hz: f64,
 }
 
 fn robot_config(ports: &RobotPorts, robot: &str, ft: &str) -> anyhow::Result<RobotConfig> {
@@ -212,9 +216,16 @@ fn robot_config(ports: &RobotPorts, robot: &str, ft: &str) -> anyhow::Result<Rob
     if ports.rtde_stall_cycles == 0 {
         bail!("--rtde-stall-cycles must be at least 1");
     }
+    if !(ports.watchdog_min_hz.is_finite() && ports.watchdog_min_hz > 0.0) {
+        bail!(
+            "--watchdog-min-hz must be finite and > 0, got {}",
+            ports.watchdog_min_hz
+        );
+    }
     let mut c = RobotConfig::new(robot, ft);
     c.rtde_stall_cycles = ports.rtde_stall_cycles;
     c.ft_stall_s = ports.ft_stall_ms * 1e-3;
+    c.program.watchdog_min_hz = ports.watchdog_min_hz;
     c.rtde_port = ports.rtde_port;
     c.script_port = ports.script_port;
     c.dashboard_port = ports.dashboard_port;
