@@ -96,6 +96,31 @@ pub(crate) fn ms(d: Duration) -> f64 {
     d.as_secs_f64() * 1e3
 }
 
+/// Connects to `host:port` within `timeout`, with Nagle off (every UR/ATI message is one small
+/// write that Nagle would hold back by up to 40 ms). Returns the stream and the `host:port`
+/// name errors use.
+pub(crate) async fn connect_tcp(
+    host: &str,
+    port: u16,
+    what: &'static str,
+    timeout: Duration,
+) -> Result<(tokio::net::TcpStream, String), ClientError> {
+    let peer = format!("{host}:{port}");
+    let stream = timed(
+        &peer,
+        what,
+        timeout,
+        tokio::net::TcpStream::connect((host, port)),
+    )
+    .await?;
+    stream.set_nodelay(true).map_err(|source| ClientError::Io {
+        peer: peer.clone(),
+        what: "set TCP_NODELAY",
+        source,
+    })?;
+    Ok((stream, peer))
+}
+
 /// Runs `fut` with a timeout, mapping both failure modes to [`ClientError`].
 pub(crate) async fn timed<T>(
     peer: &str,

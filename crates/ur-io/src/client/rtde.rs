@@ -6,7 +6,7 @@ use tokio::io::{AsyncReadExt, AsyncWriteExt};
 use tokio::net::TcpStream;
 use tokio::net::tcp::{OwnedReadHalf, OwnedWriteHalf};
 
-use super::{ClientError, timed};
+use super::{ClientError, connect_tcp, timed};
 use crate::rtde::{
     ControllerVersion, DataPackage, ProtocolVersion, Recipe, Reply, Request, frame_len,
 };
@@ -89,20 +89,7 @@ impl RtdeClient {
     /// Connects to `host:port` (30004 on a controller). `timeout` bounds every later wait for
     /// a reply.
     pub async fn connect(host: &str, port: u16, timeout: Duration) -> Result<Self, ClientError> {
-        let peer = format!("{host}:{port}");
-        let stream = timed(
-            &peer,
-            "RTDE connect",
-            timeout,
-            TcpStream::connect((host, port)),
-        )
-        .await?;
-        // Each package is one small write; Nagle would delay commands by up to 40 ms.
-        stream.set_nodelay(true).map_err(|source| ClientError::Io {
-            peer: peer.clone(),
-            what: "set TCP_NODELAY",
-            source,
-        })?;
+        let (stream, peer) = connect_tcp(host, port, "RTDE connect", timeout).await?;
         Ok(Self {
             stream,
             frames: FrameReader::new(),

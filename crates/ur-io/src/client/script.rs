@@ -5,7 +5,7 @@ use std::time::Duration;
 use tokio::io::AsyncWriteExt;
 use tokio::net::TcpStream;
 
-use super::{ClientError, timed};
+use super::{ClientError, connect_tcp, timed};
 
 /// A connection to a script port. It stays open after a send (closing at once can lose the
 /// program on a real controller, protocols.md §2.1); state pushed by the controller on this
@@ -20,19 +20,7 @@ pub struct ScriptClient {
 impl ScriptClient {
     /// Connects to `host:port`.
     pub async fn connect(host: &str, port: u16, timeout: Duration) -> Result<Self, ClientError> {
-        let peer = format!("{host}:{port}");
-        let stream = timed(
-            &peer,
-            "script connect",
-            timeout,
-            TcpStream::connect((host, port)),
-        )
-        .await?;
-        stream.set_nodelay(true).map_err(|source| ClientError::Io {
-            peer: peer.clone(),
-            what: "set TCP_NODELAY",
-            source,
-        })?;
+        let (stream, peer) = connect_tcp(host, port, "script connect", timeout).await?;
         Ok(Self {
             stream,
             peer,
