@@ -7,9 +7,9 @@ use std::process::{Child, Command as StdCommand, Stdio};
 
 use assert_cmd::Command;
 use assert_cmd::cargo::cargo_bin;
-use ft_calib::FitOptions;
-use peghole::calib_sim::{self, CalibSimOptions};
 use peghole::scenario::Scenario;
+
+mod robot_rig;
 
 /// A loopback address of its own: peers fix ports 30004/49152, so each test that serves them
 /// takes a distinct 127.0.0.x (the emulator's `--host` advice).
@@ -54,18 +54,7 @@ fn robot_insertion_against_the_emulator_succeeds_and_logs() {
     let dir = tempfile::tempdir().expect("tempdir");
     // The calibration a user would bring from `peghole calibrate`: here the simulated one.
     let scenario = Scenario::default();
-    let mut sim = sim::Sim::new(&scenario.sim, 0).expect("default cell");
-    let cal = calib_sim::calibrate(
-        &mut sim,
-        &CalibSimOptions::default(),
-        &FitOptions::default(),
-        |_, _| {},
-    )
-    .expect("calibrates")
-    .report
-    .calibration;
-    let cal_path = dir.path().join("cal.json");
-    std::fs::write(&cal_path, serde_json::to_string(&cal).expect("json")).expect("write");
+    let cal_path = robot_rig::write_sim_calibration(&scenario, dir.path());
     let log = dir.path().join("robot.mcap");
 
     let _emulator = start_emulator();
@@ -78,8 +67,6 @@ fn robot_insertion_against_the_emulator_succeeds_and_logs() {
     assert_eq!(refused.status.code(), Some(1));
     assert!(String::from_utf8_lossy(&refused.stderr).contains("calibration"));
 
-    // Generous stall limits: this machine is shared by parallel builds, and the default
-    // 10 ms would trip on a scheduling hiccup; the stall paths are tested in emulator_plant.rs.
     let output = Command::cargo_bin("peghole")
         .expect("binary")
         .args([
@@ -91,17 +78,8 @@ fn robot_insertion_against_the_emulator_succeeds_and_logs() {
             "--netft-tcp-port",
             "49151",
         ])
-        .args([
-            "--rtde-stall-cycles",
-            "250",
-            "--ft-stall-ms",
-            "500",
-            // The controller-side watchdog too: 20 ms (50 Hz) trips on a loaded CI machine.
-            "--watchdog-min-hz",
-            "2",
-            "--json",
-            "--calibration",
-        ])
+        .args(robot_rig::LOADED_MACHINE_LIMITS)
+        .args(["--json", "--calibration"])
         .arg(&cal_path)
         .arg("--log")
         .arg(&log)

@@ -6,9 +6,9 @@ use std::io::{BufRead, BufReader};
 use std::process::{Child, Command, Stdio};
 use std::time::{Duration, Instant};
 
-use ft_calib::FitOptions;
-use peghole::calib_sim::{self, CalibSimOptions};
 use peghole::scenario::Scenario;
+
+mod robot_rig;
 
 /// Its own loopback address: the peers' fixed ports must not collide with other tests.
 const HOST: &str = "127.0.0.63";
@@ -35,18 +35,7 @@ fn ctrl_c_mid_approach_stops_the_arm_and_finishes_the_log() {
     scenario.task.approach_speed_m_per_s = 0.0005;
     let scenario_path = dir.path().join("slow.toml");
     std::fs::write(&scenario_path, scenario.to_toml().expect("toml")).expect("write");
-    let mut sim = sim::Sim::new(&scenario.sim, 0).expect("cell");
-    let cal = calib_sim::calibrate(
-        &mut sim,
-        &CalibSimOptions::default(),
-        &FitOptions::default(),
-        |_, _| {},
-    )
-    .expect("calibrates")
-    .report
-    .calibration;
-    let cal_path = dir.path().join("cal.json");
-    std::fs::write(&cal_path, serde_json::to_string(&cal).expect("json")).expect("write");
+    let cal_path = robot_rig::write_sim_calibration(&scenario, dir.path());
 
     let mut emulator = peghole()
         .args([
@@ -81,15 +70,8 @@ fn ctrl_c_mid_approach_stops_the_arm_and_finishes_the_log() {
             "--netft-tcp-port",
             "49151",
         ])
-        .args([
-            "--rtde-stall-cycles",
-            "250",
-            "--ft-stall-ms",
-            "500",
-            "--watchdog-min-hz",
-            "2",
-            "--calibration",
-        ])
+        .args(robot_rig::LOADED_MACHINE_LIMITS)
+        .args(["--calibration"])
         .arg(&cal_path)
         .arg("--scenario")
         .arg(&scenario_path)

@@ -1,0 +1,38 @@
+//! What the `insert --robot` tests against `peghole emulate` share: the calibration a user would
+//! bring, and the stall limits a loaded test machine needs.
+
+use std::path::{Path, PathBuf};
+
+use ft_calib::FitOptions;
+use peghole::calib_sim::{self, CalibSimOptions};
+use peghole::scenario::Scenario;
+
+/// Stall and watchdog limits for `insert --robot` on a shared CI machine. The defaults (5 RTDE
+/// cycles, 10 ms F/T, a 50 Hz controller watchdog) suit a real robot but trip on scheduling
+/// hiccups of tens of ms here; the stall paths themselves are tested in `emulator_plant.rs`.
+pub const LOADED_MACHINE_LIMITS: [&str; 6] = [
+    "--rtde-stall-cycles",
+    "250",
+    "--ft-stall-ms",
+    "500",
+    "--watchdog-min-hz",
+    "2",
+];
+
+/// Calibrates `scenario`'s simulated sensor (as `peghole calibrate --sim -o` would) and writes
+/// the calibration JSON into `dir`, returning its path.
+pub fn write_sim_calibration(scenario: &Scenario, dir: &Path) -> PathBuf {
+    let mut sim = sim::Sim::new(&scenario.sim, 0).expect("the scenario's cell builds");
+    let cal = calib_sim::calibrate(
+        &mut sim,
+        &CalibSimOptions::default(),
+        &FitOptions::default(),
+        |_, _| {},
+    )
+    .expect("calibrates")
+    .report
+    .calibration;
+    let path = dir.join("cal.json");
+    std::fs::write(&path, serde_json::to_string(&cal).expect("json")).expect("write");
+    path
+}
