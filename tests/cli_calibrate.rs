@@ -243,3 +243,71 @@ fn ragged_row_is_reported() {
     let text = format!("{}1,2,3\n", golden_text());
     fails_without_touching_output(&text, "data row 6");
 }
+
+/// A long recording with many contact samples: the readable report names the first 40
+/// excluded rows and says how many more there are; `--json` lists every one.
+#[test]
+fn long_outlier_lists_are_shortened_in_the_readable_report_only() {
+    use ft_calib::Calibration;
+    use nalgebra::{UnitQuaternion, Vector3};
+    let truth = Calibration::paper(
+        ft_calib::Wrench::new(Vector3::new(1.0, -2.0, 3.0), Vector3::new(0.1, 0.0, -0.1)),
+        12.0,
+        Vector3::new(0.0, 0.003, 0.05),
+        0.3,
+    )
+    .expect("valid");
+    let mut text = String::from("tcp_x,tcp_y,tcp_z,tcp_rx,tcp_ry,tcp_rz,fx,fy,fz,tx,ty,tz\n");
+    let mut contacts = Vec::new();
+    for i in 0..400usize {
+        // A deterministic spread of orientations over the sphere (golden-angle spiral).
+        let t = i as f64 + 0.5;
+        let polar = (1.0 - 2.0 * t / 400.0).acos() * 0.9;
+        let azimuth = t * 2.399_963;
+        let rotation = UnitQuaternion::from_scaled_axis(
+            Vector3::new(azimuth.cos(), azimuth.sin(), 0.0) * polar,
+        ) * UnitQuaternion::from_euler_angles(0.0, 0.0, 0.7 * t.sin());
+        let mut w = truth.predicted_raw_in_sensor(&rotation);
+        w.force += Vector3::new((t * 1.3).sin(), (t * 2.1).cos(), (t * 0.7).sin()) * 0.01;
+        if i % 8 == 5 {
+            w.force += Vector3::new(6.0, -4.0, 9.0);
+            contacts.push(i);
+        }
+        let rv = rotation.scaled_axis();
+        let a = w.to_array();
+        text.push_str(&format!(
+            "0,0,0,{},{},{},{},{},{},{},{},{}\n",
+            rv.x, rv.y, rv.z, a[0], a[1], a[2], a[3], a[4], a[5]
+        ));
+    }
+    assert_eq!(contacts.len(), 50);
+    let dir = tempfile::tempdir().expect("tempdir");
+    let csv = dir.path().join("long.csv");
+    std::fs::write(&csv, text).expect("write csv");
+    let csv = csv.to_str().expect("utf-8 path");
+
+    let j = json_of(&["calibrate", "--samples", csv, "--json", "--model", "paper"]);
+    let listed: Vec<usize> = j["outliers"]
+        .as_array()
+        .expect("outliers array")
+        .iter()
+        .map(|v| v.as_u64().expect("index") as usize)
+        .collect();
+    assert_eq!(listed, contacts, "{j}");
+
+    let out = peghole()
+        .args(["calibrate", "--samples", csv, "--model", "paper"])
+        .output()
+        .expect("runs");
+    assert!(out.status.success());
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    assert!(
+        stdout.contains("50 outliers excluded") && stdout.contains("… and 10 more"),
+        "{stdout}"
+    );
+    let row_41 = format!(", {},", contacts[40]);
+    assert!(
+        !stdout.contains(&row_41),
+        "row 41 should not be listed: {stdout}"
+    );
+}

@@ -261,12 +261,24 @@ pub fn format_report(report: &CalibrationReport, truth: Option<&Calibration>) ->
     if report.outliers.is_empty() {
         let _ = writeln!(s, ", no outliers");
     } else {
-        let rows: Vec<String> = report.outliers.iter().map(usize::to_string).collect();
+        // A long recording can exclude thousands of rows: the readable report names the
+        // first ones, `--json` and `-o` carry every index.
+        let shown = report.outliers.len().min(REPORT_MAX_OUTLIER_ROWS);
+        let rows: Vec<String> = report.outliers[..shown]
+            .iter()
+            .map(usize::to_string)
+            .collect();
+        let more = report.outliers.len() - shown;
         let _ = writeln!(
             s,
-            ", {} outliers excluded (0-based data rows): {}",
+            ", {} outliers excluded (0-based data rows): {}{}",
             report.outliers.len(),
-            rows.join(", ")
+            rows.join(", "),
+            if more > 0 {
+                format!(", … and {more} more (all in --json)")
+            } else {
+                String::new()
+            }
         );
     }
     let _ = writeln!(
@@ -403,6 +415,9 @@ fn print_plan(n: usize, json: bool) -> anyhow::Result<()> {
         .write_all(text.as_bytes())
         .context("cannot write to stdout")
 }
+
+/// Outlier rows the readable report lists before it says "and N more".
+const REPORT_MAX_OUTLIER_ROWS: usize = 40;
 
 /// Columns read from the samples CSV, in `Sample` order.
 const COLUMNS: [&str; 9] = [

@@ -164,9 +164,10 @@ fn linear_start(obs: &[Obs], idx: &[usize]) -> Option<ForceState> {
     }
     let mut y = SMatrix::<f64, 9, 3>::zeros(); // Y[(3a + b), c] = R_SW[a, b] g_B[c]
     let mut bias_force = Vector3::zeros();
-    for axis in 0..3 {
-        let rhs: Vec<f64> = idx.iter().map(|&i| obs[i].force[axis]).collect();
-        let s = lstsq::solve(&a, &rhs, 10).ok()?;
+    let rhs: [Vec<f64>; 3] =
+        std::array::from_fn(|axis| idx.iter().map(|&i| obs[i].force[axis]).collect());
+    let solutions = lstsq::solve_many(&a, &[&rhs[0], &rhs[1], &rhs[2]], 10).ok()?;
+    for (axis, s) in solutions.iter().enumerate() {
         for b in 0..3 {
             for c in 0..3 {
                 y[(3 * axis + b, c)] = s.x[3 * b + c];

@@ -5,9 +5,15 @@
 //! does not depend on units (N against N·m against a dimensionless direction), factors the
 //! scaled regressor once, and returns the estimate, the residual sum of squares and the
 //! unscaled inverse normal matrix `(AᵀA)⁻¹` from which covariances follow.
+//!
+//! The factorisation runs single-threaded (`Par::Seq`) through faer's low-level QR API: the
+//! regressors here are tall and thin (at most a few hundred thousand rows by nine columns), and
+//! faer's default global parallelism hands even a 72 × 6 problem to rayon, where waking the
+//! pool costs ten times the arithmetic. A caller that wants parallelism runs fits side by side.
 
-use faer::Mat;
-use faer::prelude::SolveLstsq;
+use faer::dyn_stack::{MemBuffer, MemStack, StackReq};
+use faer::linalg::qr::no_pivoting::{factor, solve as qr_solve};
+use faer::{Mat, Par};
 use nalgebra::{DMatrix, DVector};
 
 /// Above this condition number of the equilibrated regressor the solve is refused: the
@@ -36,8 +42,23 @@ pub(crate) struct Singular {
 
 /// Solves `A x ≈ b` where `a` is `rows × cols`, row-major in `a_rows` (`rows · cols` values).
 pub(crate) fn solve(a_rows: &[f64], b: &[f64], cols: usize) -> Result<LsSolution, Singular> {
-    let rows = b.len();
+    let mut one = solve_many(a_rows, &[b], cols)?;
+    Ok(one.swap_remove(0))
+}
+
+/// Solves `A x ≈ b` for every right-hand side in `rhs` (each of `rows` values) with one
+/// factorisation of `A`; the solutions come back in `rhs` order.
+pub(crate) fn solve_many(
+    a_rows: &[f64],
+    rhs: &[&[f64]],
+    cols: usize,
+) -> Result<Vec<LsSolution>, Singular> {
+    let rows = rhs.first().map_or(0, |b| b.len());
     debug_assert_eq!(a_rows.len(), rows * cols, "regressor shape");
+    debug_assert!(
+        rhs.iter().all(|b| b.len() == rows),
+        "right-hand side length"
+    );
     if rows < cols {
         return Err(Singular {
             condition_number: f64::INFINITY,
@@ -58,29 +79,35 @@ pub(crate) fn solve(a_rows: &[f64], b: &[f64], cols: usize) -> Result<LsSolution
         }
         col_scale.push(1.0 / n.sqrt());
     }
-    let a = Mat::from_fn(rows, cols, |i, j| a_rows[i * cols + j] * col_scale[j]);
-    let qr = a.qr();
-    let r_factor = qr.thin_R();
-    let r = DMatrix::from_fn(
-        cols,
-        cols,
-        |i, j| if j >= i { r_factor[(i, j)] } else { 0.0 },
+    let mut qr = Mat::from_fn(rows, cols, |i, j| a_rows[i * cols + j] * col_scale[j]);
+    let par = Par::Seq;
+    let block_size = factor::recommended_block_size::<f64>(rows, cols);
+    let mut householder = Mat::<f64>::zeros(block_size, cols);
+    let mut scratch = MemBuffer::new(StackReq::any_of(&[
+        factor::qr_in_place_scratch::<f64>(rows, cols, block_size, par, Default::default()),
+        qr_solve::solve_lstsq_in_place_scratch::<f64>(rows, cols, block_size, rhs.len(), par),
+    ]));
+    factor::qr_in_place(
+        qr.as_mut(),
+        householder.as_mut(),
+        par,
+        MemStack::new(&mut scratch),
+        Default::default(),
     );
+    let r = DMatrix::from_fn(cols, cols, |i, j| if j >= i { qr[(i, j)] } else { 0.0 });
     let condition_number = triangular_condition_number(&r);
     if condition_number.is_nan() || condition_number >= SINGULAR_CONDITION_NUMBER {
         return Err(Singular { condition_number });
     }
-    let rhs = Mat::from_fn(rows, 1, |i, _| b[i]);
-    let x_scaled = qr.solve_lstsq(rhs.as_ref());
-    let x = DVector::from_fn(cols, |j, _| x_scaled[(j, 0)] * col_scale[j]);
-    let rss = a_rows
-        .chunks_exact(cols)
-        .zip(b)
-        .map(|(row, bi)| {
-            let fit: f64 = row.iter().zip(x.iter()).map(|(a, x)| a * x).sum();
-            (bi - fit).powi(2)
-        })
-        .sum();
+    let mut x_scaled = Mat::from_fn(rows, rhs.len(), |i, k| rhs[k][i]);
+    qr_solve::solve_lstsq_in_place(
+        qr.as_ref(),
+        householder.as_ref(),
+        qr.as_ref(),
+        x_scaled.as_mut(),
+        par,
+        MemStack::new(&mut scratch),
+    );
     // (AᵀA)⁻¹ = S (RᵀR)⁻¹ S with A·S = QR; R is invertible because κ is finite.
     let r_inv = r
         .solve_upper_triangular(&DMatrix::identity(cols, cols))
@@ -89,12 +116,28 @@ pub(crate) fn solve(a_rows: &[f64], b: &[f64], cols: usize) -> Result<LsSolution
     let inverse_normal = DMatrix::from_fn(cols, cols, |i, j| {
         scaled_inverse[(i, j)] * col_scale[i] * col_scale[j]
     });
-    Ok(LsSolution {
-        x,
-        rss,
-        inverse_normal,
-        condition_number,
-    })
+    let solutions = rhs
+        .iter()
+        .enumerate()
+        .map(|(k, b)| {
+            let x = DVector::from_fn(cols, |j, _| x_scaled[(j, k)] * col_scale[j]);
+            let rss = a_rows
+                .chunks_exact(cols)
+                .zip(b.iter())
+                .map(|(row, bi)| {
+                    let fit: f64 = row.iter().zip(x.iter()).map(|(a, x)| a * x).sum();
+                    (bi - fit).powi(2)
+                })
+                .sum();
+            LsSolution {
+                x,
+                rss,
+                inverse_normal: inverse_normal.clone(),
+                condition_number,
+            }
+        })
+        .collect();
+    Ok(solutions)
 }
 
 /// Condition number of a square (triangular) factor from its singular values.
