@@ -2,6 +2,7 @@
 //! (`ft-calib`, `admittance`), the simulator (`sim`), hardware I/O (`ur-io`) and the run log
 //! (`peghole-log`) into commands.
 
+pub mod calib_drive;
 pub mod calib_sim;
 pub mod cli;
 pub mod emulate;

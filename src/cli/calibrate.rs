@@ -15,23 +15,42 @@ use ft_calib::{Calibration, CalibrationReport, FitOptions, Model, Sample, Wrench
 use nalgebra::{UnitQuaternion, Vector3};
 use peghole_log::Logger;
 
+use crate::calib_drive::DriveOptions;
 use crate::cli::calibrate_sources as sources;
+use crate::cli::insert::RobotPorts;
 use crate::scenario::Scenario;
 
 /// Flags of `peghole calibrate`.
 #[derive(Debug, Clone, clap::Args)]
+#[command(group(clap::ArgGroup::new("driven").args(["sim", "robot"]).multiple(false)))]
 pub struct Args {
     /// Static samples: CSV with a header row; columns found by name (extra columns ignored):
     /// tcp_rx,tcp_ry,tcp_rz (flange rotation vector in the base, rad, as UR reports it) and
     /// fx,fy,fz,tx,ty,tz (raw sensor reading in the sensor frame, N and N·m). tcp_x,tcp_y,tcp_z
     /// may be present and are not needed.
-    #[arg(long, value_name = "FILE.csv", required_unless_present_any = ["plan", "sim", "from_log"], conflicts_with_all = ["sim", "from_log"])]
+    #[arg(long, value_name = "FILE.csv", required_unless_present_any = ["plan", "sim", "from_log", "robot"], conflicts_with_all = ["sim", "from_log", "robot"])]
     pub samples: Option<PathBuf>,
 
     /// Calibrate the simulated cell: drive the simulated arm through a pose plan, record static
     /// samples, fit, and print identified vs. true parameters side by side.
-    #[arg(long, conflicts_with = "from_log")]
+    #[arg(long, conflicts_with_all = ["from_log", "robot"])]
     pub sim: bool,
+
+    /// Calibrate on a UR controller at this address (with `--ft`): drive the arm from where it
+    /// is parked through the pose plan (about that orientation: tilts up to 60°, turns about
+    /// the tool axis up to ±90°, flange position held), hold each pose, average the raw
+    /// readings, fit. Park it tool-down with nothing within a tool length of it.
+    #[arg(
+        long,
+        value_name = "HOST",
+        requires = "ft",
+        conflicts_with = "from_log"
+    )]
+    pub robot: Option<String>,
+
+    /// With --robot: address of the ATI Net F/T box.
+    #[arg(long, value_name = "HOST", requires = "robot")]
+    pub ft: Option<String>,
 
     /// Re-run the calibration on the static samples a logged calibration run recorded.
     #[arg(long, value_name = "FILE.mcap")]
@@ -45,22 +64,35 @@ pub struct Args {
     #[arg(long, default_value_t = 1, requires = "sim")]
     pub seed: u64,
 
-    /// With --sim: number of static poses to record.
-    #[arg(long, default_value_t = 24, requires = "sim")]
+    /// With --sim or --robot: number of static poses to record (the start included).
+    #[arg(long, default_value_t = 24, requires = "driven")]
     pub poses: usize,
 
-    /// With --sim: the run log to write (default: a timestamped file under ./runs/).
+    /// With --sim or --robot: the run log to write (default: a timestamped file under ./runs/).
     #[arg(
         long,
         value_name = "FILE.mcap",
-        requires = "sim",
+        requires = "driven",
         conflicts_with = "no_log"
     )]
     pub log: Option<PathBuf>,
 
-    /// With --sim: write no run log.
-    #[arg(long, requires = "sim")]
+    /// With --sim or --robot: write no run log.
+    #[arg(long, requires = "driven")]
     pub no_log: bool,
+
+    /// With --robot: also write the static samples as a CSV (`--samples` format), to re-fit
+    /// later without moving the arm again.
+    #[arg(long, value_name = "FILE.csv", requires = "robot")]
+    pub samples_out: Option<PathBuf>,
+
+    /// With --robot: how the arm is driven.
+    #[command(flatten)]
+    pub drive: DriveArgs,
+
+    /// With --robot: robot and sensor ports and stall limits.
+    #[command(flatten)]
+    pub ports: RobotPorts,
 
     /// Model: the paper's (level base, mounting angle about the flange axis only), the full
     /// one (mounting rotation and base tilt), or auto (full only where an F-test needs it).
@@ -83,6 +115,46 @@ pub struct Args {
     /// instead of fitting.
     #[arg(long, value_name = "N", conflicts_with_all = ["samples", "sim", "from_log"])]
     pub plan: Option<usize>,
+}
+
+/// How `--robot` drives the arm through the plan (see [`DriveOptions`]).
+#[derive(Debug, Clone, clap::Args)]
+pub struct DriveArgs {
+    /// Lift the flange straight up by this much before the first pose (and lower it back at
+    /// the end), m.
+    #[arg(long, default_value_t = 0.0, value_name = "M")]
+    pub lift_m: f64,
+    /// Linear speed limit of the moves, m/s.
+    #[arg(long, default_value_t = 0.05, value_name = "M/S")]
+    pub max_speed: f64,
+    /// Rotational speed limit of the moves, deg/s.
+    #[arg(long, default_value_t = 20.0, value_name = "DEG/S")]
+    pub max_rot_speed_deg: f64,
+    /// Time held still at each pose before measuring, s.
+    #[arg(long, default_value_t = 0.5, value_name = "S")]
+    pub settle_s: f64,
+    /// Averaging window at each pose, s.
+    #[arg(long, default_value_t = 0.25, value_name = "S")]
+    pub measure_s: f64,
+    /// A move that has not arrived after this long stops the run, s.
+    #[arg(long, default_value_t = 30.0, value_name = "S")]
+    pub move_timeout_s: f64,
+}
+
+impl DriveArgs {
+    /// The drive options for `poses` poses.
+    pub fn options(&self, poses: usize) -> DriveOptions {
+        DriveOptions {
+            poses,
+            lift_m: self.lift_m,
+            max_speed_m_per_s: self.max_speed,
+            max_rot_speed_rad_per_s: self.max_rot_speed_deg.to_radians(),
+            settle_s: self.settle_s,
+            measure_s: self.measure_s,
+            move_timeout_s: self.move_timeout_s,
+            ..DriveOptions::default()
+        }
+    }
 }
 
 /// `--model`.
@@ -116,6 +188,13 @@ pub enum Source {
     Sim,
     /// A run log's `/calib/sample` channel (`--from-log`).
     Log(PathBuf),
+    /// A robot driven through the plan (`--robot HOST --ft HOST`).
+    Robot {
+        /// Controller address.
+        robot: String,
+        /// Net F/T address.
+        ft: String,
+    },
 }
 
 impl Args {
@@ -130,6 +209,12 @@ impl Args {
 
     /// The input source these flags name.
     pub fn source(&self) -> anyhow::Result<Source> {
+        if let (Some(robot), Some(ft)) = (&self.robot, &self.ft) {
+            return Ok(Source::Robot {
+                robot: robot.clone(),
+                ft: ft.clone(),
+            });
+        }
         match (&self.samples, self.sim, &self.from_log) {
             (Some(path), _, _) => Ok(Source::SamplesCsv(path.clone())),
             (None, true, _) => Ok(Source::Sim),
@@ -152,6 +237,7 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
         Source::SamplesCsv(path) => read_samples_csv(&path)?,
         Source::Log(path) => sources::samples_from_log(&path)?,
         Source::Sim => return run_sim(&args),
+        Source::Robot { robot, ft } => return run_robot(&args, &robot, &ft),
     };
     let report = ft_calib::fit(&samples, &args.fit_options()).context("calibration failed")?;
     report_and_write(&report, &args, None)?;
@@ -210,6 +296,76 @@ fn run_sim(args: &Args) -> anyhow::Result<ExitCode> {
         print_report(&run.report, false, Some(&run.truth))?;
     }
     Ok(ExitCode::SUCCESS)
+}
+
+/// `--robot`: drive the arm through the plan over the wire, log every cycle, fit, report.
+fn run_robot(args: &Args, robot: &str, ft: &str) -> anyhow::Result<ExitCode> {
+    let config = crate::cli::insert::robot_config(&args.ports, robot, ft)?;
+    let drive = args.drive.options(args.poses);
+    drive.validate()?;
+    // The plan is checked before anything connects: a bad --poses never moves the arm.
+    ft_calib::plan_poses(args.poses).context("pose plan")?;
+    let scenario = match &args.scenario {
+        Some(path) => Scenario::load(path)?,
+        None => Scenario::default(),
+    };
+    let log_path = crate::cli::insert::log_path(args.log.as_deref(), args.no_log, "calibrate")?;
+    let logger = match &log_path {
+        Some(path) => {
+            let mut meta =
+                crate::cli::insert::run_meta(&scenario, "calibrate --robot", 0, None, true)?;
+            meta.phase_names = crate::calib_drive::CalibPhase::NAMES
+                .iter()
+                .map(|s| (*s).to_owned())
+                .collect();
+            Some(
+                Logger::create(path, &meta)
+                    .with_context(|| format!("creating the run log {}", path.display()))?,
+            )
+        }
+        None => None,
+    };
+    let interrupt = crate::cli::insert::ctrl_c_flag();
+    let result = sources::calibrate_on_robot(
+        &config,
+        &drive,
+        logger.as_ref().map(Logger::handle),
+        &interrupt,
+    );
+    // Finish the log whatever happened: every sample and cycle recorded so far is kept.
+    let log_note = match logger {
+        Some(logger) => {
+            let summary = logger.finish().context("finishing the run log")?;
+            eprintln!("log: {}", summary.path.display());
+            format!(" (log: {})", summary.path.display())
+        }
+        None => String::new(),
+    };
+    let samples = result.with_context(|| format!("calibration on the robot aborted{log_note}"))?;
+    if let Some(path) = &args.samples_out {
+        write_atomically(path, samples_csv(&samples).as_bytes())
+            .with_context(|| format!("cannot write {}", path.display()))?;
+    }
+    let fit: Vec<Sample> = samples.iter().map(|s| s.sample).collect();
+    let report = ft_calib::fit(&fit, &args.fit_options()).context("calibration failed")?;
+    report_and_write(&report, args, None)?;
+    Ok(ExitCode::SUCCESS)
+}
+
+/// Driven samples as a `--samples` CSV (flange pose as UR reports it, raw reading).
+fn samples_csv(samples: &[crate::calib_drive::DrivenSample]) -> String {
+    let mut text = String::from("tcp_x,tcp_y,tcp_z,tcp_rx,tcp_ry,tcp_rz,fx,fy,fz,tx,ty,tz\n");
+    for s in samples {
+        let p = s.base_from_flange.translation.vector;
+        let rv = s.sample.base_from_flange_rotation.scaled_axis();
+        let w = s.sample.wrench_raw_in_sensor.to_array();
+        let _ = writeln!(
+            text,
+            "{},{},{},{},{},{},{},{},{},{},{},{}",
+            p.x, p.y, p.z, rv.x, rv.y, rv.z, w[0], w[1], w[2], w[3], w[4], w[5]
+        );
+    }
+    text
 }
 
 /// Writes `-o FILE` (if given) and prints the report (JSON with `--json`), with the true

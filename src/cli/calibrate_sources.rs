@@ -1,5 +1,6 @@
-//! The sample sources of `peghole calibrate` beyond a CSV file: the simulated cell (`--sim`)
-//! and a run log that recorded static samples (`--from-log`).
+//! The sample sources of `peghole calibrate` beyond a CSV file: the simulated cell (`--sim`),
+//! a robot driven through the plan over the wire (`--robot`) and a run log that recorded static
+//! samples (`--from-log`).
 
 use std::path::Path;
 
@@ -8,10 +9,16 @@ use ft_calib::{
     Calibration, CalibrationParts, CalibrationReport, FitOptions, ModelKind, Sample, Wrench,
 };
 use nalgebra::{Quaternion, Unit, UnitQuaternion};
-use peghole_log::{Level, Logger};
+use std::sync::atomic::AtomicBool;
+
+use admittance::Twist;
+use peghole_log::{CycleRecord, Level, LogHandle, Logger};
 use sim::{SensorTruth, Sim};
 
+use crate::calib_drive::{self, CalibPhase, DriveObserver, DriveOptions, DrivenSample};
 use crate::calib_sim::{self, CalibSimOptions};
+use crate::plant::Observation;
+use crate::robot_plant::{RobotConfig, RobotPlant};
 use crate::run::pose_array;
 use crate::scenario::Scenario;
 
@@ -54,6 +61,86 @@ pub fn calibrate_in_sim(
         truth: truth_calibration(&cal.truth)?,
         report: cal.report,
     })
+}
+
+/// Connects to the robot and the sensor, drives the arm through the plan and returns the static
+/// samples; every cycle and sample goes to `log` (when given). The arm is stopped on return.
+pub fn calibrate_on_robot(
+    config: &RobotConfig,
+    drive: &DriveOptions,
+    log: Option<LogHandle>,
+    interrupt: &AtomicBool,
+) -> anyhow::Result<Vec<DrivenSample>> {
+    let mut plant = RobotPlant::connect(config.clone()).with_context(|| {
+        format!(
+            "connecting to the robot at {} and the sensor at {}",
+            config.robot_host, config.ft_host
+        )
+    })?;
+    let mut observer = CycleLog {
+        log,
+        cycle: 0,
+        t0: None,
+        poses: drive.poses,
+    };
+    observer.note(&format!(
+        "calibration on the robot: {} static poses, settle {} s, measure {} s",
+        drive.poses, drive.settle_s, drive.measure_s
+    ));
+    let samples = calib_drive::collect_samples(&mut plant, drive, Some(interrupt), &mut observer)?;
+    Ok(samples)
+}
+
+/// Logs a driven calibration: every cycle on `/control/cycle`, samples on `/calib/sample`,
+/// progress on `/log` and stderr.
+struct CycleLog {
+    log: Option<LogHandle>,
+    cycle: u64,
+    t0: Option<f64>,
+    poses: usize,
+}
+
+impl DriveObserver for CycleLog {
+    fn cycle(&mut self, obs: &Observation, phase: CalibPhase, twist: &Twist) {
+        let t0 = *self.t0.get_or_insert(obs.time_s);
+        if let Some(h) = &self.log {
+            h.push(&CycleRecord {
+                cycle: self.cycle,
+                time_s: obs.time_s - t0,
+                phase: phase as u8,
+                wrench_raw_in_sensor: obs.wrench_raw_in_sensor.to_array(),
+                twist_cmd_in_base: twist.to_array(),
+                base_from_flange: pose_array(&obs.base_from_flange),
+                ..CycleRecord::default()
+            });
+        }
+        self.cycle += 1;
+    }
+
+    fn sample(&mut self, index: usize, sample: &DrivenSample) {
+        if let Some(h) = &self.log {
+            h.calib_sample(
+                pose_array(&sample.base_from_flange),
+                sample.sample.wrench_raw_in_sensor.to_array(),
+            );
+        }
+        let f = sample.sample.wrench_raw_in_sensor.force;
+        self.note(&format!(
+            "pose {} of {}: F = ({:.3}, {:.3}, {:.3}) N",
+            index + 1,
+            self.poses,
+            f.x,
+            f.y,
+            f.z
+        ));
+    }
+
+    fn note(&mut self, text: &str) {
+        eprintln!("{text}");
+        if let Some(h) = &self.log {
+            h.log(Level::Info, text.to_owned());
+        }
+    }
 }
 
 /// The simulator's truth expressed as a [`Calibration`] (full model: any mounting, any tilt).

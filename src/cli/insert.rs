@@ -206,7 +206,11 @@ pub struct RobotPorts {
     pub watchdog_min_hz: f64,
 }
 
-fn robot_config(ports: &RobotPorts, robot: &str, ft: &str) -> anyhow::Result<RobotConfig> {
+pub(crate) fn robot_config(
+    ports: &RobotPorts,
+    robot: &str,
+    ft: &str,
+) -> anyhow::Result<RobotConfig> {
     if !(ports.ft_stall_ms.is_finite() && ports.ft_stall_ms > 0.0) {
         bail!(
             "--ft-stall-ms must be finite and > 0, got {}",
@@ -392,7 +396,7 @@ pub(crate) fn run_meta(
 }
 
 /// A flag set by Ctrl-C, so the loop stops the arm and the log is finished properly.
-fn ctrl_c_flag() -> Arc<AtomicBool> {
+pub(crate) fn ctrl_c_flag() -> Arc<AtomicBool> {
     let flag = Arc::new(AtomicBool::new(false));
     let setter = Arc::clone(&flag);
     // A tiny runtime on its own thread waits for SIGINT; if it cannot start, Ctrl-C simply

@@ -8,7 +8,7 @@ use std::process::ExitCode;
 use clap::{Parser, Subcommand};
 
 pub mod calibrate;
-mod calibrate_sources;
+pub mod calibrate_sources;
 pub mod emulate;
 mod font;
 pub mod insert;

@@ -1,6 +1,9 @@
 //! What the `insert --robot` tests against `peghole emulate` share: the calibration a user would
 //! bring, and the stall limits a loaded test machine needs.
 
+// Each test binary uses a subset of these helpers.
+#![allow(dead_code)]
+
 use std::path::{Path, PathBuf};
 
 use ft_calib::FitOptions;

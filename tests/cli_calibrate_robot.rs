@@ -1,0 +1,206 @@
+//! `peghole calibrate --robot` over the wire against `peghole emulate`: the arm is driven
+//! through the pose plan by `speedl`, each pose is held and measured, the fit identifies the
+//! emulated sensor, and the calibration it writes then carries `insert --robot` to success.
+//! The samples it records (CSV and run log) re-fit to the same calibration.
+
+use std::io::{BufRead, BufReader};
+use std::process::{Child, Command as StdCommand, Stdio};
+
+use assert_cmd::Command;
+use assert_cmd::cargo::cargo_bin;
+use peghole::cli::calibrate_sources::truth_calibration;
+use peghole::scenario::Scenario;
+
+mod robot_rig;
+
+/// A loopback address of its own (peers fix ports 30004/49152).
+const HOST: &str = "127.0.0.64";
+
+/// Kills the emulator when the test ends, however it ends.
+struct Emulator(Child);
+
+impl Drop for Emulator {
+    fn drop(&mut self) {
+        let _ = self.0.kill();
+        let _ = self.0.wait();
+    }
+}
+
+fn start_emulator() -> Emulator {
+    let mut child = StdCommand::new(cargo_bin("peghole"))
+        .args([
+            "emulate",
+            "--host",
+            HOST,
+            "--netft-http-port",
+            "0",
+            "--duration-s",
+            "240",
+        ])
+        .stdout(Stdio::piped())
+        .stderr(Stdio::inherit())
+        .spawn()
+        .expect("emulator starts");
+    let stdout = child.stdout.take().expect("piped stdout");
+    let mut line = String::new();
+    BufReader::new(stdout)
+        .read_line(&mut line)
+        .expect("emulator prints its ready line");
+    assert!(line.contains("ready"), "emulator said {line:?}");
+    Emulator(child)
+}
+
+fn json(out: &std::process::Output) -> serde_json::Value {
+    assert!(
+        out.status.success(),
+        "exit {:?}\nstdout:\n{}\nstderr:\n{}",
+        out.status.code(),
+        String::from_utf8_lossy(&out.stdout),
+        String::from_utf8_lossy(&out.stderr)
+    );
+    serde_json::from_slice(&out.stdout).expect("stdout is JSON")
+}
+
+#[test]
+fn robot_calibration_against_the_emulator_identifies_the_sensor_and_carries_the_insertion() {
+    let dir = tempfile::tempdir().expect("tempdir");
+    let cal = dir.path().join("cal.json");
+    let csv = dir.path().join("samples.csv");
+    let log = dir.path().join("cal.mcap");
+    let _emulator = start_emulator();
+
+    let mut args: Vec<String> = [
+        "calibrate",
+        "--robot",
+        HOST,
+        "--ft",
+        HOST,
+        "--netft-tcp-port",
+        "49151",
+        "--poses",
+        "8",
+        // The emulated arm starts with the peg just above the hole: lift it clear first.
+        "--lift-m",
+        "0.3",
+        "--max-speed",
+        "0.3",
+        "--max-rot-speed-deg",
+        "90",
+        "--settle-s",
+        "0.3",
+        "--measure-s",
+        "0.2",
+        "--json",
+    ]
+    .iter()
+    .map(|s| (*s).to_owned())
+    .collect();
+    args.extend(
+        robot_rig::LOADED_MACHINE_LIMITS
+            .iter()
+            .map(|s| (*s).to_owned()),
+    );
+    for (flag, path) in [("-o", &cal), ("--samples-out", &csv), ("--log", &log)] {
+        args.push(flag.to_owned());
+        args.push(path.to_str().expect("utf-8 path").to_owned());
+    }
+    let out = Command::cargo_bin("peghole")
+        .expect("binary")
+        .args(&args)
+        .timeout(std::time::Duration::from_secs(180))
+        .output()
+        .expect("runs");
+    let j = json(&out);
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(stderr.contains("pose 8 of 8"), "{stderr}");
+
+    // Identified against the emulated sensor's truth.
+    let scenario = Scenario::default();
+    let truth =
+        truth_calibration(&sim::Sim::new(&scenario.sim, 0).expect("cell").truth()).expect("truth");
+    assert_eq!(j["samples_used"], 8, "{j}");
+    let mass = j["mass_kg"].as_f64().expect("mass");
+    assert!(
+        (mass - truth.mass_kg()).abs() < 5e-3,
+        "mass {mass} vs {}",
+        truth.mass_kg()
+    );
+    for k in 0..3 {
+        let b = j["bias_force"][k].as_f64().expect("bias");
+        let t = truth.bias_in_sensor().force[k];
+        assert!((b - t).abs() < 0.1, "bias_force[{k}] {b} vs {t}");
+        let c = j["centroid_m"][k].as_f64().expect("centroid");
+        let t = truth.centroid_in_sensor_m()[k];
+        assert!((c - t).abs() < 3e-3, "centroid[{k}] {c} vs {t}");
+    }
+
+    // The recorded samples re-fit to the same calibration, from the CSV and from the log.
+    for source in [
+        vec!["--samples", csv.to_str().expect("utf-8")],
+        vec!["--from-log", log.to_str().expect("utf-8")],
+    ] {
+        let mut a = vec!["calibrate", "--json"];
+        a.extend(source);
+        let refit = json(
+            &Command::cargo_bin("peghole")
+                .expect("binary")
+                .args(&a)
+                .output()
+                .expect("runs"),
+        );
+        let m = refit["mass_kg"].as_f64().expect("mass");
+        assert!((m - mass).abs() < 1e-6, "{a:?}: mass {m} vs {mass}");
+    }
+
+    // The calibration carries the insertion over the same wire.
+    let mut insert: Vec<&str> = vec![
+        "insert",
+        "--robot",
+        HOST,
+        "--ft",
+        HOST,
+        "--netft-tcp-port",
+        "49151",
+        "--no-log",
+        "--json",
+        "--calibration",
+        cal.to_str().expect("utf-8"),
+    ];
+    insert.extend(robot_rig::LOADED_MACHINE_LIMITS);
+    let out = Command::cargo_bin("peghole")
+        .expect("binary")
+        .args(&insert)
+        .timeout(std::time::Duration::from_secs(120))
+        .output()
+        .expect("runs");
+    let run = json(&out);
+    assert_eq!(run["success"], true, "{run}");
+}
+
+#[test]
+fn robot_calibration_refuses_bad_drive_flags_before_connecting() {
+    // Nothing listens on this address: a connect attempt would fail differently.
+    for (flag, value, needle) in [
+        ("--max-speed", "=-1", "max speed"),
+        ("--lift-m", "=5", "more than 1 m"),
+        ("--poses", "=2", "pose plan"),
+    ] {
+        let arg = format!("{flag}{value}");
+        let out = Command::cargo_bin("peghole")
+            .expect("binary")
+            .args([
+                "calibrate",
+                "--robot",
+                "127.0.0.65",
+                "--ft",
+                "127.0.0.65",
+                "--no-log",
+                &arg,
+            ])
+            .output()
+            .expect("runs");
+        assert_eq!(out.status.code(), Some(1), "{arg}");
+        let stderr = String::from_utf8_lossy(&out.stderr);
+        assert!(stderr.contains(needle), "{arg}: {stderr}");
+    }
+}
