@@ -88,8 +88,10 @@ impl Default for DriveOptions {
             // 4/s against a 30 ms speedl lag and 8 ms delay: loop gain crossover far below the
             // lag's corner, no overshoot.
             gain_per_s: 4.0,
-            tolerance_m: 0.5e-3,
-            tolerance_rad: 0.2_f64.to_radians(),
+            // Tight enough that the return leaves the arm where it was parked (a later task
+            // may start from there), loose against the arm's 0.03 mm repeatability.
+            tolerance_m: 0.1e-3,
+            tolerance_rad: 0.05_f64.to_radians(),
             settle_s: 0.5,
             measure_s: 0.25,
             move_timeout_s: 30.0,

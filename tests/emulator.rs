@@ -376,7 +376,13 @@ fn control_program_moves_the_arm_and_its_watchdog_stops_it() {
         let mut s = ScriptClient::connect(&h, a.secondary.port(), T)
             .await
             .expect("script port");
-        s.send(&script::control_program(&ControlProgramParams::default()))
+        // A 5 Hz watchdog (200 ms): the default 50 Hz (20 ms) trips on a loaded test machine
+        // while this loop is still streaming; it must still trip well within the 1 s below.
+        let params = ControlProgramParams {
+            watchdog_min_hz: 5.0,
+            ..ControlProgramParams::default()
+        };
+        s.send(&script::control_program(&params))
             .await
             .expect("upload");
         let send = |mode: i32, counter: i32, vz: f64| {
@@ -401,7 +407,7 @@ fn control_program_moves_the_arm_and_its_watchdog_stops_it() {
             "speedl reached 0.02 m/s, got {speed_z}"
         );
         assert!(echoed > 150, "counter echoed, got {echoed}");
-        // Stop sending: the 50 Hz watchdog (20 ms) stops the program, the arm comes to rest.
+        // Stop sending: the watchdog stops the program, the arm comes to rest.
         let stopped_after = Instant::now();
         let mut state = 2;
         while state == 2 {

@@ -1,4 +1,4 @@
-//! `sim/step/default_insertion`: the default cell (128-stave bore with chamfer, μ 0.3, default
+//! `sim/step/default_insertion`: the default cell (exact round bore with chamfer, μ 0.3, default
 //! solver and tool) inserting a peg tilted 1.5° with 30 µm lateral error under a passive wrist
 //! compliance at the tip (2e4 N/m, 20 N·m/rad), the flange driven down at 5 mm/s until the peg
 //! is ~25 mm deep: one-point contact, two-point contact from ℓ ≈ 4 mm, sliding. One iteration
@@ -56,5 +56,21 @@ fn bench(c: &mut Criterion) {
     group.finish();
 }
 
-criterion_group!(benches, bench);
+/// The same insertion through the 128-stave compound (`bore_contact = "staves"`), for the
+/// comparison in the README.
+fn bench_staves(c: &mut Criterion) {
+    let mut config = scene();
+    config.geometry.bore_contact = sim::BoreContact::Staves;
+    // Manifold clustering pays off for the stave compound's many adjacent contacts.
+    config.solver.contact_clustering = true;
+    let mut group = c.benchmark_group("sim/step");
+    group.sample_size(10);
+    group.throughput(Throughput::Elements(STEPS));
+    group.bench_function("default_insertion_staves", |b| {
+        b.iter(|| insertion(&config))
+    });
+    group.finish();
+}
+
+criterion_group!(benches, bench, bench_staves);
 criterion_main!(benches);

@@ -49,7 +49,11 @@ pub struct GeometryConfig {
     /// 0.5 mm is a typical machined break-edge and lets a peg that lands up to
     /// chamfer + (D − d)/2 off-axis slide in (sim-rapier.md §4.4, §11.2).
     pub chamfer_m: f64,
-    /// Number of flat staves approximating the round bore. The peg can sink
+    /// How the bore's contacts are computed: `exact` (the round, chamfered bore's own contact
+    /// generator: no facets, a handful of contacts) or `staves` (a compound of
+    /// `bore_staves` convex staves through rapier's general GJK/EPA path, the cross-check).
+    pub bore_contact: BoreContact,
+    /// Number of flat staves approximating the round bore with `bore_contact = "staves"`. The peg can sink
     /// R(1/cos(π/N) − 1) ≈ Rπ²/(2N²) further into a facet corner (3.8 µm at N = 128, 0.95 µm
     /// at 256, against a 50 µm radial gap; sim-rapier.md §4.2); cost grows linearly with N.
     pub bore_staves: u32,
@@ -68,11 +72,22 @@ impl Default for GeometryConfig {
             hole_diameter_m: 0.0251,
             hole_depth_m: 0.030,
             chamfer_m: 0.0005,
+            bore_contact: BoreContact::Exact,
             bore_staves: 128,
             wall_thickness_m: 0.003,
             hole_entry_in_base_m: [0.45, 0.0, 0.05],
         }
     }
+}
+
+/// The bore's contact model (see [`GeometryConfig::bore_contact`]).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum BoreContact {
+    /// Exact cylinder-in-bore contact from the signed distances of the two solids.
+    Exact,
+    /// A ring of convex staves, through rapier's general convex–convex contact.
+    Staves,
 }
 
 /// Contact law between the peg and the hole.
@@ -122,10 +137,12 @@ pub struct SolverConfig {
     /// rapier's `length_unit`, m: scales its slop, velocity caps and thresholds; 1 cm
     /// matches a 25 mm part (sim-rapier.md §2).
     pub length_unit_m: f64,
-    /// Merge manifolds with normals within ~5° before the solver (sim-rapier.md §2). It
-    /// cuts the adjacent staves' contacts to a few clusters: ~1.3× faster here at equal
-    /// two-point accuracy (the Whitney tests pass with it on); sim-rapier.md measured it
-    /// 7–21 % low on force at ℓ/d ≈ 0.9.
+    /// Merge manifolds with normals within ~5° before the solver (sim-rapier.md §2). Off by
+    /// default: the exact bore's contact patch points each carry their own normal and a
+    /// warm start matched by position, which clustering would re-match at the prediction
+    /// distance (the floor test then settles 5 % off). For `bore_contact = "staves"` it cuts
+    /// the adjacent staves' contacts to a few clusters, ~1.3× faster at equal two-point
+    /// accuracy; sim-rapier.md measured it 7–21 % low on force at ℓ/d ≈ 0.9.
     pub contact_clustering: bool,
 }
 
@@ -137,7 +154,7 @@ impl Default for SolverConfig {
             pgs_iterations: 10,
             prediction_distance_m: 5.0e-5,
             length_unit_m: 0.01,
-            contact_clustering: true,
+            contact_clustering: false,
         }
     }
 }

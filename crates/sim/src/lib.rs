@@ -11,18 +11,22 @@
 //! - **Sensor**: the reading is the wrench the compliance carries plus the tool's weight, in a
 //!   frame mounted at θ about the flange z (plus optional roll/pitch), with bias, seeded
 //!   Gaussian noise and count quantisation — `F = g_S + F0 + F_ext` (docs/ARCHITECTURE.md).
-//! - **Contact**: rapier3d-f64 with a stiff soft contact (δ = F/(m_eff·ω²)), Coulomb friction
-//!   and a bore built from flat staves, a chamfer ring and a floor.
+//! - **Contact**: rapier3d-f64 with a stiff soft contact (δ = F/(m_eff·ω²)) and Coulomb
+//!   friction. The round, chamfered bore has its own contact generator plugged into rapier's
+//!   narrow phase (`bore.rs`): exact signed distances of the two solids of revolution, a patch
+//!   of sample points per contact region. `geometry.bore_contact = "staves"` builds the bore
+//!   from 128 convex staves through rapier's general GJK/EPA path instead (the cross-check).
 //!
 //! Deterministic: the same scenario and seed give a bit-identical run.
 //!
-//! Fidelity (tests in `crates/sim/tests/`): resting penetration equals F/(Σm_eff·ω²) to four
-//! digits; in two-point contact the tilt follows ℓ sin θ + d cos θ = D within 3 % and the
-//! insertion force Whitney's F_z = μ[F_x(1 + μd/ℓ) + 2M/ℓ] within 7 % (μ 0.3 and 0.5,
+//! Fidelity (tests in `crates/sim/tests/`): resting penetration equals F/(Σm_eff·ω²) within
+//! 1 %; in two-point contact the tilt follows ℓ sin θ + d cos θ = D within 1.5 % and the
+//! insertion force Whitney's F_z = μ[F_x(1 + μd/ℓ) + 2M/ℓ] within 8 % (μ 0.3 and 0.5,
 //! ℓ/d 0.3–0.5); a compliance centre 0.15 m above the tip jams, at the tip the peg slides in.
-//! Cost: ~2.7 k steps per CPU-second (2.7× real time at 1 kHz) for a two-point insertion on
-//! one core of a 2-core x86, dominated by the 128 stave–cylinder GJK queries and 10 PGS
-//! sweeps per substep that friction needs to converge (see `benches/step.rs`).
+//! Cost: ~21 k steps per CPU-second (21× real time at 1 kHz) for a two-point insertion on one
+//! core of a 2-core x86 with the exact bore, against ~2.8 k with the 128-stave compound,
+//! whose cost the constraint solver dominates: the staves put 10–16 coupled contacts into 10
+//! PGS sweeps per substep, the exact bore 4–7 (see `benches/step.rs`).
 //!
 //! ```
 //! use sim::{Sim, SimConfig};
@@ -42,6 +46,7 @@
 //! assert!(sim.diagnostics().inserted_depth_m < 0.0);
 //! ```
 
+mod bore;
 mod config;
 mod error;
 mod hole;
@@ -51,8 +56,8 @@ mod speedl;
 mod ur5;
 
 pub use config::{
-    ContactConfig, GeometryConfig, InitialConfig, RobotConfig, SensorConfig, SimConfig,
-    SolverConfig, ToolConfig, WristComplianceConfig,
+    BoreContact, ContactConfig, GeometryConfig, InitialConfig, RobotConfig, SensorConfig,
+    SimConfig, SolverConfig, ToolConfig, WristComplianceConfig,
 };
 pub use error::SimError;
 pub use sim::{Diagnostics, SensorTruth, Sim, SimObservation};

@@ -8,11 +8,13 @@ use nalgebra::{Isometry3, Matrix3, Point3, Translation3, UnitQuaternion, Vector2
 use rapier3d_f64::math::{Pose, Vector};
 use rapier3d_f64::prelude::*;
 
-use crate::config::SimConfig;
+use crate::bore::{BoreDispatcher, BoreProfile};
+use crate::config::{BoreContact, SimConfig};
 use crate::error::SimError;
 use crate::hole::hole_shapes;
 use crate::sensor::SensorModel;
 use crate::speedl::Speedl;
+use rapier3d_f64::parry::query::{DefaultQueryDispatcher, QueryDispatcher};
 
 /// What the robot and the sensor report after one step: the control loop's input.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -88,6 +90,8 @@ pub struct Sim {
     tool: RigidBodyHandle,
     peg: ColliderHandle,
     hole: ColliderHandle,
+    /// The exact bore's contact generator (`bore_contact = "exact"`), for the clearance check.
+    bore: Option<BoreDispatcher>,
     speedl: Speedl,
     sensor: SensorModel,
     dt_s: f64,
@@ -173,8 +177,27 @@ impl Sim {
         let base_from_hole = config.base_from_hole();
         let hole_body =
             world.insert_body(RigidBodyBuilder::fixed().pose(Pose::from(base_from_hole)));
+        let (hole_shape, bore) = match g.bore_contact {
+            BoreContact::Staves => (SharedShape::compound(hole_shapes(g)), None),
+            BoreContact::Exact => {
+                // The collider's own shape only bounds the block for the broad phase; its
+                // contacts with the peg come from the bore dispatcher, which knows this
+                // shape by identity.
+                let profile = BoreProfile::new(g);
+                let (half_width, bottom) = profile.extent();
+                let shape = SharedShape::compound(vec![(
+                    Pose::from_translation(Vector::Z * (0.5 * bottom)),
+                    SharedShape::cuboid(half_width, half_width, 0.5 * bottom),
+                )]);
+                let dispatcher = BoreDispatcher::new(profile, shape.as_ref());
+                world.narrow_phase = NarrowPhase::with_query_dispatcher(
+                    dispatcher.clone().chain(DefaultQueryDispatcher),
+                );
+                (shape, Some(dispatcher))
+            }
+        };
         let hole = world.insert_collider(
-            ColliderBuilder::compound(hole_shapes(g))
+            ColliderBuilder::new(hole_shape)
                 .friction(config.contact.friction)
                 .friction_combine_rule(CoefficientCombineRule::Min)
                 .density(0.0),
@@ -223,6 +246,7 @@ impl Sim {
             tool,
             peg,
             hole,
+            bore,
             speedl: Speedl::new(&config.robot, s.dt_s),
             sensor: SensorModel::new(&config.sensor, seed),
             dt_s: s.dt_s,
@@ -538,6 +562,20 @@ impl Sim {
             * *peg
                 .position_wrt_parent()
                 .expect("invariant: the peg collider is attached to the tool body");
+        if let Some(bore) = &self.bore {
+            let cylinder = peg
+                .shape()
+                .as_cylinder()
+                .expect("invariant: the peg collider is a cylinder");
+            let penetration = bore.penetration(cylinder, &hole.position().inv_mul(&peg_pose));
+            return if penetration > 0.0 {
+                Err(SimError::PoseInCollision {
+                    penetration_m: penetration,
+                })
+            } else {
+                Ok(())
+            };
+        }
         let contact = rapier3d_f64::parry::query::contact(
             &peg_pose,
             peg.shape(),

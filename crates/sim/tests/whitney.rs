@@ -1,8 +1,11 @@
 //! Two-point contact against Whitney's quasi-static theory (Whitney 1982; sim-rapier.md
 //! §11.4–11.6): the geometry fixes the tilt, and the insertion force follows
-//! F_z = μ[F_x(1 + μd/ℓ) + 2M/ℓ].
+//! F_z = μ[F_x(1 + μd/ℓ) + 2M/ℓ]. Both bore contact models pass: the exact cylinder-in-bore
+//! generator (the default) and the 128-stave compound it replaced (the cross-check).
 
 mod common;
+
+use sim::BoreContact;
 
 use common::{descend, mean_in_depth_bin, tip_loads, two_point_tilt, whitney_scene};
 
@@ -20,8 +23,9 @@ const BINS: [(f64, f64); 5] = [
 /// tip behind the flange under ~20 N on the 2e4 N/m axial spring (1 mm), at 5 mm/s.
 const DURATION_S: f64 = 3.2;
 
-fn check_case(friction: f64, tilt_deg: f64) {
-    let config = whitney_scene(friction, tilt_deg);
+fn check_case(friction: f64, tilt_deg: f64, bore: BoreContact) {
+    let mut config = whitney_scene(friction, tilt_deg);
+    config.geometry.bore_contact = bore;
     let d = config.geometry.peg_diameter_m;
     let hole_d = config.geometry.hole_diameter_m;
     let samples = descend(&config, DURATION_S);
@@ -45,7 +49,7 @@ fn check_case(friction: f64, tilt_deg: f64) {
         })
         .unwrap();
         println!(
-            "μ {friction} θ0 {tilt_deg}° ℓ {:.1} mm: tilt {:.4}° vs cD/ℓ {:.4}°; F_z {fz:.2} N vs Whitney {whitney:.2} N",
+            "{bore:?} μ {friction} θ0 {tilt_deg}° ℓ {:.1} mm: tilt {:.4}° vs cD/ℓ {:.4}°; F_z {fz:.2} N vs Whitney {whitney:.2} N",
             0.5e3 * (lo + hi),
             tilt.to_degrees(),
             geometry.to_degrees()
@@ -74,10 +78,16 @@ fn check_case(friction: f64, tilt_deg: f64) {
 
 #[test]
 fn two_point_contact_follows_whitney_at_dry_wood_friction() {
-    check_case(0.3, 1.5);
+    check_case(0.3, 1.5, BoreContact::Exact);
 }
 
 #[test]
 fn two_point_contact_follows_whitney_at_high_friction() {
-    check_case(0.5, 1.0);
+    check_case(0.5, 1.0, BoreContact::Exact);
+}
+
+#[test]
+fn stave_bore_follows_whitney_too() {
+    check_case(0.3, 1.5, BoreContact::Staves);
+    check_case(0.5, 1.0, BoreContact::Staves);
 }

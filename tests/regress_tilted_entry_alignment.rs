@@ -1,21 +1,23 @@
 //! What broke: with the default cell (peg 1.5° tilted, 0.4 mm off the axis, on the 0.5 mm
 //! chamfer, μ 0.3) and no alignment during the approach, the admittance slid the tip down the
-//! chamfer and across the axis, past the 0.05 mm radial clearance; the peg then sat on the
-//! far bore edge on its face (contact wrench purely axial, no lateral force to recover) and
-//! the task declared a jam at 0.6 mm true depth. 1.5° is twice Whitney's wedging-free limit
-//! c/μ ≈ 0.76° (sim-rapier.md §11.3). Turning the tool toward the taught hole axis during the
-//! approach (`task.approach_align_gain_per_s`, default 2/s) brings the tilt below 0.2° before
-//! contact and the same cell inserts. This pins that default and the jam detector.
+//! chamfer and across the axis; on the 128-stave bore the peg then sat with its end face on
+//! a stave's edge (contact wrench purely axial, no lateral force to recover) and the task
+//! declared a jam at 0.6 mm. 1.5° is twice Whitney's wedging-free limit c/μ ≈ 0.76°
+//! (sim-rapier.md §11.3). Turning the tool toward the taught hole axis during the approach
+//! (`task.approach_align_gain_per_s`, default 2/s) brings the tilt below 0.2° before contact.
+//!
+//! With the exact bore the unaligned peg gets in too — its rim slides over the bore edge
+//! rather than standing on it — but against about three times the contact force and 40 %
+//! slower. This pins the alignment default by what it buys: a low-force, quick entry.
 
 use ft_calib::FitOptions;
 use peghole::calib_sim::{self, CalibSimOptions};
 use peghole::run::LogSink;
 use peghole::scenario::Scenario;
 use peghole::sim_plant::run_sim_insertion;
-use peghole::task::Failure;
 
 #[test]
-fn tilted_entry_needs_the_approach_alignment() {
+fn approach_alignment_makes_the_tilted_entry_gentle() {
     let aligned = Scenario::default();
     let mut sim = sim::Sim::new(&aligned.sim, 3).expect("default cell");
     let calibration = calib_sim::calibrate(
@@ -44,18 +46,21 @@ fn tilted_entry_needs_the_approach_alignment() {
         unaligned.sim.initial.tilt_rad > c_over_mu,
         "the case needs θ₀ > c/μ"
     );
-    let jam =
+    let hard =
         run_sim_insertion(&unaligned, 3, &calibration, &LogSink::default(), None).expect("runs");
-    assert!(!jam.report.success);
-    assert!(
-        matches!(jam.report.failure, Some(Failure::Jammed { .. })),
-        "{:?}",
-        jam.report.failure
+    println!(
+        "aligned: peak {:.2} N in {:.2} s; unaligned: success {}, peak {:.2} N in {:.2} s",
+        ok.report.max_force_n,
+        ok.report.plant_time_s,
+        hard.report.success,
+        hard.report.max_force_n,
+        hard.report.plant_time_s
     );
-    // Stuck at the entry: below the chamfer plus a fraction of a millimetre.
     assert!(
-        jam.diagnostics.inserted_depth_m < 0.001,
-        "{:?}",
-        jam.diagnostics
+        hard.report.max_force_n > 2.0 * ok.report.max_force_n,
+        "unaligned peak {} N vs aligned {} N",
+        hard.report.max_force_n,
+        ok.report.max_force_n
     );
+    assert!(hard.report.plant_time_s > ok.report.plant_time_s);
 }
