@@ -72,6 +72,27 @@ fn main() {
     rc.program.watchdog_min_hz = 2.0;
     let mut plant = RobotPlant::connect(rc).expect("plant connects");
 
+    // The host's own scheduling, measured alongside: a bare thread sleeping 2 ms, counting the
+    // wake-ups that came more than one period late. A loop cannot miss fewer deadlines than
+    // the machine's scheduler makes it (a shared VM preempts for tens of ms).
+    let probe_secs = secs;
+    let probe = std::thread::spawn(move || {
+        let period = Duration::from_millis(2);
+        let begin = Instant::now();
+        let mut last = begin;
+        let (mut late, mut worst) = (0u64, Duration::ZERO);
+        while begin.elapsed() < Duration::from_secs_f64(probe_secs) {
+            std::thread::sleep(period);
+            let now = Instant::now();
+            let gap = now - last;
+            if gap > 2 * period {
+                late += 1;
+            }
+            worst = worst.max(gap);
+            last = now;
+        }
+        (late, worst)
+    });
     let start = Instant::now();
     let mut errors = 0u64;
     while start.elapsed() < Duration::from_secs_f64(secs) {
@@ -118,6 +139,11 @@ fn main() {
     println!(
         "  cycles the emulator's own ticker skipped (host too busy; not in the count above): {}",
         emulator.skipped_cycles()
+    );
+    let (late, worst) = probe.join().expect("probe thread");
+    println!(
+        "  host baseline: a bare 2 ms sleep loop overslept > 4 ms {late} times, worst gap {:.1} ms",
+        worst.as_secs_f64() * 1e3
     );
     drop(plant);
     emulator.shutdown();
