@@ -86,10 +86,10 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
             calibration: Box::new(load_calibration(path)?),
         },
         (None, Some(_)) => bail!(
-            "--robot refuses to start without a sensor calibration: record static samples at the \
-             poses of `peghole calibrate --plan 24`, fit them with `peghole calibrate --samples \
-             FILE.csv -o cal.json` (against the emulator: `peghole calibrate --sim -o cal.json` \
-             with the emulator's scenario and seed) and pass `--calibration cal.json`"
+            "--robot refuses to start without a sensor calibration: run `peghole calibrate \
+             --robot HOST --ft HOST -o cal.json` (or fit samples recorded at the poses of \
+             `peghole calibrate --plan 24` with `peghole calibrate --samples FILE.csv -o \
+             cal.json`) and pass `--calibration cal.json`"
         ),
         (None, None) => simulated_calibration(&scenario, args.seed)?,
     };
