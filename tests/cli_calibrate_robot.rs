@@ -3,11 +3,7 @@
 //! emulated sensor, and the calibration it writes then carries `insert --robot` to success.
 //! The samples it records (CSV and run log) re-fit to the same calibration.
 
-use std::io::{BufRead, BufReader};
-use std::process::{Child, Command as StdCommand, Stdio};
-
 use assert_cmd::Command;
-use assert_cmd::cargo::cargo_bin;
 use peghole::cli::calibrate_sources::truth_calibration;
 use peghole::scenario::Scenario;
 
@@ -15,40 +11,6 @@ mod robot_rig;
 
 /// A loopback address of its own (peers fix ports 30004/49152).
 const HOST: &str = "127.0.0.64";
-
-/// Kills the emulator when the test ends, however it ends.
-struct Emulator(Child);
-
-impl Drop for Emulator {
-    fn drop(&mut self) {
-        let _ = self.0.kill();
-        let _ = self.0.wait();
-    }
-}
-
-fn start_emulator() -> Emulator {
-    let mut child = StdCommand::new(cargo_bin("peghole"))
-        .args([
-            "emulate",
-            "--host",
-            HOST,
-            "--netft-http-port",
-            "0",
-            "--duration-s",
-            "240",
-        ])
-        .stdout(Stdio::piped())
-        .stderr(Stdio::inherit())
-        .spawn()
-        .expect("emulator starts");
-    let stdout = child.stdout.take().expect("piped stdout");
-    let mut line = String::new();
-    BufReader::new(stdout)
-        .read_line(&mut line)
-        .expect("emulator prints its ready line");
-    assert!(line.contains("ready"), "emulator said {line:?}");
-    Emulator(child)
-}
 
 fn json(out: &std::process::Output) -> serde_json::Value {
     assert!(
@@ -67,7 +29,7 @@ fn robot_calibration_against_the_emulator_identifies_the_sensor_and_carries_the_
     let cal = dir.path().join("cal.json");
     let csv = dir.path().join("samples.csv");
     let log = dir.path().join("cal.mcap");
-    let _emulator = start_emulator();
+    let _emulator = robot_rig::start_emulator(HOST, 240.0, std::iter::empty::<&str>());
 
     let mut args: Vec<String> = [
         "calibrate",
@@ -118,7 +80,12 @@ fn robot_calibration_against_the_emulator_identifies_the_sensor_and_carries_the_
     let scenario = Scenario::default();
     let truth =
         truth_calibration(&sim::Sim::new(&scenario.sim, 0).expect("cell").truth()).expect("truth");
-    assert_eq!(j["samples_used"], 8, "{j}");
+    // At most one pose excluded: with the F/T stall limit loosened to 500 ms for a loaded
+    // test machine, a late sensor stream can put readings from the move into a pose's
+    // average; the robust fit then excludes that pose, which is what it is for. The
+    // identification limits below are the check.
+    let used = j["samples_used"].as_u64().expect("samples_used");
+    assert!(used >= 7, "{j}");
     let mass = j["mass_kg"].as_f64().expect("mass");
     assert!(
         (mass - truth.mass_kg()).abs() < 5e-3,

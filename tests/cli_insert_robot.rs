@@ -2,11 +2,7 @@
 //! `--sim`, through RTDE, the script port, the dashboard and Net F/T on loopback, completes the
 //! default insertion and logs every cycle; without a calibration it refuses to start.
 
-use std::io::{BufRead, BufReader};
-use std::process::{Child, Command as StdCommand, Stdio};
-
 use assert_cmd::Command;
-use assert_cmd::cargo::cargo_bin;
 use peghole::scenario::Scenario;
 
 mod robot_rig;
@@ -14,40 +10,6 @@ mod robot_rig;
 /// A loopback address of its own: peers fix ports 30004/49152, so each test that serves them
 /// takes a distinct 127.0.0.x (the emulator's `--host` advice).
 const HOST: &str = "127.0.0.61";
-
-/// Kills the emulator when the test ends, however it ends.
-struct Emulator(Child);
-
-impl Drop for Emulator {
-    fn drop(&mut self) {
-        let _ = self.0.kill();
-        let _ = self.0.wait();
-    }
-}
-
-fn start_emulator() -> Emulator {
-    let mut child = StdCommand::new(cargo_bin("peghole"))
-        .args([
-            "emulate",
-            "--host",
-            HOST,
-            "--netft-http-port",
-            "0",
-            "--duration-s",
-            "60",
-        ])
-        .stdout(Stdio::piped())
-        .stderr(Stdio::inherit())
-        .spawn()
-        .expect("emulator starts");
-    let stdout = child.stdout.take().expect("piped stdout");
-    let mut line = String::new();
-    BufReader::new(stdout)
-        .read_line(&mut line)
-        .expect("emulator prints its ready line");
-    assert!(line.contains("ready"), "emulator said {line:?}");
-    Emulator(child)
-}
 
 #[test]
 fn robot_insertion_against_the_emulator_succeeds_and_logs() {
@@ -57,7 +19,7 @@ fn robot_insertion_against_the_emulator_succeeds_and_logs() {
     let cal_path = robot_rig::write_sim_calibration(&scenario, dir.path());
     let log = dir.path().join("robot.mcap");
 
-    let _emulator = start_emulator();
+    let _emulator = robot_rig::start_emulator(HOST, 60.0, std::iter::empty::<&str>());
     // Refuses without a calibration, before touching the arm.
     let refused = Command::cargo_bin("peghole")
         .expect("binary")

@@ -2,8 +2,7 @@
 //! the arm is stopped, the command exits 1 naming the interruption, and the run log is a
 //! complete, readable MCAP file with every cycle up to the interruption.
 
-use std::io::{BufRead, BufReader};
-use std::process::{Child, Command, Stdio};
+use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
 
 use peghole::scenario::Scenario;
@@ -12,15 +11,6 @@ mod robot_rig;
 
 /// Its own loopback address: the peers' fixed ports must not collide with other tests.
 const HOST: &str = "127.0.0.63";
-
-struct Reaper(Child);
-
-impl Drop for Reaper {
-    fn drop(&mut self) {
-        let _ = self.0.kill();
-        let _ = self.0.wait();
-    }
-}
 
 fn peghole() -> Command {
     Command::new(env!("CARGO_BIN_EXE_peghole"))
@@ -37,27 +27,14 @@ fn ctrl_c_mid_approach_stops_the_arm_and_finishes_the_log() {
     std::fs::write(&scenario_path, scenario.to_toml().expect("toml")).expect("write");
     let cal_path = robot_rig::write_sim_calibration(&scenario, dir.path());
 
-    let mut emulator = peghole()
-        .args([
-            "emulate",
-            "--host",
-            HOST,
-            "--netft-http-port",
-            "0",
-            "--duration-s",
-            "60",
-            "--scenario",
-        ])
-        .arg(&scenario_path)
-        .stdout(Stdio::piped())
-        .spawn()
-        .expect("emulator starts");
-    let mut line = String::new();
-    BufReader::new(emulator.stdout.take().expect("stdout"))
-        .read_line(&mut line)
-        .expect("ready line");
-    assert!(line.contains("ready"), "emulator said {line:?}");
-    let _emulator = Reaper(emulator);
+    let _emulator = robot_rig::start_emulator(
+        HOST,
+        60.0,
+        [
+            std::ffi::OsStr::new("--scenario"),
+            scenario_path.as_os_str(),
+        ],
+    );
 
     let log = dir.path().join("interrupted.mcap");
     let insert = peghole()
@@ -82,7 +59,7 @@ fn ctrl_c_mid_approach_stops_the_arm_and_finishes_the_log() {
         .spawn()
         .expect("insert starts");
     let pid = insert.id();
-    let insert = Reaper(insert);
+    let insert = robot_rig::KillOnDrop(insert);
     // Well into the approach (80 s long), well after start-up.
     std::thread::sleep(Duration::from_secs(3));
     let status = Command::new("kill")

@@ -4,7 +4,10 @@
 // Each test binary uses a subset of these helpers.
 #![allow(dead_code)]
 
+use std::ffi::OsStr;
+use std::io::{BufRead, BufReader};
 use std::path::{Path, PathBuf};
+use std::process::{Child, Command, Stdio};
 
 use ft_calib::FitOptions;
 use peghole::calib_sim::{self, CalibSimOptions};
@@ -38,4 +41,46 @@ pub fn write_sim_calibration(scenario: &Scenario, dir: &Path) -> PathBuf {
     let path = dir.join("cal.json");
     std::fs::write(&path, serde_json::to_string(&cal).expect("json")).expect("write");
     path
+}
+
+/// A child process (an emulator, a `peghole` run) killed when the test ends, however it ends.
+pub struct KillOnDrop(pub Child);
+
+impl Drop for KillOnDrop {
+    fn drop(&mut self) {
+        let _ = self.0.kill();
+        let _ = self.0.wait();
+    }
+}
+
+/// Starts `peghole emulate` on `host` (its own loopback address: the peers fix ports 30004 and
+/// 49152), without the HTTP page, for `duration_s`, with `extra` flags; returns once it has
+/// printed its ready line.
+pub fn start_emulator<I, S>(host: &str, duration_s: f64, extra: I) -> KillOnDrop
+where
+    I: IntoIterator<Item = S>,
+    S: AsRef<OsStr>,
+{
+    let mut child = Command::new(env!("CARGO_BIN_EXE_peghole"))
+        .args([
+            "emulate",
+            "--host",
+            host,
+            "--netft-http-port",
+            "0",
+            "--duration-s",
+        ])
+        .arg(duration_s.to_string())
+        .args(extra)
+        .stdout(Stdio::piped())
+        .stderr(Stdio::inherit())
+        .spawn()
+        .expect("emulator starts");
+    let stdout = child.stdout.take().expect("piped stdout");
+    let mut line = String::new();
+    BufReader::new(stdout)
+        .read_line(&mut line)
+        .expect("emulator prints its ready line");
+    assert!(line.contains("ready"), "emulator said {line:?}");
+    KillOnDrop(child)
 }
