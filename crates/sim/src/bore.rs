@@ -153,16 +153,9 @@ impl BoreProfile {
         let mut best_feature = 0u32;
         let mut best_flat = false;
         let mut best_segment_normal = None;
-        let mut inside = false;
+        let inside = self.is_inside(rho, z);
         for i in 0..n {
             let (a, b) = (self.vertices[i], self.vertices[(i + 1) % n]);
-            // Crossing-number inside test (the axis segment counts: it closes the polygon).
-            if (a.1 > z) != (b.1 > z) {
-                let x = a.0 + (z - a.1) * (b.0 - a.0) / (b.1 - a.1);
-                if rho < x {
-                    inside = !inside;
-                }
-            }
             if !self.surface[i] {
                 continue;
             }
@@ -238,6 +231,8 @@ impl BoreProfile {
         }
     }
 
+    /// Crossing-number test of (ρ, z) against the polygon (the axis segment counts: it closes
+    /// the polygon).
     fn is_inside(&self, rho: f64, z: f64) -> bool {
         let n = self.vertices.len();
         let mut inside = false;
