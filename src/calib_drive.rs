@@ -172,6 +172,17 @@ pub enum DriveError {
         /// Remaining position error, mm.
         error_mm: f64,
     },
+    /// The sensor's readings stayed older than the measuring window.
+    #[error(
+        "pose {pose}: no sensor reading newer than the measuring window arrived (the last was \
+         {age_ms:.1} ms old): the F/T stream lags"
+    )]
+    StaleSensor {
+        /// Plan index.
+        pose: usize,
+        /// Age of the last reading, ms.
+        age_ms: f64,
+    },
     /// The orientation changed while the readings were averaged.
     #[error(
         "pose {pose}: the arm was not still while measuring (orientation drifted {drift_deg:.3}°, \
@@ -186,6 +197,10 @@ pub enum DriveError {
         limit_deg: f64,
     },
 }
+
+/// A measuring window may take this many times its length in cycles while it waits for sensor
+/// readings taken inside it.
+const STALE_CYCLES_FACTOR: usize = 10;
 
 /// One static sample and where it was taken.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -388,16 +403,32 @@ impl Driver<'_> {
         let mut first: Option<UnitQuaternion<f64>> = None;
         let mut middle = None;
         let mut drift = 0.0_f64;
-        for k in 0..measure_cycles {
+        let mut window_start: Option<f64> = None;
+        let (mut counted, mut cycles) = (0usize, 0usize);
+        while counted < measure_cycles {
             let obs = self.observe(&what)?;
             self.command(&what, &zero)?;
             self.observer.cycle(&obs, CalibPhase::Measure, &zero);
+            let start = *window_start.get_or_insert(obs.time_s);
+            cycles += 1;
+            // Only readings taken inside the window count: a late sensor stream would
+            // otherwise average in readings from the move.
+            if obs.time_s - obs.wrench_age_s < start {
+                if cycles > STALE_CYCLES_FACTOR * measure_cycles {
+                    return Err(DriveError::StaleSensor {
+                        pose: index,
+                        age_ms: obs.wrench_age_s * 1e3,
+                    });
+                }
+                continue;
+            }
             sum = sum + obs.wrench_raw_in_sensor;
             let r0 = *first.get_or_insert(obs.base_from_flange.rotation);
             drift = drift.max(r0.angle_to(&obs.base_from_flange.rotation));
-            if k == measure_cycles / 2 {
+            if counted == measure_cycles / 2 {
                 middle = Some(obs.base_from_flange);
             }
+            counted += 1;
         }
         if drift > o.max_drift_rad {
             return Err(DriveError::NotStatic {
@@ -511,6 +542,70 @@ mod tests {
             c.bias_in_sensor()
         );
         assert!((c.centroid_in_sensor_m() - truth.centroid_in_sensor).norm() < 2e-3);
+    }
+
+    /// The simulator with its sensor stream `delay` cycles late (as a lagging Net F/T stream
+    /// looks through `RobotPlant`: the newest reading, with its age).
+    struct LaggingSensor {
+        inner: SimPlant,
+        delay: usize,
+        past: std::collections::VecDeque<Wrench>,
+    }
+
+    impl Plant for LaggingSensor {
+        fn period_s(&self) -> f64 {
+            self.inner.period_s()
+        }
+        fn observe(&mut self) -> Result<Observation, PlantError> {
+            let mut obs = self.inner.observe()?;
+            self.past.push_back(obs.wrench_raw_in_sensor);
+            if self.past.len() > self.delay + 1 {
+                self.past.pop_front();
+            }
+            let lag = self.past.len() - 1;
+            obs.wrench_raw_in_sensor = self.past[0];
+            obs.wrench_age_s = lag as f64 * self.inner.period_s();
+            Ok(obs)
+        }
+        fn command(&mut self, twist: &Twist) -> Result<(), PlantError> {
+            self.inner.command(twist)
+        }
+        fn stop(&mut self) -> Result<(), PlantError> {
+            self.inner.stop()
+        }
+    }
+
+    #[test]
+    fn a_lagging_sensor_stream_is_waited_for_not_averaged_in() {
+        let mut plant = LaggingSensor {
+            inner: parked_plant(),
+            // 0.3 s late, longer than the 0.2 s settling time: the window's first readings
+            // would come from the move.
+            delay: 300,
+            past: Default::default(),
+        };
+        let truth = plant.inner.sim().truth();
+        let samples =
+            collect_samples(&mut plant, &fast(), None, &mut Quiet).expect("calibration run");
+        let fit: Vec<Sample> = samples.iter().map(|s| s.sample).collect();
+        let report = ft_calib::fit(&fit, &ft_calib::FitOptions::default()).expect("fits");
+        assert!(report.outliers.is_empty(), "{:?}", report.outliers);
+        let c = &report.calibration;
+        assert!(
+            (c.mass_kg() - truth.mass_kg).abs() < 2e-3,
+            "{}",
+            c.mass_kg()
+        );
+        assert!((c.centroid_in_sensor_m() - truth.centroid_in_sensor).norm() < 2e-3);
+
+        // A stream that never catches up is an error, not a sample.
+        let mut stuck = LaggingSensor {
+            inner: parked_plant(),
+            delay: 100_000,
+            past: Default::default(),
+        };
+        let err = collect_samples(&mut stuck, &fast(), None, &mut Quiet).unwrap_err();
+        assert!(matches!(err, DriveError::StaleSensor { .. }), "{err}");
     }
 
     #[test]

@@ -18,6 +18,9 @@ pub struct Observation {
     /// Raw F/T reading in the sensor frame, bias and tool weight included (ATI convention,
     /// see docs/ARCHITECTURE.md).
     pub wrench_raw_in_sensor: Wrench,
+    /// Age of that reading when this cycle's robot state arrived, s (0 in simulation, where
+    /// both come from the same step).
+    pub wrench_age_s: f64,
 }
 
 /// Why a plant could not deliver a cycle or take a command. Every variant means: stop the arm.

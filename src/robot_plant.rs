@@ -670,6 +670,7 @@ impl Plant for RobotPlant {
             time_s: state.timestamp_s,
             base_from_flange: pose_to_isometry(&state.tcp_pose),
             wrench_raw_in_sensor: Wrench::from_array(sample.wrench_raw_in_sensor),
+            wrench_age_s: age.as_secs_f64(),
         })
     }
 

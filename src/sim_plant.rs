@@ -92,6 +92,7 @@ impl Plant for SimPlant {
             time_s: obs.time_s,
             base_from_flange: obs.base_from_flange,
             wrench_raw_in_sensor: obs.wrench_raw_in_sensor,
+            wrench_age_s: 0.0,
         })
     }
 

@@ -705,6 +705,7 @@ mod tests {
                 time_s: self.time_s,
                 base_from_flange: self.base_from_flange,
                 wrench_raw_in_sensor: w,
+                wrench_age_s: 0.0,
             };
             (obs, w)
         }
@@ -824,6 +825,7 @@ mod tests {
             time_s: 0.0,
             base_from_flange,
             wrench_raw_in_sensor: Wrench::zero(),
+            wrench_age_s: 0.0,
         };
         let out = task.step(&obs, &Wrench::zero());
         let hole_axis = g.base_from_hole.rotation * Vector3::z();

@@ -80,10 +80,11 @@ fn robot_calibration_against_the_emulator_identifies_the_sensor_and_carries_the_
     let scenario = Scenario::default();
     let truth =
         truth_calibration(&sim::Sim::new(&scenario.sim, 0).expect("cell").truth()).expect("truth");
-    // At most one pose excluded: with the F/T stall limit loosened to 500 ms for a loaded
-    // test machine, a late sensor stream can put readings from the move into a pose's
-    // average; the robust fit then excludes that pose, which is what it is for. The
-    // identification limits below are the check.
+    // At most one pose excluded. Twice in about eight runs on the loaded test machine (F/T
+    // stall limit loosened to 500 ms) the robust fit excluded one of the 8 poses; a late
+    // sensor stream averaging in readings from the move is the likely cause, and the driver
+    // now waits for readings taken inside the window (calib_drive's lagging-sensor test),
+    // but that cause was not confirmed here. The identification limits below are the check.
     let used = j["samples_used"].as_u64().expect("samples_used");
     assert!(used >= 7, "{j}");
     let mass = j["mass_kg"].as_f64().expect("mass");
