@@ -45,13 +45,11 @@ use rapier3d_f64::parry::query::{
 use rapier3d_f64::parry::shape::{Cylinder, PackedFeatureId, Shape};
 
 use crate::config::GeometryConfig;
+use crate::hole::TOP_RING_WIDTH_M;
 
 /// Azimuth samples per circle: 64 (5.6° apart); the parabola through the three samples
 /// around a minimum puts it well inside a micrometre for the gaps and offsets of a fit.
 pub(crate) const SAMPLES: usize = 64;
-
-/// Width of the flat top face around the chamfer, m (as the stave model's).
-const TOP_RING_WIDTH_M: f64 = 0.015;
 
 /// Samples of a curved surface closer than this are all contacts: the patch over which a
 /// nearly conformal contact (a 25.0 mm peg in a 25.1 mm bore) carries its load, m. A single
@@ -263,17 +261,15 @@ impl BoreProfile {
     }
 }
 
-/// The peg as the dispatcher sees it.
-#[derive(Debug, Clone, Copy)]
-struct Peg {
-    radius: f64,
-    half_height: f64,
-}
-
-impl Peg {
+/// The peg's signed distance (parry's cylinder: axis y, origin at the centre).
+trait PegDistance {
     /// Signed distance of a point in the cylinder frame (axis y), the cylinder's outward
     /// normal there, the feature (0 side, 1 top cap, 2 bottom cap, 3 rim) and whether it is a
     /// flat cap's interior.
+    fn distance(&self, q: Vector) -> (f64, Vector, u32, bool);
+}
+
+impl PegDistance for Cylinder {
     fn distance(&self, q: Vector) -> (f64, Vector, u32, bool) {
         let rho = (q.x * q.x + q.z * q.z).sqrt();
         let radial = if rho > 1e-12 {
@@ -342,7 +338,7 @@ impl BoreDispatcher {
     /// All contacts between the peg at `bore_from_peg` and the block, within `prediction`.
     fn contacts(
         &self,
-        peg: Peg,
+        peg: Cylinder,
         bore_from_peg: &Pose,
         prediction: f64,
         out: &mut Vec<BoreContact>,
@@ -423,21 +419,13 @@ impl BoreDispatcher {
     /// The deepest penetration of the peg at `bore_from_peg` (≥ 0; 0 when clear).
     pub(crate) fn penetration(&self, peg: &Cylinder, bore_from_peg: &Pose) -> f64 {
         let mut out = Vec::new();
-        self.contacts(
-            Peg {
-                radius: peg.radius,
-                half_height: peg.half_height,
-            },
-            bore_from_peg,
-            0.0,
-            &mut out,
-        );
+        self.contacts(*peg, bore_from_peg, 0.0, &mut out);
         out.iter().map(|c| -c.dist).fold(0.0, f64::max)
     }
 
     fn manifolds<ManifoldData: Default + Clone, ContactData: Default + Copy>(
         &self,
-        peg: Peg,
+        peg: Cylinder,
         bore_from_peg: &Pose,
         prediction: f64,
         flipped: bool,
@@ -667,11 +655,7 @@ where
         } else {
             return Err(Unsupported);
         };
-        let peg = Peg {
-            radius: peg.radius,
-            half_height: peg.half_height,
-        };
-        self.manifolds(peg, &bore_from_peg, prediction, flipped, manifolds);
+        self.manifolds(*peg, &bore_from_peg, prediction, flipped, manifolds);
         Ok(())
     }
 
@@ -733,10 +717,7 @@ mod tests {
 
     #[test]
     fn cylinder_distance_is_exact() {
-        let peg = Peg {
-            radius: 0.0125,
-            half_height: 0.03,
-        };
+        let peg = Cylinder::new(0.03, 0.0125);
         let (sd, n, f, flat) = peg.distance(Vector::new(0.0126, 0.0, 0.0));
         assert!((sd - 1e-4).abs() < 1e-12 && n == Vector::X && f == 0 && !flat);
         let (sd, n, _, flat) = peg.distance(Vector::new(0.001, -0.03 + 2e-6, 0.0));
@@ -770,10 +751,7 @@ mod tests {
         let pose = peg_pose(&g, 0.01, gap + 10e-6, 0.0);
         let pen = d.penetration(&shape, &pose);
         assert!((pen - 10e-6).abs() < 1e-8, "{pen}");
-        let peg = Peg {
-            radius: shape.radius,
-            half_height: shape.half_height,
-        };
+        let peg = shape;
         let mut out = Vec::new();
         d.contacts(peg, &pose, 1e-5, &mut out);
         // The tip rim against the wall and the bore edge against the side: each a patch of
@@ -808,10 +786,7 @@ mod tests {
         let (g, p) = profile();
         let shape = Cylinder::new(0.5 * g.peg_length_m, 0.5 * g.peg_diameter_m);
         let d = BoreDispatcher::new(p, &shape);
-        let peg = Peg {
-            radius: shape.radius,
-            half_height: shape.half_height,
-        };
+        let peg = shape;
         let (r, big_r, c) = (shape.radius, 0.5 * g.hole_diameter_m, g.chamfer_m);
         for ell in [0.004, 0.008, 0.012] {
             // ℓ sinθ + d cosθ = D (Whitney): tip rim on the +x wall, side on the −x edge.
@@ -854,10 +829,7 @@ mod tests {
         let (g, p) = profile();
         let shape = Cylinder::new(0.5 * g.peg_length_m, 0.5 * g.peg_diameter_m);
         let d = BoreDispatcher::new(p, &shape);
-        let peg = Peg {
-            radius: shape.radius,
-            half_height: shape.half_height,
-        };
+        let peg = shape;
         let big_r = 0.5 * g.hole_diameter_m;
         // The tip's +x rim corner just past the edge circle at z = c: the edge point sits
         // 0.3 µm inside the side and 0.1 µm inside the end face.

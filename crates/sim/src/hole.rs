@@ -18,7 +18,7 @@ use crate::config::GeometryConfig;
 
 /// Width of the flat top surface around the chamfer, m: wide enough to catch a peg that
 /// misses the hole by several millimetres.
-const TOP_RING_WIDTH_M: f64 = 0.015;
+pub(crate) const TOP_RING_WIDTH_M: f64 = 0.015;
 
 /// Tangential half-width of every stave, m, at least: far above any contact penetration
 /// (µm), so EPA never resolves a contact sideways (see the module doc).
