@@ -1,8 +1,9 @@
 //! Loop timing over loopback at 500 Hz: `RobotPlant` against the in-process emulator
 //! (e-Series personality, kinematic arm). Measures, per control cycle, the latency from the
-//! RTDE state package's arrival (stamped by the reader task) to the command's send
-//! (`write` returned), and counts missed controller cycles (timestamp gaps) and packages the
-//! control thread never saw.
+//! RTDE state package's arrival (the control thread's `read` returned) to the command's send
+//! (`write` returned), and counts the control loop's missed cycles (packages it skipped or
+//! answered more than a period late) apart from the stream's gaps (controller cycles the
+//! emulator, on this same host, never sent).
 //!
 //! Duration: `PEGHOLE_BENCH_SECS` (default 5 s; the figure is for 60 s).
 //! Run: `CARGO_TARGET_DIR=/work/target-bench PEGHOLE_BENCH_SECS=60 cargo bench --bench loop_timing`
@@ -70,29 +71,23 @@ fn main() {
     rc.ft_stall_s = 1.0;
     rc.hold_after_cycles = 500;
     rc.program.watchdog_min_hz = 2.0;
+    // PEGHOLE_BENCH_RT=N: the plant's threads at SCHED_FIFO priority N (`--rt-priority`).
+    let rt_priority: Option<i32> = std::env::var("PEGHOLE_BENCH_RT")
+        .ok()
+        .and_then(|s| s.parse().ok());
+    rc.rt_priority = rt_priority;
     let mut plant = RobotPlant::connect(rc).expect("plant connects");
 
-    // The host's own scheduling, measured alongside: a bare thread sleeping 2 ms, counting the
-    // wake-ups that came more than one period late. A loop cannot miss fewer deadlines than
-    // the machine's scheduler makes it (a shared VM preempts for tens of ms).
-    let probe_secs = secs;
-    let probe = std::thread::spawn(move || {
-        let period = Duration::from_millis(2);
-        let begin = Instant::now();
-        let mut last = begin;
-        let (mut late, mut worst) = (0u64, Duration::ZERO);
-        while begin.elapsed() < Duration::from_secs_f64(probe_secs) {
-            std::thread::sleep(period);
-            let now = Instant::now();
-            let gap = now - last;
-            if gap > 2 * period {
-                late += 1;
-            }
-            worst = worst.max(gap);
-            last = now;
-        }
-        (late, worst)
-    });
+    // The host's own scheduling, measured alongside: on each CPU a bare thread sleeping 2 ms,
+    // keeping the wake-ups that came more than one period late as stall intervals. A loop
+    // cannot miss fewer deadlines than the machine's scheduler makes it (a shared VM preempts
+    // for tens of ms), so each miss of the loop is checked against these intervals below.
+    let cpus = std::thread::available_parallelism().map_or(1, |n| n.get());
+    let probes: Vec<_> = (0..cpus).map(|cpu| spawn_probe(cpu, secs)).collect();
+    // When the loop noticed each of its misses and each stream gap.
+    let mut loop_misses: Vec<(Instant, u64)> = Vec::new();
+    let mut gaps: Vec<(Instant, u64)> = Vec::new();
+    let (mut missed_before, mut gaps_before) = (0u64, 0u64);
     let start = Instant::now();
     let mut errors = 0u64;
     while start.elapsed() < Duration::from_secs_f64(secs) {
@@ -113,6 +108,16 @@ fn main() {
                 eprintln!("cycle error: {e}");
             }
         }
+        let s = plant.loop_stats();
+        let now = Instant::now();
+        if s.missed_cycles() > missed_before {
+            loop_misses.push((now, s.missed_cycles() - missed_before));
+            missed_before = s.missed_cycles();
+        }
+        if s.stream_gaps > gaps_before {
+            gaps.push((now, s.stream_gaps - gaps_before));
+            gaps_before = s.stream_gaps;
+        }
     }
     let _ = plant.stop();
     let stats = plant.loop_stats().clone();
@@ -120,8 +125,9 @@ fn main() {
     lat.sort_by(f64::total_cmp);
     let (lost, reordered) = plant.ft_sequence_counts();
     println!(
-        "loop_timing/robot_plant/500Hz over loopback, {secs:.0} s, {} cycles",
-        stats.cycles
+        "loop_timing/robot_plant/500Hz over loopback, {secs:.0} s, {} cycles, control thread {}",
+        stats.cycles,
+        rt_priority.map_or("SCHED_OTHER".to_string(), |p| format!("SCHED_FIFO {p}"))
     );
     println!(
         "  arrival→send latency: p50 {:.1} µs, p99 {:.1} µs, max {:.1} µs",
@@ -129,22 +135,97 @@ fn main() {
         percentile(&lat, 0.99),
         lat.last().copied().unwrap_or(f64::NAN)
     );
+    let period_us = plant.period_s() * 1e6;
     println!(
-        "  missed controller cycles: {} ({:.3} %), packages skipped by the control thread: {}, errors: {errors}",
-        stats.missed_cycles,
-        100.0 * stats.missed_cycles as f64 / (stats.cycles + stats.missed_cycles).max(1) as f64,
-        stats.skipped_packages
+        "  missed cycles of the control loop: {} (packages skipped {}, answered later than {period_us:.0} µs {}), errors: {errors}",
+        stats.missed_cycles(),
+        stats.skipped_packages,
+        stats.late_commands
+    );
+    println!(
+        "  gaps in the state stream (cycles the emulator never sent; host, not loop): {} ({:.3} %)",
+        stats.stream_gaps,
+        100.0 * stats.stream_gaps as f64 / (stats.cycles + stats.stream_gaps).max(1) as f64
     );
     println!("  F/T records lost: {lost}, reordered: {reordered}");
     println!(
         "  cycles the emulator's own ticker skipped (host too busy; not in the count above): {}",
         emulator.skipped_cycles()
     );
-    let (late, worst) = probe.join().expect("probe thread");
+    let mut stalls = Vec::new();
+    for (cpu, p) in probes.into_iter().enumerate() {
+        let (s, w, pinned) = p.join().expect("probe thread");
+        println!(
+            "  host baseline, CPU {cpu}{}: a bare 2 ms sleep loop overslept > 4 ms {} times, worst gap {:.1} ms",
+            if pinned { "" } else { " (not pinned)" },
+            s.len(),
+            w.as_secs_f64() * 1e3
+        );
+        stalls.extend(s);
+    }
+
+    // A miss noticed at t belongs to a host stall [a, b] when a − 4 ms ≤ t ≤ b + 4 ms: both
+    // threads resume together, in either order.
+    let slack = Duration::from_millis(4);
+    let in_stall = |t: Instant| {
+        stalls
+            .iter()
+            .any(|&(a, b)| t + slack >= a && t <= b + slack)
+    };
+    let attributed = |events: &[(Instant, u64)]| -> (u64, u64) {
+        let total = events.iter().map(|e| e.1).sum();
+        let inside = events.iter().filter(|e| in_stall(e.0)).map(|e| e.1).sum();
+        (total, inside)
+    };
+    let (m_total, m_inside) = attributed(&loop_misses);
+    let (g_total, g_inside) = attributed(&gaps);
     println!(
-        "  host baseline: a bare 2 ms sleep loop overslept > 4 ms {late} times, worst gap {:.1} ms",
-        worst.as_secs_f64() * 1e3
+        "  coinciding with a probe stall (±4 ms): loop misses {m_inside} of {m_total}, stream gaps {g_inside} of {g_total}"
     );
     drop(plant);
     emulator.shutdown();
+}
+
+/// What a probe saw: its stalls as `(slept_at, woke_at)`, the worst gap, and whether it ran
+/// pinned to its CPU.
+type ProbeReport = (Vec<(Instant, Instant)>, Duration, bool);
+
+/// A thread pinned to `cpu` (Linux) that sleeps 2 ms at a time for `secs`, keeping the
+/// wake-ups that came more than one period late.
+fn spawn_probe(cpu: usize, secs: f64) -> std::thread::JoinHandle<ProbeReport> {
+    std::thread::spawn(move || {
+        let pinned = pin_to(cpu);
+        let period = Duration::from_millis(2);
+        let begin = Instant::now();
+        let mut last = begin;
+        let mut stalls = Vec::new();
+        let mut worst = Duration::ZERO;
+        while begin.elapsed() < Duration::from_secs_f64(secs) {
+            std::thread::sleep(period);
+            let now = Instant::now();
+            let gap = now - last;
+            if gap > 2 * period {
+                stalls.push((last, now));
+            }
+            worst = worst.max(gap);
+            last = now;
+        }
+        (stalls, worst, pinned)
+    })
+}
+
+#[cfg(target_os = "linux")]
+fn pin_to(cpu: usize) -> bool {
+    // SAFETY: a zeroed cpu_set_t is the empty set; CPU_SET and sched_setaffinity get a valid
+    // pointer to it and its size; pid 0 is the calling thread.
+    unsafe {
+        let mut set: libc::cpu_set_t = std::mem::zeroed();
+        libc::CPU_SET(cpu, &mut set);
+        libc::sched_setaffinity(0, std::mem::size_of::<libc::cpu_set_t>(), &set) == 0
+    }
+}
+
+#[cfg(not(target_os = "linux"))]
+fn pin_to(_cpu: usize) -> bool {
+    false
 }

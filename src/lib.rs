@@ -7,6 +7,7 @@ pub mod calib_sim;
 pub mod cli;
 pub mod emulate;
 pub mod plant;
+pub mod realtime;
 pub mod robot_plant;
 pub mod run;
 pub mod scenario;

@@ -1,23 +1,24 @@
 //! A real UR arm with an ATI Net F/T sensor (or `peghole emulate`) behind the [`Plant`] seam.
 //!
-//! The model: a tokio runtime inside the plant runs two reader tasks, one per stream. The RTDE
-//! reader decodes each state package at the controller rate (500 Hz e-Series) and hands it,
-//! stamped with its arrival time, to the control thread through a channel; the Net F/T reader
-//! keeps only the newest record. `observe()` blocks for the next RTDE package, drains any
-//! backlog to the newest, pairs it with the newest F/T record and checks both for staleness
-//! and faults; `command()` writes the `speedl` twist into the input registers of peghole's
-//! control program ([`ur_io::script::control_program`]) at once, from the calling thread.
+//! The model: setup (dashboard checks, Net F/T configuration, RTDE negotiation, the program
+//! upload) runs on a tokio runtime inside the plant. The 500 Hz path then has no hop between
+//! threads: the RTDE connection is handed to the control thread as blocking sockets
+//! ([`ur_io::RtdeClient::into_blocking`]), so each state package wakes the thread that
+//! answers it straight from the kernel. `observe()` reads the next package, drains any
+//! backlog to the newest, pairs it with the newest F/T record (kept by a reader task on the
+//! runtime) and checks both for staleness and faults; `command()` writes the `speedl` twist
+//! into the input registers of peghole's control program ([`ur_io::script::control_program`])
+//! at once, from the same thread.
 //!
 //! Safety layers, outermost first: the controller-side RTDE watchdog stops the program if no
-//! input arrives for 1/`watchdog_min_hz` s (the PC or the link died); the RTDE reader task
-//! commands stop itself when the control thread has sent nothing for `hold_after_cycles`
-//! cycles (the control thread is stuck, the process is alive); `observe()` turns stalls,
-//! sensor status bits and safety modes into [`PlantError`]s, on which the task calls
-//! [`Plant::stop`].
+//! input arrives for 1/`watchdog_min_hz` s (the PC or the link died); a hold thread commands
+//! stop itself when the control thread has sent nothing for `hold_after_cycles` cycles (the
+//! control thread is stuck, the process is alive); `observe()` turns stalls, sensor status
+//! bits and safety modes into [`PlantError`]s, on which the task calls [`Plant::stop`].
 
 use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
-use std::sync::mpsc;
 use std::sync::{Arc, Mutex};
+use std::thread::JoinHandle;
 use std::time::{Duration, Instant};
 
 use admittance::Twist;
@@ -28,7 +29,8 @@ use ur_io::netft::CountsPerUnit;
 use ur_io::rtde::{ControllerVersion, Recipe, Value};
 use ur_io::script::{self, ControlMode, ControlProgramParams};
 use ur_io::{
-    ClientError, DashboardClient, NetFtClient, NetFtSample, RtdeClient, RtdeWriter, ScriptClient,
+    BlockingRtdeReader, BlockingRtdeWriter, ClientError, DashboardClient, NetFtClient, NetFtSample,
+    RtdeClient, ScriptClient,
 };
 
 use crate::plant::{Observation, Plant, PlantError};
@@ -74,8 +76,8 @@ pub struct RobotConfig {
     /// An F/T stall: the newest record older than this, s. At the 500 Hz RDT rate 10 ms is
     /// five missed records.
     pub ft_stall_s: f64,
-    /// The RTDE reader task commands stop when the control thread has not commanded for this
-    /// many periods.
+    /// The hold thread commands stop when the control thread has not commanded for this many
+    /// periods.
     pub hold_after_cycles: u32,
     /// `speedl` acceleration, m/s² (rad/s² rotational): above what the admittance law asks
     /// for in one cycle, so the arm tracks the command rather than its own ramp.
@@ -88,6 +90,11 @@ pub struct RobotConfig {
     pub connect_timeout: Duration,
     /// Refuse to start unless the dashboard reports remote control (e-Series).
     pub require_remote_control: bool,
+    /// Run the control loop at Linux `SCHED_FIFO` priority (1–99): [`RobotPlant::connect`]
+    /// gives it to the calling thread, the control thread, before it starts the plant's own
+    /// threads, which inherit it (the Net F/T reader and the hold thread). `None` keeps the
+    /// normal policy.
+    pub rt_priority: Option<i32>,
 }
 
 impl RobotConfig {
@@ -110,6 +117,7 @@ impl RobotConfig {
             program: ControlProgramParams::default(),
             connect_timeout: Duration::from_secs(2),
             require_remote_control: true,
+            rt_priority: None,
         }
     }
 }
@@ -188,11 +196,6 @@ impl RobotState {
     }
 }
 
-enum RtdeEvent {
-    State(RobotState),
-    Lost(String),
-}
-
 #[derive(Debug, Default)]
 struct FtLatest {
     sample: Option<(Instant, NetFtSample)>,
@@ -202,30 +205,50 @@ struct FtLatest {
 }
 
 /// Loop-timing figures, for the benchmark and the log.
+///
+/// Two kinds of miss are kept apart. The control loop's own ([`LoopStats::missed_cycles`]):
+/// a state package it never answered, or answered only after the next one was due. The
+/// stream's ([`LoopStats::stream_gaps`]): controller cycles that never reached this side,
+/// seen as jumps in the RTDE timestamp, which come from the controller, the link or (with
+/// the emulator) the host that runs it.
 #[derive(Debug, Clone, Default, PartialEq)]
 pub struct LoopStats {
     /// Per command: time from the RTDE package's arrival to the command's send, µs.
     pub latency_us: Vec<f64>,
-    /// RTDE packages never seen by `observe()` because a newer one was already there.
+    /// RTDE packages never answered because a newer one was already there.
     pub skipped_packages: u64,
-    /// Controller cycles missed: gaps in the RTDE timestamp beyond one period.
-    pub missed_cycles: u64,
+    /// Commands sent more than one period after their package arrived.
+    pub late_commands: u64,
+    /// Controller cycles that never arrived: gaps in the RTDE timestamp beyond one period.
+    pub stream_gaps: u64,
     /// Cycles observed.
     pub cycles: u64,
+}
+
+impl LoopStats {
+    /// Cycles the control loop missed: packages skipped plus commands sent late.
+    pub fn missed_cycles(&self) -> u64 {
+        self.skipped_packages + self.late_commands
+    }
 }
 
 /// A UR arm and a Net F/T sensor over the wire.
 pub struct RobotPlant {
     config: RobotConfig,
     rt: tokio::runtime::Runtime,
-    writer: Arc<tokio::sync::Mutex<RtdeWriter>>,
+    rtde: BlockingRtdeReader,
+    writer: Arc<Mutex<BlockingRtdeWriter>>,
+    output_recipe: Recipe,
     input_recipe: Recipe,
-    rtde_rx: mpsc::Receiver<RtdeEvent>,
+    hold: Option<JoinHandle<()>>,
+    closing: Arc<AtomicBool>,
     ft: Arc<Mutex<FtLatest>>,
     script: ScriptClient,
     period_s: f64,
     counter: i32,
     last_arrival: Option<Instant>,
+    /// The arrival of the newest package no command has answered yet.
+    unanswered: Option<Instant>,
     last_timestamp_s: Option<f64>,
     last_command_ns: Arc<AtomicU64>,
     epoch: Instant,
@@ -281,8 +304,13 @@ impl RobotPlant {
                 "stall limits must be positive".into(),
             ));
         }
+        if let Some(p) = config.rt_priority {
+            crate::realtime::set_current_thread_fifo(p)
+                .map_err(|e| ConnectError::Invalid(e.to_string()))?;
+        }
+        // One worker: after setup it only runs the Net F/T reader.
         let rt = tokio::runtime::Builder::new_multi_thread()
-            .worker_threads(2)
+            .worker_threads(1)
             .enable_all()
             .thread_name("robot-io")
             .build()
@@ -404,62 +432,59 @@ impl RobotPlant {
                 .await
                 .map_err(client("RTDE"))?;
             }
-            Ok((rtde, output, input, version, ft, first, script, frequency))
+            let (reader, writer) = rtde.into_blocking().map_err(client("RTDE"))?;
+            Ok((
+                reader, writer, output, input, version, ft, first, script, frequency,
+            ))
         });
-        let (rtde, output, input, version, mut ft_client, first, script, frequency) = setup?;
+        let (reader, writer, output, input, version, mut ft_client, first, script, frequency) =
+            setup?;
         let period_s = 1.0 / frequency;
-        let (reader, writer) = rtde.into_split();
-        let writer = Arc::new(tokio::sync::Mutex::new(writer));
-        let (tx, rtde_rx) = mpsc::channel();
+        let writer = Arc::new(Mutex::new(writer));
         let epoch = Instant::now();
         let last_command_ns = Arc::new(AtomicU64::new(0));
         let stopped = Arc::new(AtomicBool::new(false));
+        let closing = Arc::new(AtomicBool::new(false));
 
-        // RTDE reader: decode, stamp, forward; command stop if the control thread is stuck.
-        {
-            let mut reader = reader;
+        // Hold thread: command stop when the control thread has been silent too long. It
+        // sleeps until the silence would reach the limit, so a healthy loop wakes it once per
+        // hold time; once holding, it feeds the controller's watchdog every period.
+        let hold = {
             let writer = writer.clone();
-            let input = input.clone();
             let last_command_ns = last_command_ns.clone();
+            let closing = closing.clone();
             let hold_ns = (config.hold_after_cycles.max(1) as f64 * period_s * 1e9) as u64;
-            let stop_a = config.stop_accel_m_per_s2;
-            rt.spawn(async move {
-                loop {
-                    let reply = match reader.recv(Duration::from_secs(3600)).await {
-                        Ok(r) => r,
-                        Err(e) => {
-                            let _ = tx.send(RtdeEvent::Lost(e.to_string()));
-                            return;
-                        }
-                    };
-                    let arrival = Instant::now();
-                    let ur_io::rtde::Reply::Data(d) = reply else {
-                        continue;
-                    };
-                    match RobotState::decode(&output, &d.payload, arrival) {
-                        Ok(s) => {
-                            if tx.send(RtdeEvent::State(s)).is_err() {
-                                return;
-                            }
-                        }
-                        Err(e) => {
-                            let _ = tx.send(RtdeEvent::Lost(e));
-                            return;
+            let period = Duration::from_secs_f64(period_s);
+            let stop = inputs(
+                &input,
+                ControlMode::Stop,
+                0,
+                [0.0; 6],
+                config.stop_accel_m_per_s2,
+            );
+            std::thread::Builder::new()
+                .name("rtde-hold".into())
+                .spawn(move || {
+                    while !closing.load(Ordering::Relaxed) {
+                        let now_ns = (Instant::now() - epoch).as_nanos() as u64;
+                        let silent_ns =
+                            now_ns.saturating_sub(last_command_ns.load(Ordering::Relaxed));
+                        if silent_ns > hold_ns {
+                            let _ = writer
+                                .lock()
+                                .unwrap_or_else(|p| p.into_inner())
+                                .send_data(&stop);
+                            std::thread::park_timeout(period);
+                        } else {
+                            // Drop unparks it, so closing does not wait out a long hold.
+                            std::thread::park_timeout(
+                                Duration::from_nanos(hold_ns - silent_ns).max(period),
+                            );
                         }
                     }
-                    let since_ns = (arrival - epoch).as_nanos() as u64;
-                    let last = last_command_ns.load(Ordering::Relaxed);
-                    if since_ns.saturating_sub(last) > hold_ns {
-                        let stop = inputs(&input, ControlMode::Stop, 0, [0.0; 6], stop_a);
-                        let _ = writer
-                            .lock()
-                            .await
-                            .send_data(&stop, Duration::from_millis(100))
-                            .await;
-                    }
-                }
-            });
-        }
+                })
+                .map_err(|e| ConnectError::Invalid(format!("hold thread: {e}")))?
+        };
         // Net F/T reader: newest record wins; faults and loss counts for observe().
         let ft = Arc::new(Mutex::new(FtLatest {
             sample: Some((Instant::now(), first)),
@@ -494,14 +519,18 @@ impl RobotPlant {
         Ok(RobotPlant {
             config,
             rt,
+            rtde: reader,
             writer,
+            output_recipe: output,
             input_recipe: input,
-            rtde_rx,
+            hold: Some(hold),
+            closing,
             ft,
             script,
             period_s,
             counter: 0,
             last_arrival: None,
+            unanswered: None,
             last_timestamp_s: None,
             last_command_ns,
             epoch,
@@ -530,26 +559,61 @@ impl RobotPlant {
     fn send(&mut self, mode: ControlMode, xd: [f64; 6], a: f64) -> Result<(), PlantError> {
         self.counter = self.counter.wrapping_add(1);
         let data = inputs(&self.input_recipe, mode, self.counter, xd, a);
-        let writer = self.writer.clone();
-        let r = self.rt.block_on(async move {
-            writer
-                .lock()
-                .await
-                .send_data(&data, Duration::from_millis(20))
-                .await
-        });
+        let r = self
+            .writer
+            .lock()
+            .unwrap_or_else(|p| p.into_inner())
+            .send_data(&data);
         let now = Instant::now();
         self.last_command_ns
             .store((now - self.epoch).as_nanos() as u64, Ordering::Relaxed);
-        if let Some(arrival) = self.last_arrival {
-            self.stats
-                .latency_us
-                .push((now - arrival).as_secs_f64() * 1e6);
+        if let Some(arrival) = self.unanswered.take() {
+            // Only the first command after a package answers it (stop() may follow).
+            let latency_s = (now - arrival).as_secs_f64();
+            self.stats.latency_us.push(latency_s * 1e6);
+            if latency_s > self.period_s {
+                self.stats.late_commands += 1;
+            }
         }
         r.map_err(|e| PlantError::Disconnected {
             peer: self.config.robot_host.clone(),
             detail: e.to_string(),
         })
+    }
+}
+
+impl RobotPlant {
+    /// The next state package (text messages are logged and skipped).
+    fn next_state(&mut self, timeout: Duration) -> Result<RobotState, ClientError> {
+        loop {
+            let (reply, arrival) = self.rtde.recv(timeout)?;
+            match reply {
+                ur_io::rtde::Reply::Data(d) => {
+                    return RobotState::decode(&self.output_recipe, &d.payload, arrival).map_err(
+                        |detail| ClientError::Protocol {
+                            peer: self.config.robot_host.clone(),
+                            detail,
+                        },
+                    );
+                }
+                ur_io::rtde::Reply::Text(t) => {
+                    tracing::info!(peer = %self.config.robot_host, message = %t.message, "RTDE text message");
+                }
+                other => {
+                    return Err(ClientError::Protocol {
+                        peer: self.config.robot_host.clone(),
+                        detail: format!("unexpected RTDE package while streaming: {other:?}"),
+                    });
+                }
+            }
+        }
+    }
+
+    fn disconnected(&self, e: ClientError) -> PlantError {
+        PlantError::Disconnected {
+            peer: self.config.robot_host.clone(),
+            detail: e.to_string(),
+        }
     }
 }
 
@@ -570,52 +634,37 @@ impl Plant for RobotPlant {
             Duration::from_secs_f64(self.period_s * f64::from(self.config.rtde_stall_cycles));
         let waited_from = self.last_arrival.unwrap_or_else(Instant::now);
         let remaining = limit.saturating_sub(waited_from.elapsed());
-        let mut state = match self.rtde_rx.recv_timeout(remaining) {
-            Ok(RtdeEvent::State(s)) => s,
-            Ok(RtdeEvent::Lost(detail)) => {
-                return Err(PlantError::Disconnected {
-                    peer: self.config.robot_host.clone(),
-                    detail,
-                });
-            }
-            Err(mpsc::RecvTimeoutError::Timeout) => {
+        let mut state = match self.next_state(remaining) {
+            Ok(s) => s,
+            Err(ClientError::Timeout { .. }) => {
                 return Err(PlantError::Stalled {
                     stream: "rtde",
                     stalled_ms: waited_from.elapsed().as_secs_f64() * 1e3,
                     limit_ms: limit.as_secs_f64() * 1e3,
                 });
             }
-            Err(mpsc::RecvTimeoutError::Disconnected) => {
-                return Err(PlantError::Disconnected {
-                    peer: self.config.robot_host.clone(),
-                    detail: "RTDE reader ended".into(),
-                });
-            }
+            Err(e) => return Err(self.disconnected(e)),
         };
         // Newest sample wins: a late observe() must not act on stale state.
-        while let Ok(ev) = self.rtde_rx.try_recv() {
-            match ev {
-                RtdeEvent::State(s) => {
+        while self.rtde.has_buffered_frame() {
+            match self.next_state(Duration::ZERO) {
+                Ok(s) => {
                     self.stats.skipped_packages += 1;
                     state = s;
                 }
-                RtdeEvent::Lost(detail) => {
-                    return Err(PlantError::Disconnected {
-                        peer: self.config.robot_host.clone(),
-                        detail,
-                    });
-                }
+                Err(e) => return Err(self.disconnected(e)),
             }
         }
         if let Some(t0) = self.last_timestamp_s {
             let gap = ((state.timestamp_s - t0) / self.period_s).round() as i64;
             if gap > 1 {
-                self.stats.missed_cycles += (gap - 1) as u64;
+                self.stats.stream_gaps += (gap - 1) as u64;
             }
         }
         self.stats.cycles += 1;
         self.last_timestamp_s = Some(state.timestamp_s);
         self.last_arrival = Some(state.arrival);
+        self.unanswered = Some(state.arrival);
 
         if state.safety_mode != SafetyMode::Normal.code() {
             let name = SafetyMode::from_code(state.safety_mode).map_or("unknown", |m| m.name());
@@ -712,6 +761,11 @@ impl Drop for RobotPlant {
     fn drop(&mut self) {
         if !self.stopped.load(Ordering::Relaxed) {
             let _ = self.stop();
+        }
+        self.closing.store(true, Ordering::Relaxed);
+        if let Some(h) = self.hold.take() {
+            h.thread().unpark();
+            let _ = h.join();
         }
     }
 }

@@ -212,6 +212,18 @@ fn bad_flags_are_refused() {
         assert!(!output.status.success(), "{args:?}");
         assert!(!output.stderr.is_empty(), "{args:?}");
     }
+    // A real-time priority outside SCHED_FIFO's 1..=99 is a usage error that names the flag.
+    for p in ["0", "100"] {
+        let output = peghole()
+            .args(["insert", "--robot", "h", "--ft", "h", "--rt-priority", p])
+            .output()
+            .expect("runs");
+        assert_eq!(output.status.code(), Some(1), "--rt-priority {p}");
+        assert!(
+            String::from_utf8_lossy(&output.stderr).contains("--rt-priority"),
+            "--rt-priority {p}"
+        );
+    }
 }
 
 #[test]

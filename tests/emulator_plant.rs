@@ -104,7 +104,12 @@ fn robot_plant_moves_the_arm_and_reads_the_sensor() {
     // missed (counted, not hidden).
     let stats = plant.loop_stats();
     assert_eq!(stats.cycles, 250);
-    assert_eq!(stats.latency_us.len(), 250);
+    assert_eq!(stats.latency_us.len(), 250, "one answer per package");
+    assert!(
+        stats.latency_us.iter().all(|l| l.is_finite() && *l >= 0.0),
+        "{:?}",
+        stats.latency_us
+    );
     plant.stop().expect("stop");
     std::thread::sleep(Duration::from_millis(100));
     assert_eq!(e.snapshot().arm.twist_flange_in_base, [0.0; 6], "stopped");
@@ -200,7 +205,7 @@ fn dropped_rtde_connection_is_reported() {
 }
 
 #[test]
-fn stalled_control_thread_is_held_by_the_io_thread_then_the_watchdog() {
+fn stalled_control_thread_is_held_by_the_hold_thread_then_the_watchdog() {
     let e = start(FaultPlan::default());
     let mut plant = RobotPlant::connect(config_for(&e)).expect("connects");
     run(
@@ -209,14 +214,14 @@ fn stalled_control_thread_is_held_by_the_io_thread_then_the_watchdog() {
         &Twist::new(Vector3::new(0.02, 0.0, 0.0), Vector3::zeros()),
     )
     .expect("healthy");
-    // The control thread stops calling command(): after hold_after_cycles the reader task
+    // The control thread stops calling command(): after hold_after_cycles the hold thread
     // commands stop, so the arm comes to rest although the process is alive.
     std::thread::sleep(Duration::from_millis(400));
     assert_eq!(e.snapshot().arm.twist_flange_in_base, [0.0; 6]);
     assert_eq!(
         e.snapshot().runtime_state,
         2,
-        "the program keeps running: the reader feeds it"
+        "the program keeps running: the hold thread feeds it"
     );
     // Dropping the plant ends everything with stopl.
     drop(plant);

@@ -204,6 +204,10 @@ pub struct RobotPorts {
     /// command updates arrive at less than this rate, Hz (50 Hz: 20 ms without an update).
     #[arg(long, default_value_t = 50.0)]
     pub watchdog_min_hz: f64,
+    /// Run the control loop and its I/O threads at Linux SCHED_FIFO priority N (1–99; 80 is
+    /// usual). Needs root, CAP_SYS_NICE or an rtprio limit; best on a PREEMPT_RT kernel.
+    #[arg(long, value_name = "N", value_parser = clap::value_parser!(i32).range(1..=99))]
+    pub rt_priority: Option<i32>,
 }
 
 pub(crate) fn robot_config(
@@ -230,6 +234,7 @@ pub(crate) fn robot_config(
     c.rtde_stall_cycles = ports.rtde_stall_cycles;
     c.ft_stall_s = ports.ft_stall_ms * 1e-3;
     c.program.watchdog_min_hz = ports.watchdog_min_hz;
+    c.rt_priority = ports.rt_priority;
     c.rtde_port = ports.rtde_port;
     c.script_port = ports.script_port;
     c.dashboard_port = ports.dashboard_port;

@@ -10,7 +10,9 @@
 //!
 //! The **clients** (tokio) hold the sockets: [`RtdeClient`], [`NetFtClient`],
 //! [`DashboardClient`] and [`ScriptClient`]. Every wait has a timeout, so a silent peer is
-//! an error, never a hang.
+//! an error, never a hang. A started RTDE connection can also be handed to a control thread
+//! as blocking sockets ([`RtdeClient::into_blocking`]), so each state package wakes the thread
+//! that answers it without a hop through the runtime.
 //!
 //! All binary fields are big-endian (RTDE guide; Net F/T manual).
 //!
@@ -36,8 +38,8 @@ mod rtde_vars;
 pub mod script;
 
 pub use client::{
-    ClientError, DashboardClient, NetFtClient, NetFtSample, RtdeClient, RtdeReader, RtdeWriter,
-    ScriptClient, fetch_counts_http, fetch_counts_tcp,
+    BlockingRtdeReader, BlockingRtdeWriter, ClientError, DashboardClient, NetFtClient, NetFtSample,
+    RtdeClient, RtdeReader, RtdeWriter, ScriptClient, fetch_counts_http, fetch_counts_tcp,
 };
 pub use error::DecodeError;
 pub use rtde_vars::{input_type, output_type};

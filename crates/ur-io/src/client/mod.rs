@@ -7,7 +7,7 @@ mod script;
 
 pub use dashboard::DashboardClient;
 pub use netft::{NetFtClient, NetFtSample, fetch_counts_http, fetch_counts_tcp};
-pub use rtde::{RtdeClient, RtdeReader, RtdeWriter};
+pub use rtde::{BlockingRtdeReader, BlockingRtdeWriter, RtdeClient, RtdeReader, RtdeWriter};
 pub use script::ScriptClient;
 
 use std::time::Duration;

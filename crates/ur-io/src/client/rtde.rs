@@ -47,15 +47,50 @@ impl FrameReader {
         }
     }
 
+    fn compact(&mut self) {
+        if self.start > 0 {
+            self.buf.drain(..self.start);
+            self.start = 0;
+        }
+    }
+
+    /// One blocking read: everything the socket holds, up to 8 KiB, so a caller that fell
+    /// behind gets its whole backlog at once.
+    fn fill_blocking(
+        &mut self,
+        stream: &mut std::net::TcpStream,
+        peer: &str,
+    ) -> Result<(), ClientError> {
+        self.compact();
+        let mut chunk = [0u8; 8192];
+        let n = loop {
+            match std::io::Read::read(stream, &mut chunk) {
+                Ok(n) => break n,
+                Err(e) if e.kind() == std::io::ErrorKind::Interrupted => {}
+                Err(source) => {
+                    return Err(ClientError::Io {
+                        peer: peer.to_string(),
+                        what: "RTDE read",
+                        source,
+                    });
+                }
+            }
+        };
+        if n == 0 {
+            return Err(ClientError::Closed {
+                peer: peer.to_string(),
+            });
+        }
+        self.buf.extend_from_slice(&chunk[..n]);
+        Ok(())
+    }
+
     async fn fill(
         &mut self,
         stream: &mut (impl AsyncReadExt + Unpin),
         peer: &str,
     ) -> Result<(), ClientError> {
-        if self.start > 0 {
-            self.buf.drain(..self.start);
-            self.start = 0;
-        }
+        self.compact();
         let mut chunk = [0u8; 4096];
         let n = stream
             .read(&mut chunk)
@@ -293,6 +328,46 @@ impl RtdeClient {
         }
     }
 
+    /// Hands the started connection to a dedicated control thread as blocking `std` sockets.
+    ///
+    /// At 500 Hz every hop between threads costs a wake-up, and on a loaded or virtual machine
+    /// a wake-up is the largest term in the latency from a state package's arrival to the
+    /// command that answers it. With these halves the package wakes the thread that answers
+    /// it, straight from the kernel. Bytes already buffered during setup are kept. Call it from
+    /// inside the runtime that made the connection. The writer is a separate handle on the
+    /// same socket, so a supervising thread can send a stop while the control thread waits.
+    pub fn into_blocking(self) -> Result<(BlockingRtdeReader, BlockingRtdeWriter), ClientError> {
+        let peer = self.peer;
+        let io = |what: &'static str| {
+            let peer = peer.clone();
+            move |source| ClientError::Io { peer, what, source }
+        };
+        let stream = self.stream.into_std().map_err(io("RTDE into_std"))?;
+        stream
+            .set_nonblocking(false)
+            .map_err(io("RTDE set blocking"))?;
+        let write = stream.try_clone().map_err(io("RTDE clone socket"))?;
+        write
+            .set_write_timeout(Some(self.timeout))
+            .map_err(io("RTDE set write timeout"))?;
+        Ok((
+            BlockingRtdeReader {
+                stream,
+                frames: self.frames,
+                peer: peer.clone(),
+                version: self.version,
+                read_timeout: None,
+                last_read: std::time::Instant::now(),
+            },
+            BlockingRtdeWriter {
+                stream: write,
+                peer,
+                buf: Vec::with_capacity(128),
+                timeout: self.timeout,
+            },
+        ))
+    }
+
     /// Splits the connection for streaming: one task reads outputs, another sends inputs.
     pub fn into_split(self) -> (RtdeReader, RtdeWriter) {
         let (r, w) = self.stream.into_split();
@@ -369,16 +444,7 @@ impl RtdeWriter {
         data: &DataPackage,
         timeout: Duration,
     ) -> Result<(), ClientError> {
-        self.buf.clear();
-        // Encode without cloning the payload: header, recipe id, values.
-        let size = u16::try_from(3 + usize::from(data.recipe_id.is_some()) + data.payload.len())
-            .unwrap_or(u16::MAX);
-        self.buf.extend_from_slice(&size.to_be_bytes());
-        self.buf.push(crate::rtde::package_type::DATA_PACKAGE);
-        if let Some(id) = data.recipe_id {
-            self.buf.push(id);
-        }
-        self.buf.extend_from_slice(&data.payload);
+        encode_data(&mut self.buf, data);
         let peer = self.peer.clone();
         timed(
             &peer,
@@ -387,5 +453,219 @@ impl RtdeWriter {
             self.stream.write_all(&self.buf),
         )
         .await
+    }
+}
+
+/// The reading half of a streaming RTDE connection, blocking, for a control thread
+/// ([`RtdeClient::into_blocking`]).
+#[derive(Debug)]
+pub struct BlockingRtdeReader {
+    stream: std::net::TcpStream,
+    frames: FrameReader,
+    peer: String,
+    version: ProtocolVersion,
+    /// The socket's read timeout as last set (a syscall saved when it is unchanged).
+    read_timeout: Option<Duration>,
+    /// When the last read returned bytes.
+    last_read: std::time::Instant,
+}
+
+impl BlockingRtdeReader {
+    /// The next package and when the read that completed it returned, waiting at most
+    /// `timeout` (the caller's stall limit). A buffered package returns at once; otherwise at
+    /// least one read is made, so a caller that comes late (a zero timeout) still gets what
+    /// the socket already holds, waiting at most 1 ms more.
+    pub fn recv(&mut self, timeout: Duration) -> Result<(Reply, std::time::Instant), ClientError> {
+        let deadline = std::time::Instant::now() + timeout;
+        let mut read_once = false;
+        loop {
+            if let Some(frame) = self.frames.next_frame(&self.peer)? {
+                let reply =
+                    Reply::decode(&frame, self.version).map_err(|source| ClientError::Decode {
+                        peer: self.peer.clone(),
+                        source,
+                    })?;
+                return Ok((reply, self.last_read));
+            }
+            let remaining = deadline.saturating_duration_since(std::time::Instant::now());
+            if read_once && remaining.is_zero() {
+                return Err(self.timeout_error(timeout));
+            }
+            // Whole milliseconds, rounded up, at least one: the wait is a stall limit, an
+            // unchanged value costs no syscall, and a zero would mean "block forever".
+            let limit = Duration::from_millis(remaining.as_micros().div_ceil(1000).max(1) as u64);
+            if self.read_timeout != Some(limit) {
+                self.stream
+                    .set_read_timeout(Some(limit))
+                    .map_err(|source| ClientError::Io {
+                        peer: self.peer.clone(),
+                        what: "RTDE set read timeout",
+                        source,
+                    })?;
+                self.read_timeout = Some(limit);
+            }
+            let peer = self.peer.clone();
+            read_once = true;
+            match self.frames.fill_blocking(&mut self.stream, &peer) {
+                Ok(()) => self.last_read = std::time::Instant::now(),
+                Err(ClientError::Io { source, .. })
+                    if matches!(
+                        source.kind(),
+                        std::io::ErrorKind::WouldBlock | std::io::ErrorKind::TimedOut
+                    ) => {}
+                Err(e) => return Err(e),
+            }
+        }
+    }
+
+    fn timeout_error(&self, timeout: Duration) -> ClientError {
+        ClientError::Timeout {
+            peer: self.peer.clone(),
+            what: "RTDE package",
+            timeout_ms: super::ms(timeout),
+        }
+    }
+
+    /// Whether another whole package is already buffered (a reader that wants the newest
+    /// sample drains these first).
+    pub fn has_buffered_frame(&self) -> bool {
+        matches!(frame_len(&self.frames.buf[self.frames.start..]), Ok(Some(n)) if self.frames.buf.len() - self.frames.start >= n)
+    }
+}
+
+/// The writing half of a streaming RTDE connection, blocking ([`RtdeClient::into_blocking`]).
+#[derive(Debug)]
+pub struct BlockingRtdeWriter {
+    stream: std::net::TcpStream,
+    peer: String,
+    buf: Vec<u8>,
+    timeout: Duration,
+}
+
+impl BlockingRtdeWriter {
+    /// Sends an input data package: one `write`, bounded by the connection's timeout.
+    pub fn send_data(&mut self, data: &DataPackage) -> Result<(), ClientError> {
+        encode_data(&mut self.buf, data);
+        std::io::Write::write_all(&mut self.stream, &self.buf).map_err(|source| {
+            if matches!(
+                source.kind(),
+                std::io::ErrorKind::WouldBlock | std::io::ErrorKind::TimedOut
+            ) {
+                ClientError::Timeout {
+                    peer: self.peer.clone(),
+                    what: "RTDE write",
+                    timeout_ms: super::ms(self.timeout),
+                }
+            } else {
+                ClientError::Io {
+                    peer: self.peer.clone(),
+                    what: "RTDE write",
+                    source,
+                }
+            }
+        })
+    }
+}
+
+/// An input data package's bytes, without cloning the payload: header, recipe id, values.
+fn encode_data(buf: &mut Vec<u8>, data: &DataPackage) {
+    buf.clear();
+    let size = u16::try_from(3 + usize::from(data.recipe_id.is_some()) + data.payload.len())
+        .unwrap_or(u16::MAX);
+    buf.extend_from_slice(&size.to_be_bytes());
+    buf.push(crate::rtde::package_type::DATA_PACKAGE);
+    if let Some(id) = data.recipe_id {
+        buf.push(id);
+    }
+    buf.extend_from_slice(&data.payload);
+}
+
+#[cfg(test)]
+mod tests {
+    use std::io::{Read, Write};
+    use std::net::TcpListener;
+
+    use super::*;
+
+    fn data(payload: &[u8]) -> Vec<u8> {
+        let mut out = Vec::new();
+        Reply::Data(DataPackage {
+            recipe_id: None,
+            payload: payload.to_vec(),
+        })
+        .encode(&mut out);
+        out
+    }
+
+    /// A started connection handed to blocking halves, with the peer's end of the socket.
+    fn blocking_pair() -> (BlockingRtdeReader, BlockingRtdeWriter, std::net::TcpStream) {
+        let listener = TcpListener::bind("127.0.0.1:0").expect("bind");
+        let port = listener.local_addr().expect("addr").port();
+        let rt = tokio::runtime::Builder::new_current_thread()
+            .enable_all()
+            .build()
+            .expect("runtime");
+        let (reader, writer) = rt.block_on(async {
+            RtdeClient::connect("127.0.0.1", port, Duration::from_millis(500))
+                .await
+                .expect("connects")
+                .into_blocking()
+                .expect("into_blocking")
+        });
+        let (peer, _) = listener.accept().expect("accept");
+        (reader, writer, peer)
+    }
+
+    #[test]
+    fn blocking_reader_returns_each_package_and_reports_the_backlog() {
+        let (mut reader, _writer, mut peer) = blocking_pair();
+        let mut bytes = data(&[1, 2, 3]);
+        bytes.extend(data(&[4, 5]));
+        peer.write_all(&bytes).expect("write");
+        let (first, at) = reader.recv(Duration::from_secs(1)).expect("first");
+        assert!(matches!(first, Reply::Data(d) if d.payload == [1, 2, 3]));
+        assert!(
+            reader.has_buffered_frame(),
+            "the second package came in the same read"
+        );
+        let (second, at2) = reader.recv(Duration::ZERO).expect("buffered, no wait");
+        assert!(matches!(second, Reply::Data(d) if d.payload == [4, 5]));
+        assert_eq!(at, at2, "both were completed by one read");
+        assert!(!reader.has_buffered_frame());
+    }
+
+    #[test]
+    fn blocking_reader_times_out_then_reports_the_close() {
+        let (mut reader, _writer, peer) = blocking_pair();
+        let begin = std::time::Instant::now();
+        let err = reader.recv(Duration::from_millis(30)).expect_err("silence");
+        assert!(matches!(err, ClientError::Timeout { .. }), "{err}");
+        let waited = begin.elapsed();
+        assert!(waited >= Duration::from_millis(30), "{waited:?}");
+        drop(peer);
+        let err = reader.recv(Duration::from_secs(1)).expect_err("closed");
+        assert!(matches!(err, ClientError::Closed { .. }), "{err}");
+    }
+
+    #[test]
+    fn blocking_reader_refuses_a_bad_header() {
+        let (mut reader, _writer, mut peer) = blocking_pair();
+        // A size field below the 3-byte header is impossible.
+        peer.write_all(&[0x00, 0x01, b'U']).expect("write");
+        let err = reader.recv(Duration::from_secs(1)).expect_err("bad header");
+        assert!(matches!(err, ClientError::Decode { .. }), "{err}");
+    }
+
+    #[test]
+    fn blocking_writer_sends_the_package_bytes() {
+        let (_reader, mut writer, mut peer) = blocking_pair();
+        let package = DataPackage {
+            recipe_id: Some(7),
+            payload: vec![0xAA, 0xBB],
+        };
+        writer.send_data(&package).expect("send");
+        let mut got = [0u8; 6];
+        peer.read_exact(&mut got).expect("read");
+        assert_eq!(got, [0x00, 0x06, b'U', 7, 0xAA, 0xBB]);
     }
 }
