@@ -256,18 +256,25 @@ fn netft_streams_counts_biases_and_stops() {
         }
         assert_eq!(c.sequence().lost, 0);
         c.bias().await.expect("bias");
-        tokio::time::sleep(Duration::from_millis(20)).await;
-        let s = c.recv(T).await.expect("record");
-        let s = if s.wrench_raw_in_sensor[2].abs() > 1e-6 {
-            c.recv(T).await.expect("record")
-        } else {
-            s
-        };
-        assert!(
-            s.wrench_raw_in_sensor.iter().all(|w| w.abs() < 1e-6),
-            "biased {:?}",
-            s.wrench_raw_in_sensor
-        );
+        // Records sent before the box handled the bias are still in flight (more of them on
+        // a loaded machine): the bias must show within 1 s, then hold for every record.
+        let biased = |s: &ur_io::NetFtSample| s.wrench_raw_in_sensor.iter().all(|w| w.abs() < 1e-6);
+        let deadline = tokio::time::Instant::now() + Duration::from_secs(1);
+        loop {
+            let s = c.recv(T).await.expect("record");
+            if biased(&s) {
+                break;
+            }
+            assert!(
+                tokio::time::Instant::now() < deadline,
+                "no biased record within 1 s: {:?}",
+                s.wrench_raw_in_sensor
+            );
+        }
+        for _ in 0..20 {
+            let s = c.recv(T).await.expect("record");
+            assert!(biased(&s), "biased {:?}", s.wrench_raw_in_sensor);
+        }
         c.stop_streaming().await.expect("stop");
         tokio::time::sleep(Duration::from_millis(20)).await;
         // Drain what was in flight, then silence.

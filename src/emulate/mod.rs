@@ -331,7 +331,14 @@ impl Emulator {
         let version = config.personality.version();
         let controller = Controller::new(physics, version);
         let period_s = controller.period_s();
-        let (snapshot_tx, snapshot_rx) = watch::channel(Arc::new(controller.snapshot()));
+        let first = controller.snapshot();
+        // The sensor reads the arm's load from the first record on, not zeros until the
+        // ticker's first cycle (which a loaded machine can delay past a client's start).
+        let netft_state = netft_server::NetFtState {
+            wrench_si: first.arm.wrench_raw_in_sensor,
+            ..Default::default()
+        };
+        let (snapshot_tx, snapshot_rx) = watch::channel(Arc::new(first));
         let shared = Arc::new(Shared {
             controller: Mutex::new(controller),
             snapshot_rx,
@@ -344,7 +351,7 @@ impl Emulator {
             netft: config.netft,
             faults: config.faults,
             seed: config.seed,
-            netft_state: Mutex::new(netft_server::NetFtState::default()),
+            netft_state: Mutex::new(netft_state),
             skipped_cycles: AtomicU64::new(0),
         });
         let runtime = tokio::runtime::Builder::new_multi_thread()
