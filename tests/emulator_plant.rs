@@ -47,13 +47,14 @@ fn config_for(e: &Emulator) -> RobotConfig {
     c.counts = CountsSource::Tcp {
         port: a.netft_tcp.port(),
     };
-    // Generous stall limits: this machine is shared by several builds, and a 10 ms stall
-    // limit would trip on scheduling hiccups. The fault tests stall for ever, so the limit
-    // only sets how fast they notice.
-    c.rtde_stall_cycles = 50;
-    c.ft_stall_s = 0.1;
+    // Generous stall limits: the test machine is a shared VM whose CPUs stop for up to
+    // ~250 ms (benches/loop_timing.rs's probes), and a 10 ms limit would trip on that. The
+    // fault tests stall for ever, so the limit only sets how fast they notice. The hold
+    // thread stays quick: its test waits 400 ms for it.
+    c.rtde_stall_cycles = 250;
+    c.ft_stall_s = 0.5;
     c.hold_after_cycles = 50;
-    c.program.watchdog_min_hz = 5.0;
+    c.program.watchdog_min_hz = 2.0;
     c
 }
 

@@ -231,3 +231,36 @@ fn ur_rtde_receive_interface_works_with_a_cb3_personality() {
         "{out}"
     );
 }
+
+#[test]
+fn ur_rtde_control_interface_drives_and_stops_the_arm() {
+    // ur_rtde uploads its own rtde_control script; the emulator runs it by its register
+    // handshake (src/emulate/ur_rtde_control.rs).
+    let _e = emulate(&[
+        "--host",
+        "127.0.0.24",
+        "--kinematic",
+        "--netft-http-port",
+        "18024",
+    ]);
+    let out = run_peer(
+        "ur_rtde_control.py",
+        &["127.0.0.24"],
+        Duration::from_secs(60),
+    );
+    assert_eq!(out["runtime_state_before"], 2, "script running: {out}");
+    assert_eq!(out["speedl_ok"], true, "{out}");
+    assert_eq!(out["speed_stop_ok"], true, "{out}");
+    assert_eq!(out["watchdog_ok"], true, "{out}");
+    // speedL at 0.02 m/s: the arm moved at that speed, and rose for roughly the 0.5 s sleep
+    // (less the calls' own latency on a loaded machine).
+    assert!(
+        (f(&out["speed_z_while_moving"]) - 0.02).abs() < 1e-9,
+        "{out}"
+    );
+    let rise = f(&out["rise_m"]);
+    assert!((0.004..0.013).contains(&rise), "rise {rise} m: {out}");
+    // speedStop returns once the arm is at rest: nothing moves afterwards.
+    assert!(f(&out["drift_after_stop_m"]).abs() < 1e-9, "{out}");
+    assert_eq!(out["runtime_state_after"], 1, "stopScript ends it: {out}");
+}

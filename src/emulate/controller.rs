@@ -9,6 +9,7 @@ use ur_io::rtde::{ControllerVersion, Value};
 use ur_io::script::{self, ControlMode, ControlProgramParams, Program, Statement};
 
 use super::physics::{ArmPhysics, ArmState, MotionCommand};
+use super::ur_rtde_control::{Motion, Outcome, UrRtdeControl};
 
 /// The controller clock at power-up, s. URCL's `isRobotBooted()` waits a second unless
 /// `timestamp ≥ 40` (protocols.md §1.7 rule 9), so the emulated controller has been up 40 s.
@@ -38,6 +39,8 @@ enum Running {
     },
     /// A one-line `stopl`: decelerate, then end.
     Stopl { a: f64 },
+    /// ur_rtde's `rtde_control` program, by its register handshake.
+    UrRtde(UrRtdeControl),
     /// Any other program: accepted, logged, runs until replaced or stopped.
     Other,
 }
@@ -211,7 +214,14 @@ impl Controller {
             Ok(Program::Statement(Statement::Stopl { a })) => {
                 self.running = Some(Running::Stopl { a });
             }
-            Ok(Program::RtdeControl) | Ok(Program::Other { .. }) => {
+            Ok(Program::RtdeControl) => {
+                tracing::info!("emulator: ur_rtde control program started (register handshake)");
+                self.stop_program("replaced by a new program");
+                let program = UrRtdeControl::start();
+                self.output_int[0] = program.answer();
+                self.running = Some(Running::UrRtde(program));
+            }
+            Ok(Program::Other { .. }) => {
                 tracing::info!(
                     bytes = text.len(),
                     "emulator: program accepted (not interpreted)"
@@ -249,6 +259,16 @@ impl Controller {
                     }
                 }
                 _ => {}
+            }
+        }
+        // ur_rtde's program acts on every update of its command register.
+        if let Some(Running::UrRtde(program)) = &mut self.running
+            && fields.iter().any(|(n, _)| n == "input_int_register_0")
+        {
+            let outcome = program.command(self.input_int[0], &self.input_double, now);
+            self.output_int[0] = program.answer();
+            if let Outcome::Ends(reason) = outcome {
+                self.stop_program(reason);
             }
         }
     }
@@ -327,6 +347,18 @@ impl Controller {
                 if self.arm.twist_flange_in_base.iter().all(|v| v.abs() < 1e-9) {
                     end = Some("stopl finished".into());
                 }
+            }
+            Some(Running::UrRtde(program)) => {
+                let at_rest = self.arm.twist_flange_in_base.iter().all(|v| v.abs() < 1e-9);
+                if let Outcome::Ends(reason) = program.tick(at_rest, now) {
+                    end = Some(reason);
+                }
+                self.output_int[0] = program.answer();
+                (self.twist_cmd, self.accel) = match program.motion() {
+                    Motion::Hold => ([0.0; 6], self.accel),
+                    Motion::Speed { xd, a } => (xd, a),
+                    Motion::Stop { a } => ([0.0; 6], a),
+                };
             }
             Some(Running::Other) | None => {}
         }

@@ -6,7 +6,10 @@
 //! runs one controller cycle per period (2 ms e-Series, 8 ms CB3) in real time and publishes a
 //! [`Snapshot`]; each RTDE connection sends its recipe from the newest snapshot (never a
 //! backlog, protocols.md §1.7 rule 10). Scripts on 30001–30003, dashboard lines on 29999 and
-//! RTDE inputs go into the same controller. The Net F/T side streams 36-byte RDT records from
+//! RTDE inputs go into the same controller. It runs three kinds of program: peghole's control
+//! program, one-line `speedl`/`stopl`, and ur_rtde's `rtde_control` script, the last by its
+//! register handshake (speedL, speedStop, stopL, setWatchdog, stopScript; any other command
+//! ends the program with a logged reason). Other programs are accepted and not interpreted. The Net F/T side streams 36-byte RDT records from
 //! the latest simulated wrench, replying from the socket bound to 49152 (§6.3), and serves
 //! `/netftapi2.xml` and READCALINFO.
 //!
@@ -30,6 +33,7 @@ mod netft_server;
 mod physics;
 mod rtde_server;
 mod tcp_servers;
+mod ur_rtde_control;
 
 pub use controller::{BOOT_TIMESTAMP_S, Controller, Snapshot, runtime_state};
 pub use physics::{ArmPhysics, ArmState, KinematicArm, MotionCommand, SimArm};
@@ -334,10 +338,8 @@ impl Emulator {
         let first = controller.snapshot();
         // The sensor reads the arm's load from the first record on, not zeros until the
         // ticker's first cycle (which a loaded machine can delay past a client's start).
-        let netft_state = netft_server::NetFtState {
-            wrench_si: first.arm.wrench_raw_in_sensor,
-            ..Default::default()
-        };
+        let mut netft_state = netft_server::NetFtState::default();
+        netft_state.wrench_si = first.arm.wrench_raw_in_sensor;
         let (snapshot_tx, snapshot_rx) = watch::channel(Arc::new(first));
         let shared = Arc::new(Shared {
             controller: Mutex::new(controller),
