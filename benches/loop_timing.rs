@@ -16,14 +16,6 @@ use peghole::emulate::{Emulator, EmulatorConfig, KinematicArm, Ports};
 use peghole::plant::Plant;
 use peghole::robot_plant::{CountsSource, RobotConfig, RobotPlant};
 
-fn percentile(sorted: &[f64], p: f64) -> f64 {
-    if sorted.is_empty() {
-        return f64::NAN;
-    }
-    let i = ((sorted.len() - 1) as f64 * p).round() as usize;
-    sorted[i]
-}
-
 fn main() {
     // `cargo bench` passes `--bench`; a filter argument that is not ours means "not me".
     if std::env::args()
@@ -121,8 +113,6 @@ fn main() {
     }
     let _ = plant.stop();
     let stats = plant.loop_stats().clone();
-    let mut lat = stats.latency_us.clone();
-    lat.sort_by(f64::total_cmp);
     let (lost, reordered) = plant.ft_sequence_counts();
     println!(
         "loop_timing/robot_plant/500Hz over loopback, {secs:.0} s, {} cycles, control thread {}",
@@ -131,9 +121,9 @@ fn main() {
     );
     println!(
         "  arrival→send latency: p50 {:.1} µs, p99 {:.1} µs, max {:.1} µs",
-        percentile(&lat, 0.5),
-        percentile(&lat, 0.99),
-        lat.last().copied().unwrap_or(f64::NAN)
+        stats.latency.quantile_us(0.5),
+        stats.latency.quantile_us(0.99),
+        stats.latency.max_us()
     );
     let period_us = plant.period_s() * 1e6;
     println!(

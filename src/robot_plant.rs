@@ -213,8 +213,8 @@ struct FtLatest {
 /// the emulator) the host that runs it.
 #[derive(Debug, Clone, Default, PartialEq)]
 pub struct LoopStats {
-    /// Per command: time from the RTDE package's arrival to the command's send, µs.
-    pub latency_us: Vec<f64>,
+    /// Per command: time from the RTDE package's arrival to the command's send.
+    pub latency: LatencyHistogram,
     /// RTDE packages never answered because a newer one was already there.
     pub skipped_packages: u64,
     /// Commands sent more than one period after their package arrived.
@@ -229,6 +229,51 @@ impl LoopStats {
     /// Cycles the control loop missed: packages skipped plus commands sent late.
     pub fn missed_cycles(&self) -> u64 {
         self.skipped_packages + self.late_commands
+    }
+}
+
+/// Latencies in fixed memory (an HDR histogram, 3 significant digits, 1 ns to 1 min), so a
+/// plant that runs for hours does not grow: about 200 KiB however many cycles it records.
+#[derive(Debug, Clone, PartialEq)]
+pub struct LatencyHistogram {
+    ns: hdrhistogram::Histogram<u64>,
+}
+
+impl Default for LatencyHistogram {
+    fn default() -> Self {
+        Self {
+            ns: hdrhistogram::Histogram::new_with_bounds(1, 60_000_000_000, 3)
+                .expect("invariant: constant bounds with low ≥ 1, high ≥ 2·low, 3 digits"),
+        }
+    }
+}
+
+impl LatencyHistogram {
+    /// Records one latency (saturating at 1 min).
+    pub fn record(&mut self, latency: Duration) {
+        let ns = u64::try_from(latency.as_nanos()).unwrap_or(u64::MAX);
+        self.ns.saturating_record(ns.max(1));
+    }
+
+    /// How many latencies were recorded.
+    pub fn count(&self) -> u64 {
+        self.ns.len()
+    }
+
+    /// The latency at quantile `q` (0–1), µs; NaN when empty.
+    pub fn quantile_us(&self, q: f64) -> f64 {
+        if self.ns.is_empty() {
+            return f64::NAN;
+        }
+        self.ns.value_at_quantile(q) as f64 * 1e-3
+    }
+
+    /// The largest latency, µs; NaN when empty.
+    pub fn max_us(&self) -> f64 {
+        if self.ns.is_empty() {
+            return f64::NAN;
+        }
+        self.ns.max() as f64 * 1e-3
     }
 }
 
@@ -569,9 +614,9 @@ impl RobotPlant {
             .store((now - self.epoch).as_nanos() as u64, Ordering::Relaxed);
         if let Some(arrival) = self.unanswered.take() {
             // Only the first command after a package answers it (stop() may follow).
-            let latency_s = (now - arrival).as_secs_f64();
-            self.stats.latency_us.push(latency_s * 1e6);
-            if latency_s > self.period_s {
+            let latency = now - arrival;
+            self.stats.latency.record(latency);
+            if latency.as_secs_f64() > self.period_s {
                 self.stats.late_commands += 1;
             }
         }
@@ -767,5 +812,28 @@ impl Drop for RobotPlant {
             h.thread().unpark();
             let _ = h.join();
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn latency_histogram_quantiles_are_within_its_precision_and_it_saturates() {
+        let mut h = LatencyHistogram::default();
+        assert!(h.quantile_us(0.5).is_nan() && h.max_us().is_nan(), "empty");
+        for us in 1..=1000u64 {
+            h.record(Duration::from_micros(us));
+        }
+        assert_eq!(h.count(), 1000);
+        // Three significant digits: within 0.1 %.
+        assert!((h.quantile_us(0.5) - 500.0).abs() <= 0.5, "{}", h.quantile_us(0.5));
+        assert!((h.quantile_us(0.99) - 990.0).abs() <= 1.0, "{}", h.quantile_us(0.99));
+        assert!((h.max_us() - 1000.0).abs() <= 1.0, "{}", h.max_us());
+        // A stall beyond the range is counted at the top, not lost or a panic.
+        h.record(Duration::from_secs(3600));
+        assert_eq!(h.count(), 1001);
+        assert!(h.max_us() >= 59.9e6, "{}", h.max_us());
     }
 }

@@ -105,11 +105,11 @@ fn robot_plant_moves_the_arm_and_reads_the_sensor() {
     // missed (counted, not hidden).
     let stats = plant.loop_stats();
     assert_eq!(stats.cycles, 250);
-    assert_eq!(stats.latency_us.len(), 250, "one answer per package");
+    assert_eq!(stats.latency.count(), 250, "one answer per package");
+    let (p50, max) = (stats.latency.quantile_us(0.5), stats.latency.max_us());
     assert!(
-        stats.latency_us.iter().all(|l| l.is_finite() && *l >= 0.0),
-        "{:?}",
-        stats.latency_us
+        0.0 < p50 && p50 <= max && max.is_finite(),
+        "p50 {p50} µs, max {max} µs"
     );
     plant.stop().expect("stop");
     std::thread::sleep(Duration::from_millis(100));
