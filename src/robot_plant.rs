@@ -828,8 +828,16 @@ mod tests {
         }
         assert_eq!(h.count(), 1000);
         // Three significant digits: within 0.1 %.
-        assert!((h.quantile_us(0.5) - 500.0).abs() <= 0.5, "{}", h.quantile_us(0.5));
-        assert!((h.quantile_us(0.99) - 990.0).abs() <= 1.0, "{}", h.quantile_us(0.99));
+        assert!(
+            (h.quantile_us(0.5) - 500.0).abs() <= 0.5,
+            "{}",
+            h.quantile_us(0.5)
+        );
+        assert!(
+            (h.quantile_us(0.99) - 990.0).abs() <= 1.0,
+            "{}",
+            h.quantile_us(0.99)
+        );
         assert!((h.max_us() - 1000.0).abs() <= 1.0, "{}", h.max_us());
         // A stall beyond the range is counted at the top, not lost or a panic.
         h.record(Duration::from_secs(3600));

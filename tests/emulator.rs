@@ -484,3 +484,43 @@ fn one_line_speedl_and_stopl_on_the_script_port() {
     });
     let _ = Reply::Start { accepted: true };
 }
+
+#[test]
+fn secondary_port_sends_the_version_then_the_robot_state_at_10_hz() {
+    use std::io::Read;
+    let e = start(Personality::ESeries, FaultPlan::default());
+    let mut s = std::net::TcpStream::connect(e.addresses().secondary).expect("connect 30002");
+    s.set_read_timeout(Some(T)).expect("timeout");
+    // Whole packages: i32 size (header included), u8 type.
+    let mut read_package = || -> Vec<u8> {
+        let mut head = [0u8; 5];
+        s.read_exact(&mut head).expect("header");
+        let size = i32::from_be_bytes([head[0], head[1], head[2], head[3]]) as usize;
+        let mut p = head.to_vec();
+        p.resize(size, 0);
+        s.read_exact(&mut p[5..]).expect("body");
+        p
+    };
+    let v = ur_io::primary::VersionMessage::decode(&read_package()).expect("version first");
+    assert_eq!((v.major, v.minor), (5, 12), "{v:?}");
+    let first = ur_io::primary::RobotState::decode(&read_package()).expect("state");
+    let begin = Instant::now();
+    let mut last = first;
+    for _ in 0..5 {
+        last = ur_io::primary::RobotState::decode(&read_package()).expect("state");
+    }
+    let elapsed = begin.elapsed().as_secs_f64();
+    let expected = KinematicArm::default_pose();
+    let t = expected.translation.vector;
+    assert_eq!(&last.tcp_pose[..3], &[t.x, t.y, t.z]);
+    assert_eq!(last.mode.robot_mode, ur_io::primary::ROBOT_MODE_RUNNING);
+    assert!(last.mode.power_on && !last.mode.program_running);
+    // Five more states 0.1 s apart in controller time (one may come a few cycles late on a
+    // loaded machine); wall time is only bounded loosely.
+    let dt_us = last.mode.timestamp_us - first.mode.timestamp_us;
+    assert!(
+        (450_000..=560_000).contains(&dt_us),
+        "{dt_us} µs for 5 states"
+    );
+    assert!((0.3..3.0).contains(&elapsed), "{elapsed} s for 5 states");
+}

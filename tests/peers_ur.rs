@@ -1,10 +1,12 @@
 //! Third-party clients against `peghole emulate`, unmodified: SDU ur_rtde's
-//! `RTDEReceiveInterface` reads the pose the emulator serves, and pynetft (netft-cpp) streams
-//! and biases wrenches. Both come from PyPI into `.venv` (tests/peers/requirements.txt); a
-//! missing venv or module fails the test loudly.
+//! `RTDEReceiveInterface` reads the pose the emulator serves and its `RTDEControlInterface`
+//! drives the arm with its own control script; urx reads the secondary port's 10 Hz state
+//! and sends its scripts there; pynetft (netft-cpp) streams and biases wrenches. All come from
+//! PyPI into `.venv` (tests/peers/requirements.txt); a missing venv or module fails the test
+//! loudly.
 //!
-//! Each test serves on its own loopback address because ur_rtde fixes port 30004 and the
-//! Net F/T box's 49152 is the peers' default.
+//! Each test serves on its own loopback address because ur_rtde and urx fix the UR ports and
+//! the Net F/T box's 49152 is the peers' default.
 
 use std::io::{BufRead, BufReader};
 use std::path::PathBuf;
@@ -263,4 +265,34 @@ fn ur_rtde_control_interface_drives_and_stops_the_arm() {
     // speedStop returns once the arm is at rest: nothing moves afterwards.
     assert!(f(&out["drift_after_stop_m"]).abs() < 1e-9, "{out}");
     assert_eq!(out["runtime_state_after"], 1, "stopScript ends it: {out}");
+}
+
+#[test]
+fn urx_reads_the_secondary_state_and_drives_the_arm() {
+    let _e = emulate(&[
+        "--host",
+        "127.0.0.25",
+        "--kinematic",
+        "--netft-http-port",
+        "18025",
+    ]);
+    let out = run_peer("urx_secondary.py", &["127.0.0.25"], Duration::from_secs(60));
+    assert_eq!(out["running"], true, "urx calls the robot running: {out}");
+    let expected = KinematicArm::default_pose();
+    let t = expected.translation.vector;
+    let r = expected.rotation.scaled_axis();
+    let pose: Vec<f64> = out["pose"]
+        .as_array()
+        .expect("pose list")
+        .iter()
+        .map(f)
+        .collect();
+    // Big-endian doubles in the cartesian-info sub-package: the pose is exact.
+    assert_eq!(pose, vec![t.x, t.y, t.z, r.x, r.y, r.z], "{out}");
+    assert_eq!(out["program_running_during"], true, "{out}");
+    // speedl at 0.02 m/s for t_min = 0.5 s: 10 mm, less the ramps.
+    let rise = f(&out["rise_m"]);
+    assert!((0.008..0.0105).contains(&rise), "rise {rise} m: {out}");
+    assert!(f(&out["drift_after_stop_m"]).abs() < 1e-9, "{out}");
+    assert_eq!(out["program_running_after"], false, "{out}");
 }

@@ -17,8 +17,9 @@ const REALTIME_LEN: usize = 1220;
 
 /// Script ports: programs (`def`/`sec` … `end` in column 1) or single bare lines, each
 /// replacing what runs (§2.1). The realtime port (30003) also pushes the 1220-byte state at
-/// the controller rate, with non-blocking writes that drop frames for a client that does not
-/// read (ur_rtde's script client never reads, §4).
+/// the controller rate; the primary and secondary ports (30001/30002) push a version message
+/// on connect, then the robot state at 10 Hz (§5, what urx reads). Writes are non-blocking and
+/// drop frames for a client that does not read (ur_rtde's script client never reads, §4).
 pub(crate) async fn serve_script(listener: TcpListener, shared: Arc<Shared>, realtime: bool) {
     loop {
         let Ok((stream, _)) = listener.accept().await else {
@@ -37,6 +38,13 @@ async fn script_connection(stream: TcpStream, shared: Arc<Shared>, realtime: boo
     // Unsent tail of the last realtime frame: finished before a new frame starts, and new
     // frames are dropped meanwhile (a partial frame would desynchronise the reader).
     let mut pending: Vec<u8> = Vec::new();
+    // 10 Hz on the primary and secondary ports: the first snapshot at or after each due tick
+    // (a coalesced snapshot delays a state, it does not drop one).
+    let state_every = (shared.base_rate_hz / 10.0).round().max(1.0) as u64;
+    let mut state_due = 0u64;
+    if !realtime {
+        version_message(&shared, &snapshots.borrow().clone()).encode(&mut pending);
+    }
     loop {
         tokio::select! {
             r = stream.readable() => {
@@ -53,11 +61,16 @@ async fn script_connection(stream: TcpStream, shared: Arc<Shared>, realtime: boo
                     feed_line(&shared, &mut program, &line);
                 }
             }
-            changed = snapshots.changed(), if realtime => {
+            changed = snapshots.changed() => {
                 if changed.is_err() || shared.stop.load(Ordering::Relaxed) { return; }
                 let s = snapshots.borrow_and_update().clone();
                 if pending.is_empty() {
-                    pending = realtime_message(&s);
+                    if realtime {
+                        pending = realtime_message(&s);
+                    } else if s.tick >= state_due {
+                        robot_state(&s).encode(&mut pending);
+                        state_due = s.tick - s.tick % state_every + state_every;
+                    }
                 }
             }
             w = stream.writable(), if !pending.is_empty() => {
@@ -93,6 +106,65 @@ fn feed_line(shared: &Shared, program: &mut Option<String>, line: &str) {
                 shared.controller().load_script(line);
             }
         }
+    }
+}
+
+/// The primary/secondary version message (§5), sent once per connection.
+fn version_message(shared: &Shared, s: &Snapshot) -> ur_io::primary::VersionMessage {
+    let v = shared.version;
+    ur_io::primary::VersionMessage {
+        timestamp_ms: (s.timestamp_s * 1e3) as u64,
+        source: -2,
+        project_name: "URControl".into(),
+        major: v.major as u8,
+        minor: v.minor as u8,
+        bugfix: v.bugfix as i32,
+        build: v.build as i32,
+        build_date: "peghole emulate".into(),
+    }
+}
+
+/// The primary/secondary robot state (§5): mode, joints (not modelled: zero angles, running),
+/// the TCP pose, a nominal masterboard.
+fn robot_state(s: &Snapshot) -> ur_io::primary::RobotState {
+    use ur_io::primary::{
+        JOINT_MODE_RUNNING, JointData, MasterboardData, RobotModeData, RobotState,
+    };
+    let running = s.runtime_state == super::runtime_state::PLAYING;
+    RobotState {
+        mode: RobotModeData {
+            timestamp_us: (s.timestamp_s * 1e6) as u64,
+            connected: true,
+            real_robot_enabled: true,
+            power_on: true,
+            emergency_stopped: false,
+            protective_stopped: s.safety_mode
+                == ur_io::dashboard::SafetyMode::ProtectiveStop.code(),
+            program_running: running,
+            program_paused: false,
+            robot_mode: s.robot_mode as i8,
+            control_mode: 0,
+            target_speed_fraction: s.speed_scaling,
+            speed_scaling: s.speed_scaling,
+            target_speed_fraction_limit: 1.0,
+        },
+        joints: JointData {
+            q_actual: [0.0; 6],
+            q_target: [0.0; 6],
+            qd_actual: [0.0; 6],
+            current: [0.0; 6],
+            voltage: [48.0; 6],
+            motor_temperature: [30.0; 6],
+            micro_temperature: [35.0; 6],
+            mode: [JOINT_MODE_RUNNING; 6],
+        },
+        tcp_pose: s.tcp_pose,
+        tcp_offset: [0.0; 6],
+        masterboard: MasterboardData {
+            robot_voltage: 48.0,
+            safety_mode: s.safety_mode as u8,
+            ..Default::default()
+        },
     }
 }
 

@@ -6,6 +6,8 @@
 //! - [`rtde`]: RTDE (TCP 30004), packages `V v O I S P U M`, recipes and data types;
 //! - [`netft`]: Net F/T RDT over UDP (49152), READCALINFO (TCP 49151), `/netftapi2.xml`;
 //! - [`dashboard`]: the dashboard line protocol (TCP 29999);
+//! - [`primary`]: the primary/secondary interface's version and robot-state messages
+//!   (TCP 30001/30002), the subset urx reads;
 //! - [`script`]: peghole's URScript control program and one-line `speedl`/`stopl`.
 //!
 //! The **clients** (tokio) hold the sockets: [`RtdeClient`], [`NetFtClient`],
@@ -33,6 +35,7 @@ mod client;
 pub mod dashboard;
 mod error;
 pub mod netft;
+pub mod primary;
 pub mod rtde;
 mod rtde_vars;
 pub mod script;
