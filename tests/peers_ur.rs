@@ -264,6 +264,9 @@ fn ur_rtde_control_interface_drives_and_stops_the_arm() {
     assert!((0.004..0.013).contains(&rise), "rise {rise} m: {out}");
     // speedStop returns once the arm is at rest: nothing moves afterwards.
     assert!(f(&out["drift_after_stop_m"]).abs() < 1e-9, "{out}");
+    // moveL blocks until the arm is at rest on the target.
+    assert_eq!(out["movel_ok"], true, "{out}");
+    assert!(f(&out["movel_error_m"]) < 1e-4, "{out}");
     assert_eq!(out["runtime_state_after"], 1, "stopScript ends it: {out}");
 }
 

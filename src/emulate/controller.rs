@@ -9,7 +9,7 @@ use ur_io::rtde::{ControllerVersion, Value};
 use ur_io::script::{self, ControlMode, ControlProgramParams, Program, Statement};
 
 use super::physics::{ArmPhysics, ArmState, MotionCommand};
-use super::ur_rtde_control::{Motion, Outcome, UrRtdeControl};
+use super::ur_rtde_control::{Outcome, UrRtdeControl};
 
 /// The controller clock at power-up, s. URCL's `isRobotBooted()` waits a second unless
 /// `timestamp ≥ 40` (protocols.md §1.7 rule 9), so the emulated controller has been up 40 s.
@@ -265,7 +265,12 @@ impl Controller {
         if let Some(Running::UrRtde(program)) = &mut self.running
             && fields.iter().any(|(n, _)| n == "input_int_register_0")
         {
-            let outcome = program.command(self.input_int[0], &self.input_double, now);
+            let outcome = program.command(
+                self.input_int[0],
+                &self.input_double,
+                self.input_int[1],
+                now,
+            );
             self.output_int[0] = program.answer();
             if let Outcome::Ends(reason) = outcome {
                 self.stop_program(reason);
@@ -350,15 +355,13 @@ impl Controller {
             }
             Some(Running::UrRtde(program)) => {
                 let at_rest = self.arm.twist_flange_in_base.iter().all(|v| v.abs() < 1e-9);
-                if let Outcome::Ends(reason) = program.tick(at_rest, now) {
+                let pose = pose_vector(&self.arm);
+                if let Outcome::Ends(reason) = program.tick(at_rest, &pose, now) {
                     end = Some(reason);
                 }
                 self.output_int[0] = program.answer();
-                (self.twist_cmd, self.accel) = match program.motion() {
-                    Motion::Hold => ([0.0; 6], self.accel),
-                    Motion::Speed { xd, a } => (xd, a),
-                    Motion::Stop { a } => ([0.0; 6], a),
-                };
+                (self.twist_cmd, self.accel) =
+                    program.twist(&pose).unwrap_or(([0.0; 6], self.accel));
             }
             Some(Running::Other) | None => {}
         }

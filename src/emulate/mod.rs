@@ -7,11 +7,12 @@
 //! [`Snapshot`]; each RTDE connection sends its recipe from the newest snapshot (never a
 //! backlog, protocols.md §1.7 rule 10). Scripts on 30001–30003, dashboard lines on 29999 and
 //! RTDE inputs go into the same controller. It runs three kinds of program: peghole's control
-//! program, one-line `speedl`/`stopl`, and ur_rtde's `rtde_control` script, the last by its
-//! register handshake (speedL, speedStop, stopL, setWatchdog, stopScript; any other command
-//! ends the program with a logged reason). Other programs are accepted and not interpreted. The Net F/T side streams 36-byte RDT records from
-//! the latest simulated wrench, replying from the socket bound to 49152 (§6.3), and serves
-//! `/netftapi2.xml` and READCALINFO.
+//! program, one-line `speedl`/`stopl`, and ur_rtde's `rtde_control` script. The last is run by
+//! its register handshake (speedL, speedStop, blocking moveL, stopL, setWatchdog, stopScript);
+//! any other of its commands ends the program with a logged reason. Other programs are
+//! accepted and not interpreted. The primary and secondary ports push the 10 Hz robot state
+//! urx reads. The Net F/T side streams 36-byte RDT records from the latest simulated wrench,
+//! replying from the socket bound to 49152 (§6.3), and serves `/netftapi2.xml` and READCALINFO.
 //!
 //! Faults for tests ([`FaultPlan`], or at run time through [`FaultSwitches`]): drop, delay or
 //! corrupt F/T datagrams; stall the F/T or RTDE stream; set the saturation bit; close RTDE

@@ -2,16 +2,21 @@
 //! rather than by running its URScript.
 //!
 //! `RTDEControlInterface` writes a command code into `input_int_register_0` and its arguments
-//! into `input_double_register_0..`, and reads the program's answer in
+//! into `input_double_register_0..` (and `input_int_register_1`), and reads the program's
+//! answer in
 //! `output_int_register_0`: 1 = ready, 2 = done. Realtime commands (speedL) keep it at 1;
 //! the others set 2 once done and wait for NO_CMD (0) to return to 1. Only the commands below
 //! are emulated; any other ends the program with a logged reason, so the client sees the
 //! script stop instead of a command that returns `true` without doing anything.
 
+use nalgebra::{UnitQuaternion, Vector3};
+
 /// Command codes (`rtde_control_interface.h`, `RTDE::RobotCommand::Type`).
 pub(crate) mod cmd {
     /// NO_CMD: the client saw "done" and releases the program.
     pub const NO_CMD: i32 = 0;
+    /// moveL(pose, v, a, async): pose in doubles 0–5, v in 6, a in 7, async in int 1.
+    pub const MOVEL: i32 = 3;
     /// speedL(xd, a, t): realtime.
     pub const SPEEDL: i32 = 10;
     /// speedStop(a).
@@ -47,7 +52,22 @@ pub(crate) enum Motion {
         /// Deceleration, m/s².
         a: f64,
     },
+    /// `movel(pose, a, v)`: a straight line to `target`, braking to arrive at rest.
+    MoveL {
+        /// Target TCP pose in {B} (x, y, z, rotation vector).
+        target: [f64; 6],
+        /// Tool speed, m/s.
+        v: f64,
+        /// Tool acceleration, m/s².
+        a: f64,
+    },
 }
+
+/// Rotation speed limit of an emulated moveL, rad/s (UR's default tool rotation speed).
+const MOVEL_MAX_ROT_SPEED: f64 = 1.05;
+/// A moveL has arrived within these, m and rad.
+const MOVEL_TOLERANCE_M: f64 = 2e-5;
+const MOVEL_TOLERANCE_RAD: f64 = 2e-4;
 
 /// The program's state.
 #[derive(Debug, Clone, PartialEq)]
@@ -89,12 +109,46 @@ impl UrRtdeControl {
     }
 
     /// What the arm is asked to do.
-    pub(crate) fn motion(&self) -> Motion {
+    #[cfg(test)]
+    fn motion(&self) -> Motion {
         self.motion
     }
 
-    /// One update of `input_int_register_0` (`code`), with the double registers as written.
-    pub(crate) fn command(&mut self, code: i32, doubles: &[f64], now_s: f64) -> Outcome {
+    /// The `speedl` twist and acceleration that carry out the motion from `pose` (the TCP in
+    /// {B}, x y z and rotation vector).
+    pub(crate) fn twist(&self, pose: &[f64; 6]) -> Option<([f64; 6], f64)> {
+        match self.motion {
+            Motion::Hold => None,
+            Motion::Speed { xd, a } => Some((xd, a)),
+            Motion::Stop { a } => Some(([0.0; 6], a)),
+            Motion::MoveL { target, v, a } => {
+                let (dp, dr) = pose_error(pose, &target);
+                let (d, theta) = (dp.norm(), dr.norm());
+                // Brake to arrive at rest: speed ≤ √(2·a·distance).
+                let lin = if d > 0.0 {
+                    v.min((2.0 * a * d).sqrt())
+                } else {
+                    0.0
+                };
+                let mut rot = MOVEL_MAX_ROT_SPEED.min((2.0 * a * theta).sqrt());
+                if d > MOVEL_TOLERANCE_M {
+                    // Turn in step with the translation, so both end together.
+                    rot = rot.min(theta * lin / d);
+                }
+                let vl = if d > 0.0 { dp * (lin / d) } else { dp * 0.0 };
+                let vr = if theta > 0.0 {
+                    dr * (rot / theta)
+                } else {
+                    dr * 0.0
+                };
+                Some(([vl.x, vl.y, vl.z, vr.x, vr.y, vr.z], a))
+            }
+        }
+    }
+
+    /// One update of `input_int_register_0` (`code`), with the double registers as written
+    /// and `input_int_register_1` (`int1`, moveL's async flag).
+    pub(crate) fn command(&mut self, code: i32, doubles: &[f64], int1: i32, now_s: f64) -> Outcome {
         if let Some((_, last)) = &mut self.watchdog {
             *last = now_s;
         }
@@ -128,6 +182,26 @@ impl UrRtdeControl {
             return Outcome::Runs;
         }
         match code {
+            cmd::MOVEL => {
+                if int1 != 0 {
+                    return Outcome::Ends("ur_rtde asynchronous moveL is not emulated".into());
+                }
+                let target: [f64; 6] = std::array::from_fn(d);
+                let (v, a) = (d(6), d(7));
+                if !(target.iter().all(|x| x.is_finite())
+                    && v.is_finite()
+                    && v > 0.0
+                    && a.is_finite()
+                    && a > 0.0)
+                {
+                    return Outcome::Ends(format!(
+                        "ur_rtde moveL with a non-finite pose or a speed/acceleration ≤ 0 ({v}, {a})"
+                    ));
+                }
+                self.motion = Motion::MoveL { target, v, a };
+                self.executing = true;
+                self.done_at_rest = false;
+            }
             cmd::SPEED_STOP | cmd::STOPL => {
                 self.motion = Motion::Stop {
                     a: positive_or(d(0), 10.0),
@@ -151,8 +225,9 @@ impl UrRtdeControl {
         Outcome::Runs
     }
 
-    /// One controller cycle: the watchdog, and "done" for a stop once the arm is at rest.
-    pub(crate) fn tick(&mut self, arm_at_rest: bool, now_s: f64) -> Outcome {
+    /// One controller cycle: the watchdog, a moveL's arrival, and "done" for a stop or a
+    /// moveL once the arm is at rest. `pose` is the TCP in {B}.
+    pub(crate) fn tick(&mut self, arm_at_rest: bool, pose: &[f64; 6], now_s: f64) -> Outcome {
         if let Some((hz, last)) = self.watchdog
             && now_s - last > 1.0 / hz
         {
@@ -162,12 +237,28 @@ impl UrRtdeControl {
                 1e3 / hz
             ));
         }
+        if let Motion::MoveL { target, a, .. } = self.motion {
+            let (dp, dr) = pose_error(pose, &target);
+            if dp.norm() < MOVEL_TOLERANCE_M && dr.norm() < MOVEL_TOLERANCE_RAD {
+                self.motion = Motion::Stop { a };
+                self.done_at_rest = true;
+            }
+        }
         if self.done_at_rest && arm_at_rest {
             self.done_at_rest = false;
             self.answer = DONE;
         }
         Outcome::Runs
     }
+}
+
+/// Position and rotation (rotation vector, {B}) from `pose` to `target`.
+fn pose_error(pose: &[f64; 6], target: &[f64; 6]) -> (Vector3<f64>, Vector3<f64>) {
+    let p = Vector3::new(pose[0], pose[1], pose[2]);
+    let t = Vector3::new(target[0], target[1], target[2]);
+    let r = UnitQuaternion::from_scaled_axis(Vector3::new(pose[3], pose[4], pose[5]));
+    let rt = UnitQuaternion::from_scaled_axis(Vector3::new(target[3], target[4], target[5]));
+    (t - p, (rt * r.inverse()).scaled_axis())
 }
 
 #[cfg(test)]
@@ -185,7 +276,7 @@ mod tests {
         let mut p = UrRtdeControl::start();
         assert_eq!(p.answer(), READY);
         let d = doubles(&[0.0, 0.0, 0.02, 0.0, 0.0, 0.0, 0.5, 0.0]);
-        assert_eq!(p.command(cmd::SPEEDL, &d, 0.0), Outcome::Runs);
+        assert_eq!(p.command(cmd::SPEEDL, &d, 0, 0.0), Outcome::Runs);
         assert_eq!(
             p.motion(),
             Motion::Speed {
@@ -198,24 +289,24 @@ mod tests {
             READY,
             "realtime commands keep the program ready"
         );
-        p.command(cmd::SPEED_STOP, &doubles(&[2.0]), 0.1);
+        p.command(cmd::SPEED_STOP, &doubles(&[2.0]), 0, 0.1);
         assert_eq!(p.motion(), Motion::Stop { a: 2.0 });
-        p.tick(false, 0.102);
+        p.tick(false, &[0.0; 6], 0.102);
         assert_eq!(p.answer(), READY, "not done while moving");
-        p.tick(true, 0.104);
+        p.tick(true, &[0.0; 6], 0.104);
         assert_eq!(p.answer(), DONE);
         // While executing, another non-realtime command waits for NO_CMD.
-        p.command(cmd::STOPL, &doubles(&[5.0]), 0.106);
+        p.command(cmd::STOPL, &doubles(&[5.0]), 0, 0.106);
         assert_eq!(p.motion(), Motion::Stop { a: 2.0 });
-        p.command(cmd::NO_CMD, &doubles(&[]), 0.108);
+        p.command(cmd::NO_CMD, &doubles(&[]), 0, 0.108);
         assert_eq!(p.answer(), READY);
     }
 
     #[test]
     fn unknown_commands_end_the_program_instead_of_pretending() {
-        for code in [3, 6, 42] {
+        for code in [4, 6, 42] {
             let mut p = UrRtdeControl::start();
-            let out = p.command(code, &doubles(&[]), 0.0);
+            let out = p.command(code, &doubles(&[]), 0, 0.0);
             assert!(
                 matches!(&out, Outcome::Ends(r) if r.contains(&code.to_string())),
                 "{code}: {out:?}"
@@ -224,11 +315,11 @@ mod tests {
         let mut p = UrRtdeControl::start();
         let nan = doubles(&[f64::NAN]);
         assert!(matches!(
-            p.command(cmd::SPEEDL, &nan, 0.0),
+            p.command(cmd::SPEEDL, &nan, 0, 0.0),
             Outcome::Ends(_)
         ));
         assert!(matches!(
-            UrRtdeControl::start().command(cmd::STOP_SCRIPT, &nan, 0.0),
+            UrRtdeControl::start().command(cmd::STOP_SCRIPT, &nan, 0, 0.0),
             Outcome::Ends(_)
         ));
     }
@@ -236,19 +327,74 @@ mod tests {
     #[test]
     fn the_watchdog_ends_the_program_when_updates_stop() {
         let mut p = UrRtdeControl::start();
-        p.command(cmd::WATCHDOG, &doubles(&[10.0]), 1.0);
+        p.command(cmd::WATCHDOG, &doubles(&[10.0]), 0, 1.0);
         assert_eq!(p.answer(), DONE);
-        p.command(cmd::NO_CMD, &doubles(&[]), 1.05);
+        p.command(cmd::NO_CMD, &doubles(&[]), 0, 1.05);
         assert_eq!(
-            p.tick(true, 1.14),
+            p.tick(true, &[0.0; 6], 1.14),
             Outcome::Runs,
             "fed 90 ms ago, limit 100 ms"
         );
-        assert!(matches!(p.tick(true, 1.16), Outcome::Ends(r) if r.contains("watchdog")));
+        assert!(
+            matches!(p.tick(true, &[0.0; 6], 1.16), Outcome::Ends(r) if r.contains("watchdog"))
+        );
         let mut bad = UrRtdeControl::start();
         assert!(matches!(
-            bad.command(cmd::WATCHDOG, &doubles(&[0.0]), 0.0),
+            bad.command(cmd::WATCHDOG, &doubles(&[0.0]), 0, 0.0),
             Outcome::Ends(_)
         ));
+    }
+
+    #[test]
+    fn movel_drives_to_the_target_and_answers_done_at_rest() {
+        // A kinematic stand-in for the arm: the commanded twist, reached at `a` per 2 ms.
+        let mut p = UrRtdeControl::start();
+        let start = [0.4, 0.0, 0.3, std::f64::consts::PI, 0.0, 0.0];
+        let target = [0.42, -0.01, 0.29, 3.0, 0.1, 0.0];
+        let mut d = doubles(&target);
+        d[6] = 0.1;
+        d[7] = 1.0;
+        assert_eq!(p.command(cmd::MOVEL, &d, 0, 0.0), Outcome::Runs);
+        let dt = 0.002;
+        let mut pose = start;
+        let mut twist = [0.0; 6];
+        let mut t = 0.0;
+        while p.answer() != DONE {
+            let (cmd_twist, a) = p.twist(&pose).expect("moving");
+            for i in 0..6 {
+                let dv = (cmd_twist[i] - twist[i]).clamp(-a * dt, a * dt);
+                twist[i] += dv;
+            }
+            let r =
+                UnitQuaternion::from_scaled_axis(Vector3::new(twist[3], twist[4], twist[5]) * dt)
+                    * UnitQuaternion::from_scaled_axis(Vector3::new(pose[3], pose[4], pose[5]));
+            let rv = r.scaled_axis();
+            pose = [
+                pose[0] + twist[0] * dt,
+                pose[1] + twist[1] * dt,
+                pose[2] + twist[2] * dt,
+                rv.x,
+                rv.y,
+                rv.z,
+            ];
+            t += dt;
+            let at_rest = twist.iter().all(|v| v.abs() < 1e-9);
+            assert_eq!(p.tick(at_rest, &pose, t), Outcome::Runs);
+            assert!(t < 5.0, "moveL did not arrive: {pose:?}");
+        }
+        let (dp, dr) = pose_error(&pose, &target);
+        assert!(dp.norm() < 1e-4 && dr.norm() < 1e-3, "{dp:?} {dr:?}");
+        // 24 mm at 0.1 m/s with 1 m/s² ramps: about 0.34 s, well under a second.
+        assert!(t < 1.0, "{t} s");
+        // Asynchronous moveL and a bad speed end the program by name.
+        let mut q = UrRtdeControl::start();
+        assert!(
+            matches!(q.command(cmd::MOVEL, &d, 1, 0.0), Outcome::Ends(r) if r.contains("asynchronous"))
+        );
+        d[6] = 0.0;
+        let mut q = UrRtdeControl::start();
+        assert!(
+            matches!(q.command(cmd::MOVEL, &d, 0, 0.0), Outcome::Ends(r) if r.contains("moveL"))
+        );
     }
 }

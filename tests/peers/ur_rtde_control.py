@@ -2,10 +2,11 @@
 
 Usage: ur_rtde_control.py HOST
 Uploads ur_rtde's own control script (the library does it on connect), then drives the arm with
-speedL for 0.5 s, stops it with speedStop, arms the script's watchdog, stops with stopL and
-ends the script with stopScript, reading the arm back through RTDEReceiveInterface. Prints one
-JSON object: what each call returned, how far the arm rose, how far it drifted once stopped,
-the runtime state before and after stopScript. The Rust test (tests/peers_ur.rs) judges them.
+speedL for 0.5 s, stops it with speedStop, moves it with a blocking moveL, arms the script's
+watchdog, stops with stopL and ends the script with stopScript, reading the arm back through
+RTDEReceiveInterface. Prints one JSON object: what each call returned, how far the arm rose,
+how far it drifted once stopped, how far from its target moveL ended, the runtime state before
+and after stopScript. The Rust test (tests/peers_ur.rs) judges them.
 Exits non-zero with a message on any failure.
 """
 
@@ -33,6 +34,12 @@ def main() -> int:
     z1 = r.getActualTCPPose()[2]
     time.sleep(0.2)
     z2 = r.getActualTCPPose()[2]
+    target = list(r.getActualTCPPose())
+    target[0] -= 0.003
+    target[2] += 0.005
+    movel_ok = c.moveL(target, 0.05, 0.5, False)
+    after = r.getActualTCPPose()
+    movel_error_m = max(abs(after[i] - target[i]) for i in range(3))
     watchdog_ok = c.setWatchdog(5.0)
     c.stopL(1.0)
     c.stopScript()
@@ -45,6 +52,8 @@ def main() -> int:
         "watchdog_ok": watchdog_ok,
         "rise_m": z1 - z0,
         "drift_after_stop_m": z2 - z1,
+        "movel_ok": movel_ok,
+        "movel_error_m": movel_error_m,
         "runtime_state_after": r.getRuntimeState(),
     }
     r.disconnect()
