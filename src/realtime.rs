@@ -25,26 +25,72 @@ pub enum RealtimeError {
         #[source]
         source: std::io::Error,
     },
+    /// The thread's current policy could not be read (to restore it later).
+    #[error("could not read the thread's scheduling policy: {0}")]
+    Query(#[source] std::io::Error),
     /// Not available on this platform.
     #[error("real-time scheduling is implemented for Linux only")]
     Unsupported,
 }
 
-/// Gives the calling thread `SCHED_FIFO` at `priority` (1–99; 80 is ur_rtde's usual).
-pub fn set_current_thread_fifo(priority: i32) -> Result<(), RealtimeError> {
+/// The scheduling policy a thread had before [`set_current_thread_fifo`], to put back.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[must_use = "restore() puts the previous policy back; dropping it keeps SCHED_FIFO"]
+pub struct PreviousScheduling {
+    policy: i32,
+    priority: i32,
+}
+
+impl PreviousScheduling {
+    /// Gives the calling thread (the one that called [`set_current_thread_fifo`]) its
+    /// previous policy back.
+    pub fn restore(self) -> Result<(), RealtimeError> {
+        set_policy(self.policy, self.priority)
+    }
+}
+
+/// Gives the calling thread `SCHED_FIFO` at `priority` (1–99; 80 is ur_rtde's usual) and
+/// returns what it had before.
+pub fn set_current_thread_fifo(priority: i32) -> Result<PreviousScheduling, RealtimeError> {
     if !(1..=99).contains(&priority) {
         return Err(RealtimeError::Range(priority));
     }
-    fifo(priority)
+    let previous = current()?;
+    set_policy(FIFO, priority)?;
+    Ok(previous)
 }
 
 #[cfg(target_os = "linux")]
-fn fifo(priority: i32) -> Result<(), RealtimeError> {
+const FIFO: i32 = libc::SCHED_FIFO;
+#[cfg(not(target_os = "linux"))]
+const FIFO: i32 = 1;
+
+#[cfg(target_os = "linux")]
+fn current() -> Result<PreviousScheduling, RealtimeError> {
+    let mut param = libc::sched_param { sched_priority: 0 };
+    // SAFETY: pid 0 is the calling thread; `param` is a valid sched_param to write into.
+    let (policy, rc) = unsafe {
+        (
+            libc::sched_getscheduler(0),
+            libc::sched_getparam(0, &mut param),
+        )
+    };
+    if policy < 0 || rc != 0 {
+        return Err(RealtimeError::Query(std::io::Error::last_os_error()));
+    }
+    Ok(PreviousScheduling {
+        policy,
+        priority: param.sched_priority,
+    })
+}
+
+#[cfg(target_os = "linux")]
+fn set_policy(policy: i32, priority: i32) -> Result<(), RealtimeError> {
     let param = libc::sched_param {
         sched_priority: priority,
     };
     // SAFETY: `param` is a valid sched_param for the whole call; pid 0 is the calling thread.
-    let rc = unsafe { libc::sched_setscheduler(0, libc::SCHED_FIFO, &param) };
+    let rc = unsafe { libc::sched_setscheduler(0, policy, &param) };
     if rc == 0 {
         Ok(())
     } else {
@@ -56,7 +102,12 @@ fn fifo(priority: i32) -> Result<(), RealtimeError> {
 }
 
 #[cfg(not(target_os = "linux"))]
-fn fifo(_priority: i32) -> Result<(), RealtimeError> {
+fn current() -> Result<PreviousScheduling, RealtimeError> {
+    Err(RealtimeError::Unsupported)
+}
+
+#[cfg(not(target_os = "linux"))]
+fn set_policy(_policy: i32, _priority: i32) -> Result<(), RealtimeError> {
     Err(RealtimeError::Unsupported)
 }
 
@@ -76,17 +127,25 @@ mod tests {
     #[test]
     fn a_thread_gets_fifo_or_a_refusal_that_names_the_fix() {
         // Run in a fresh thread: the test harness's threads must keep their policy.
+        // SAFETY (both calls below): pid 0 is the calling thread.
         let r = std::thread::spawn(|| {
             let r = set_current_thread_fifo(10);
-            // SAFETY: pid 0 is the calling thread.
             let policy = unsafe { libc::sched_getscheduler(0) };
-            (r, policy)
+            let restored = r.as_ref().ok().map(|p| {
+                p.restore().expect("restore");
+                unsafe { libc::sched_getscheduler(0) }
+            });
+            (r, policy, restored)
         })
         .join()
         .expect("thread");
         match r {
-            (Ok(()), policy) => assert_eq!(policy, libc::SCHED_FIFO),
-            (Err(e), policy) => {
+            (Ok(previous), policy, restored) => {
+                assert_eq!(policy, libc::SCHED_FIFO);
+                assert_eq!(restored, Some(previous.policy), "restore() puts it back");
+                assert_ne!(previous.policy, libc::SCHED_FIFO);
+            }
+            (Err(e), policy, _) => {
                 assert_ne!(policy, libc::SCHED_FIFO);
                 assert!(e.to_string().contains("CAP_SYS_NICE"), "{e}");
             }

@@ -92,8 +92,8 @@ pub struct RobotConfig {
     pub require_remote_control: bool,
     /// Run the control loop at Linux `SCHED_FIFO` priority (1–99): [`RobotPlant::connect`]
     /// gives it to the calling thread, the control thread, before it starts the plant's own
-    /// threads, which inherit it (the Net F/T reader and the hold thread). `None` keeps the
-    /// normal policy.
+    /// threads, which inherit it (the Net F/T reader and the hold thread). A failed connect
+    /// restores the thread's previous policy. `None` keeps the normal policy.
     pub rt_priority: Option<i32>,
 }
 
@@ -349,10 +349,21 @@ impl RobotPlant {
                 "stall limits must be positive".into(),
             ));
         }
-        if let Some(p) = config.rt_priority {
-            crate::realtime::set_current_thread_fifo(p)
-                .map_err(|e| ConnectError::Invalid(e.to_string()))?;
+        let Some(p) = config.rt_priority else {
+            return Self::connect_as_is(config);
+        };
+        let previous = crate::realtime::set_current_thread_fifo(p)
+            .map_err(|e| ConnectError::Invalid(e.to_string()))?;
+        let r = Self::connect_as_is(config);
+        if r.is_err() {
+            // A failed connect leaves the caller's thread as it found it.
+            let _ = previous.restore();
         }
+        r
+    }
+
+    /// `connect` after validation and the scheduling policy.
+    fn connect_as_is(config: RobotConfig) -> Result<RobotPlant, ConnectError> {
         // One worker: after setup it only runs the Net F/T reader.
         let rt = tokio::runtime::Builder::new_multi_thread()
             .worker_threads(1)

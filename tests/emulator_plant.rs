@@ -238,3 +238,27 @@ fn connect_refuses_a_robot_in_protective_stop() {
     let err = RobotPlant::connect(config_for(&e)).expect_err("refused");
     assert!(err.to_string().contains("PROTECTIVE_STOP"), "{err}");
 }
+
+#[cfg(target_os = "linux")]
+#[test]
+fn a_failed_connect_with_rt_priority_leaves_the_thread_as_it_was() {
+    // Nothing listens on these ports: connect fails after the priority was applied (or was
+    // refused, on a machine that does not allow SCHED_FIFO: the error says which).
+    let mut c = RobotConfig::new("127.0.0.1", "127.0.0.1");
+    c.dashboard_port = 9;
+    c.connect_timeout = Duration::from_millis(200);
+    c.rt_priority = Some(10);
+    let (err, policy) = std::thread::spawn(move || {
+        let err = RobotPlant::connect(c).expect_err("nothing listens");
+        // SAFETY: pid 0 is the calling thread.
+        (err, unsafe { libc::sched_getscheduler(0) })
+    })
+    .join()
+    .expect("thread");
+    assert_ne!(policy, libc::SCHED_FIFO, "still SCHED_FIFO after: {err}");
+    let msg = err.to_string();
+    assert!(
+        msg.contains("dashboard") || msg.contains("CAP_SYS_NICE"),
+        "{msg}"
+    );
+}
