@@ -64,6 +64,36 @@ fn emulate(args: &[&str]) -> Emulate {
     }
 }
 
+/// `peghole emulate --kinematic` on `host`, its Net F/T HTTP page on `http_port`.
+fn emulate_kinematic(host: &str, http_port: &str, extra: &[&str]) -> Emulate {
+    let mut args = vec![
+        "--host",
+        host,
+        "--kinematic",
+        "--netft-http-port",
+        http_port,
+    ];
+    args.extend_from_slice(extra);
+    emulate(&args)
+}
+
+/// The `pose` list a peer printed.
+fn pose_of(out: &serde_json::Value) -> Vec<f64> {
+    out["pose"]
+        .as_array()
+        .unwrap_or_else(|| panic!("no pose list: {out}"))
+        .iter()
+        .map(f)
+        .collect()
+}
+
+/// The kinematic arm's resting pose as UR writes it: x, y, z, rotation vector.
+fn default_pose() -> Vec<f64> {
+    let p = KinematicArm::default_pose();
+    let (t, r) = (p.translation.vector, p.rotation.scaled_axis());
+    vec![t.x, t.y, t.z, r.x, r.y, r.z]
+}
+
 /// Runs a peer script with a timeout (ur_rtde blocks forever without data) and parses the
 /// JSON object it prints.
 fn run_peer(script: &str, args: &[&str], timeout: Duration) -> serde_json::Value {
@@ -113,33 +143,14 @@ fn f(v: &serde_json::Value) -> f64 {
 
 #[test]
 fn ur_rtde_receive_interface_reads_the_served_pose() {
-    let _e = emulate(&[
-        "--host",
-        "127.0.0.21",
-        "--kinematic",
-        "--netft-http-port",
-        "18021",
-    ]);
+    let _e = emulate_kinematic("127.0.0.21", "18021", &[]);
     let out = run_peer(
         "ur_rtde_receive.py",
         &["127.0.0.21"],
         Duration::from_secs(30),
     );
-    let expected = KinematicArm::default_pose();
-    let t = expected.translation.vector;
-    let r = expected.rotation.scaled_axis();
-    let want = [t.x, t.y, t.z, r.x, r.y, r.z];
-    let pose: Vec<f64> = out["pose"]
-        .as_array()
-        .expect("pose list")
-        .iter()
-        .map(f)
-        .collect();
-    assert_eq!(pose.len(), 6);
-    for (got, want) in pose.iter().zip(want) {
-        // The idle kinematic arm does not move: the pose is exact, bit for bit through RTDE.
-        assert_eq!(*got, want, "actual_TCP_pose {pose:?}");
-    }
+    // The idle kinematic arm does not move: the pose is exact, bit for bit through RTDE.
+    assert_eq!(pose_of(&out), default_pose(), "actual_TCP_pose: {out}");
     assert!(f(&out["timestamp"]) >= 40.0);
     assert_eq!(out["robot_mode"], 7);
     assert_eq!(out["safety_mode"], 1);
@@ -153,13 +164,7 @@ fn ur_rtde_receive_interface_reads_the_served_pose() {
 
 #[test]
 fn pynetft_streams_and_biases_wrenches() {
-    let _e = emulate(&[
-        "--host",
-        "127.0.0.22",
-        "--kinematic",
-        "--netft-http-port",
-        "18022",
-    ]);
+    let _e = emulate_kinematic("127.0.0.22", "18022", &[]);
     let out = run_peer(
         "pynetft_stream.py",
         &["127.0.0.22", "18022"],
@@ -205,27 +210,13 @@ fn pynetft_streams_and_biases_wrenches() {
 #[test]
 fn ur_rtde_receive_interface_works_with_a_cb3_personality() {
     // 3.15: ur_rtde asks for 125 Hz and its 57-name list (protocols.md §1.8).
-    let _e = emulate(&[
-        "--host",
-        "127.0.0.23",
-        "--kinematic",
-        "--cb3",
-        "--netft-http-port",
-        "18023",
-    ]);
+    let _e = emulate_kinematic("127.0.0.23", "18023", &["--cb3"]);
     let out = run_peer(
         "ur_rtde_receive.py",
         &["127.0.0.23"],
         Duration::from_secs(30),
     );
-    let pose: Vec<f64> = out["pose"]
-        .as_array()
-        .expect("pose list")
-        .iter()
-        .map(f)
-        .collect();
-    let t = KinematicArm::default_pose().translation.vector;
-    assert_eq!(&pose[..3], &[t.x, t.y, t.z], "{out}");
+    assert_eq!(pose_of(&out)[..3], default_pose()[..3], "{out}");
     assert_eq!(out["robot_mode"], 7);
     // 125 Hz polled every 10 ms for 1 s.
     assert!(
@@ -238,13 +229,7 @@ fn ur_rtde_receive_interface_works_with_a_cb3_personality() {
 fn ur_rtde_control_interface_drives_and_stops_the_arm() {
     // ur_rtde uploads its own rtde_control script; the emulator runs it by its register
     // handshake (src/emulate/ur_rtde_control.rs).
-    let _e = emulate(&[
-        "--host",
-        "127.0.0.24",
-        "--kinematic",
-        "--netft-http-port",
-        "18024",
-    ]);
+    let _e = emulate_kinematic("127.0.0.24", "18024", &[]);
     let out = run_peer(
         "ur_rtde_control.py",
         &["127.0.0.24"],
@@ -272,26 +257,11 @@ fn ur_rtde_control_interface_drives_and_stops_the_arm() {
 
 #[test]
 fn urx_reads_the_secondary_state_and_drives_the_arm() {
-    let _e = emulate(&[
-        "--host",
-        "127.0.0.25",
-        "--kinematic",
-        "--netft-http-port",
-        "18025",
-    ]);
+    let _e = emulate_kinematic("127.0.0.25", "18025", &[]);
     let out = run_peer("urx_secondary.py", &["127.0.0.25"], Duration::from_secs(60));
     assert_eq!(out["running"], true, "urx calls the robot running: {out}");
-    let expected = KinematicArm::default_pose();
-    let t = expected.translation.vector;
-    let r = expected.rotation.scaled_axis();
-    let pose: Vec<f64> = out["pose"]
-        .as_array()
-        .expect("pose list")
-        .iter()
-        .map(f)
-        .collect();
     // Big-endian doubles in the cartesian-info sub-package: the pose is exact.
-    assert_eq!(pose, vec![t.x, t.y, t.z, r.x, r.y, r.z], "{out}");
+    assert_eq!(pose_of(&out), default_pose(), "{out}");
     assert_eq!(out["program_running_during"], true, "{out}");
     // speedl at 0.02 m/s for t_min = 0.5 s: 10 mm, less the ramps.
     let rise = f(&out["rise_m"]);

@@ -149,14 +149,11 @@ fn robot_state(s: &Snapshot) -> ur_io::primary::RobotState {
             target_speed_fraction_limit: 1.0,
         },
         joints: JointData {
-            q_actual: [0.0; 6],
-            q_target: [0.0; 6],
-            qd_actual: [0.0; 6],
-            current: [0.0; 6],
             voltage: [48.0; 6],
             motor_temperature: [30.0; 6],
             micro_temperature: [35.0; 6],
             mode: [JOINT_MODE_RUNNING; 6],
+            ..Default::default()
         },
         tcp_pose: s.tcp_pose,
         tcp_offset: [0.0; 6],

@@ -96,7 +96,7 @@ pub struct RobotModeData {
 
 /// Joint data (sub-package 1): six joints of `q, q_target, qd (f64), I, V, T_motor,
 /// T_micro (f32), mode (u8)`.
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
 pub struct JointData {
     /// Actual joint positions, rad.
     pub q_actual: [f64; 6],
@@ -347,16 +347,7 @@ impl RobotState {
                     });
                 }
                 sub_type::JOINT => {
-                    let mut j = JointData {
-                        q_actual: [0.0; 6],
-                        q_target: [0.0; 6],
-                        qd_actual: [0.0; 6],
-                        current: [0.0; 6],
-                        voltage: [0.0; 6],
-                        motor_temperature: [0.0; 6],
-                        micro_temperature: [0.0; 6],
-                        mode: [0; 6],
-                    };
+                    let mut j = JointData::default();
                     for i in 0..6 {
                         j.q_actual[i] = r.f64()?;
                         j.q_target[i] = r.f64()?;
