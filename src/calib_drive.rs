@@ -20,6 +20,7 @@ use admittance::Twist;
 use ft_calib::{Sample, Wrench};
 use nalgebra::{Isometry3, UnitQuaternion, Vector3};
 
+use crate::motion::{approach, pose_error};
 use crate::plant::{Observation, Plant, PlantError};
 
 /// Phases of a calibration run, as logged (index = `CalibPhase as u8`).
@@ -447,25 +448,6 @@ impl Driver<'_> {
             base_from_flange,
         })
     }
-}
-
-/// Position error (m) and orientation error (rotation vector, rad), both in {B}: the twist
-/// direction that closes them.
-fn pose_error(now: &Isometry3<f64>, target: &Isometry3<f64>) -> (Vector3<f64>, Vector3<f64>) {
-    let dp = target.translation.vector - now.translation.vector;
-    let dr = (target.rotation * now.rotation.inverse()).scaled_axis();
-    (dp, dr)
-}
-
-/// The velocity that closes `error`: `gain·e` near the target, `√(a·e)` further out (braking
-/// at a/2 reaches zero at the target), never above `max_speed`; along the error.
-fn approach(error: Vector3<f64>, gain: f64, accel: f64, max_speed: f64) -> Vector3<f64> {
-    let e = error.norm();
-    if e == 0.0 {
-        return Vector3::zeros();
-    }
-    let speed = (gain * e).min((accel * e).sqrt()).min(max_speed);
-    error * (speed / e)
 }
 
 #[cfg(test)]

@@ -6,6 +6,7 @@ pub mod calib_drive;
 pub mod calib_sim;
 pub mod cli;
 pub mod emulate;
+pub mod motion;
 pub mod plant;
 pub mod realtime;
 pub mod robot_plant;

@@ -23,7 +23,6 @@ use std::time::{Duration, Instant};
 
 use admittance::Twist;
 use ft_calib::Wrench;
-use nalgebra::{Isometry3, Translation3, UnitQuaternion, Vector3};
 use ur_io::dashboard::{RobotMode, SafetyMode};
 use ur_io::netft::CountsPerUnit;
 use ur_io::rtde::{ControllerVersion, Recipe, Value};
@@ -33,6 +32,7 @@ use ur_io::{
     RtdeClient, ScriptClient,
 };
 
+use crate::motion::ur_pose_to_isometry;
 use crate::plant::{Observation, Plant, PlantError};
 
 /// Where the Net F/T counts per unit come from.
@@ -636,9 +636,7 @@ impl RobotPlant {
             detail: e.to_string(),
         })
     }
-}
 
-impl RobotPlant {
     /// The next state package (text messages are logged and skipped).
     fn next_state(&mut self, timeout: Duration) -> Result<RobotState, ClientError> {
         loop {
@@ -671,13 +669,6 @@ impl RobotPlant {
             detail: e.to_string(),
         }
     }
-}
-
-fn pose_to_isometry(p: &[f64; 6]) -> Isometry3<f64> {
-    Isometry3::from_parts(
-        Translation3::new(p[0], p[1], p[2]),
-        UnitQuaternion::from_scaled_axis(Vector3::new(p[3], p[4], p[5])),
-    )
 }
 
 impl Plant for RobotPlant {
@@ -773,7 +764,7 @@ impl Plant for RobotPlant {
         }
         Ok(Observation {
             time_s: state.timestamp_s,
-            base_from_flange: pose_to_isometry(&state.tcp_pose),
+            base_from_flange: ur_pose_to_isometry(&state.tcp_pose),
             wrench_raw_in_sensor: Wrench::from_array(sample.wrench_raw_in_sensor),
             wrench_age_s: age.as_secs_f64(),
         })

@@ -10,6 +10,7 @@ use ur_io::script::{self, ControlMode, ControlProgramParams, Program, Statement}
 
 use super::physics::{ArmPhysics, ArmState, MotionCommand};
 use super::ur_rtde_control::{Outcome, UrRtdeControl};
+use crate::motion::isometry_to_ur_pose;
 
 /// The controller clock at power-up, s. URCL's `isRobotBooted()` waits a second unless
 /// `timestamp ≥ 40` (protocols.md §1.7 rule 9), so the emulated controller has been up 40 s.
@@ -355,7 +356,7 @@ impl Controller {
             }
             Some(Running::UrRtde(program)) => {
                 let at_rest = self.arm.twist_flange_in_base.iter().all(|v| v.abs() < 1e-9);
-                let pose = pose_vector(&self.arm);
+                let pose = self.arm.base_from_flange;
                 if let Outcome::Ends(reason) = program.tick(at_rest, &pose, now) {
                     end = Some(reason);
                 }
@@ -393,7 +394,7 @@ impl Controller {
 
     /// The state as RTDE outputs it.
     pub fn snapshot(&self) -> Snapshot {
-        let pose = pose_vector(&self.arm);
+        let pose = isometry_to_ur_pose(&self.arm.base_from_flange);
         let program_running = self.running.is_some();
         let safety_status_bits = match self.safety_mode {
             SafetyMode::Normal => 1,
@@ -478,12 +479,6 @@ impl Controller {
 fn register(name: &str, prefix: &str) -> Option<usize> {
     let n: usize = name.strip_prefix(prefix)?.parse().ok()?;
     (n < 48).then_some(n)
-}
-
-fn pose_vector(arm: &ArmState) -> [f64; 6] {
-    let t = arm.base_from_flange.translation.vector;
-    let r = arm.base_from_flange.rotation.scaled_axis();
-    [t.x, t.y, t.z, r.x, r.y, r.z]
 }
 
 /// Rotates a sensor wrench into the base frame (the emulated `actual_TCP_force`; the sensor

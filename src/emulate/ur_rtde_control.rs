@@ -3,13 +3,14 @@
 //!
 //! `RTDEControlInterface` writes a command code into `input_int_register_0` and its arguments
 //! into `input_double_register_0..` (and `input_int_register_1`), and reads the program's
-//! answer in
-//! `output_int_register_0`: 1 = ready, 2 = done. Realtime commands (speedL) keep it at 1;
-//! the others set 2 once done and wait for NO_CMD (0) to return to 1. Only the commands below
-//! are emulated; any other ends the program with a logged reason, so the client sees the
+//! answer in `output_int_register_0`: 1 = ready, 2 = done. Realtime commands (speedL) keep it
+//! at 1; the others set 2 once done and wait for NO_CMD (0) to return to 1. Only the commands
+//! below are emulated; any other ends the program with a logged reason, so the client sees the
 //! script stop instead of a command that returns `true` without doing anything.
 
-use nalgebra::{UnitQuaternion, Vector3};
+use nalgebra::Isometry3;
+
+use crate::motion::{approach, pose_error, ur_pose_to_isometry};
 
 /// Command codes (`rtde_control_interface.h`, `RTDE::RobotCommand::Type`).
 pub(crate) mod cmd {
@@ -54,8 +55,8 @@ pub(crate) enum Motion {
     },
     /// `movel(pose, a, v)`: a straight line to `target`, braking to arrive at rest.
     MoveL {
-        /// Target TCP pose in {B} (x, y, z, rotation vector).
-        target: [f64; 6],
+        /// Target TCP pose in {B}.
+        target: Isometry3<f64>,
         /// Tool speed, m/s.
         v: f64,
         /// Tool acceleration, m/s².
@@ -65,6 +66,8 @@ pub(crate) enum Motion {
 
 /// Rotation speed limit of an emulated moveL, rad/s (UR's default tool rotation speed).
 const MOVEL_MAX_ROT_SPEED: f64 = 1.05;
+/// Proportional gain of the last stretch of an emulated moveL, 1/s.
+const MOVEL_GAIN_PER_S: f64 = 20.0;
 /// A moveL has arrived within these, m and rad.
 const MOVEL_TOLERANCE_M: f64 = 2e-5;
 const MOVEL_TOLERANCE_RAD: f64 = 2e-4;
@@ -115,33 +118,24 @@ impl UrRtdeControl {
     }
 
     /// The `speedl` twist and acceleration that carry out the motion from `pose` (the TCP in
-    /// {B}, x y z and rotation vector).
-    pub(crate) fn twist(&self, pose: &[f64; 6]) -> Option<([f64; 6], f64)> {
+    /// {B}).
+    pub(crate) fn twist(&self, pose: &Isometry3<f64>) -> Option<([f64; 6], f64)> {
         match self.motion {
             Motion::Hold => None,
             Motion::Speed { xd, a } => Some((xd, a)),
             Motion::Stop { a } => Some(([0.0; 6], a)),
             Motion::MoveL { target, v, a } => {
                 let (dp, dr) = pose_error(pose, &target);
-                let (d, theta) = (dp.norm(), dr.norm());
-                // Brake to arrive at rest: speed ≤ √(2·a·distance).
-                let lin = if d > 0.0 {
-                    v.min((2.0 * a * d).sqrt())
+                let lin = approach(dp, MOVEL_GAIN_PER_S, a, v);
+                // Turn in step with the translation, so both end together.
+                let d = dp.norm();
+                let rot_cap = if d > MOVEL_TOLERANCE_M {
+                    MOVEL_MAX_ROT_SPEED.min(dr.norm() * lin.norm() / d)
                 } else {
-                    0.0
+                    MOVEL_MAX_ROT_SPEED
                 };
-                let mut rot = MOVEL_MAX_ROT_SPEED.min((2.0 * a * theta).sqrt());
-                if d > MOVEL_TOLERANCE_M {
-                    // Turn in step with the translation, so both end together.
-                    rot = rot.min(theta * lin / d);
-                }
-                let vl = if d > 0.0 { dp * (lin / d) } else { dp * 0.0 };
-                let vr = if theta > 0.0 {
-                    dr * (rot / theta)
-                } else {
-                    dr * 0.0
-                };
-                Some(([vl.x, vl.y, vl.z, vr.x, vr.y, vr.z], a))
+                let rot = approach(dr, MOVEL_GAIN_PER_S, a, rot_cap);
+                Some(([lin.x, lin.y, lin.z, rot.x, rot.y, rot.z], a))
             }
         }
     }
@@ -198,7 +192,11 @@ impl UrRtdeControl {
                         "ur_rtde moveL with a non-finite pose or a speed/acceleration ≤ 0 ({v}, {a})"
                     ));
                 }
-                self.motion = Motion::MoveL { target, v, a };
+                self.motion = Motion::MoveL {
+                    target: ur_pose_to_isometry(&target),
+                    v,
+                    a,
+                };
                 self.executing = true;
                 self.done_at_rest = false;
             }
@@ -227,7 +225,7 @@ impl UrRtdeControl {
 
     /// One controller cycle: the watchdog, a moveL's arrival, and "done" for a stop or a
     /// moveL once the arm is at rest. `pose` is the TCP in {B}.
-    pub(crate) fn tick(&mut self, arm_at_rest: bool, pose: &[f64; 6], now_s: f64) -> Outcome {
+    pub(crate) fn tick(&mut self, arm_at_rest: bool, pose: &Isometry3<f64>, now_s: f64) -> Outcome {
         if let Some((hz, last)) = self.watchdog
             && now_s - last > 1.0 / hz
         {
@@ -252,18 +250,10 @@ impl UrRtdeControl {
     }
 }
 
-/// Position and rotation (rotation vector, {B}) from `pose` to `target`.
-fn pose_error(pose: &[f64; 6], target: &[f64; 6]) -> (Vector3<f64>, Vector3<f64>) {
-    let p = Vector3::new(pose[0], pose[1], pose[2]);
-    let t = Vector3::new(target[0], target[1], target[2]);
-    let r = UnitQuaternion::from_scaled_axis(Vector3::new(pose[3], pose[4], pose[5]));
-    let rt = UnitQuaternion::from_scaled_axis(Vector3::new(target[3], target[4], target[5]));
-    (t - p, (rt * r.inverse()).scaled_axis())
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::emulate::physics::{ArmPhysics, KinematicArm, MotionCommand};
 
     fn doubles(v: &[f64]) -> [f64; 48] {
         let mut d = [0.0; 48];
@@ -291,9 +281,9 @@ mod tests {
         );
         p.command(cmd::SPEED_STOP, &doubles(&[2.0]), 0, 0.1);
         assert_eq!(p.motion(), Motion::Stop { a: 2.0 });
-        p.tick(false, &[0.0; 6], 0.102);
+        p.tick(false, &Isometry3::identity(), 0.102);
         assert_eq!(p.answer(), READY, "not done while moving");
-        p.tick(true, &[0.0; 6], 0.104);
+        p.tick(true, &Isometry3::identity(), 0.104);
         assert_eq!(p.answer(), DONE);
         // While executing, another non-realtime command waits for NO_CMD.
         p.command(cmd::STOPL, &doubles(&[5.0]), 0, 0.106);
@@ -331,12 +321,12 @@ mod tests {
         assert_eq!(p.answer(), DONE);
         p.command(cmd::NO_CMD, &doubles(&[]), 0, 1.05);
         assert_eq!(
-            p.tick(true, &[0.0; 6], 1.14),
+            p.tick(true, &Isometry3::identity(), 1.14),
             Outcome::Runs,
             "fed 90 ms ago, limit 100 ms"
         );
         assert!(
-            matches!(p.tick(true, &[0.0; 6], 1.16), Outcome::Ends(r) if r.contains("watchdog"))
+            matches!(p.tick(true, &Isometry3::identity(), 1.16), Outcome::Ends(r) if r.contains("watchdog"))
         );
         let mut bad = UrRtdeControl::start();
         assert!(matches!(
@@ -347,42 +337,29 @@ mod tests {
 
     #[test]
     fn movel_drives_to_the_target_and_answers_done_at_rest() {
-        // A kinematic stand-in for the arm: the commanded twist, reached at `a` per 2 ms.
+        // The emulator's kinematic arm: the commanded twist, reached at `a`, 2 ms steps.
+        let start = ur_pose_to_isometry(&[0.4, 0.0, 0.3, std::f64::consts::PI, 0.0, 0.0]);
+        let mut arm = KinematicArm::new(0.002, start);
         let mut p = UrRtdeControl::start();
-        let start = [0.4, 0.0, 0.3, std::f64::consts::PI, 0.0, 0.0];
         let target = [0.42, -0.01, 0.29, 3.0, 0.1, 0.0];
         let mut d = doubles(&target);
         d[6] = 0.1;
         d[7] = 1.0;
         assert_eq!(p.command(cmd::MOVEL, &d, 0, 0.0), Outcome::Runs);
-        let dt = 0.002;
-        let mut pose = start;
-        let mut twist = [0.0; 6];
-        let mut t = 0.0;
+        let mut state = arm.state();
         while p.answer() != DONE {
-            let (cmd_twist, a) = p.twist(&pose).expect("moving");
-            for i in 0..6 {
-                let dv = (cmd_twist[i] - twist[i]).clamp(-a * dt, a * dt);
-                twist[i] += dv;
-            }
-            let r =
-                UnitQuaternion::from_scaled_axis(Vector3::new(twist[3], twist[4], twist[5]) * dt)
-                    * UnitQuaternion::from_scaled_axis(Vector3::new(pose[3], pose[4], pose[5]));
-            let rv = r.scaled_axis();
-            pose = [
-                pose[0] + twist[0] * dt,
-                pose[1] + twist[1] * dt,
-                pose[2] + twist[2] * dt,
-                rv.x,
-                rv.y,
-                rv.z,
-            ];
-            t += dt;
-            let at_rest = twist.iter().all(|v| v.abs() < 1e-9);
+            let (twist_in_base, accel) = p.twist(&state.base_from_flange).expect("moving");
+            state = arm.step(&MotionCommand {
+                twist_in_base,
+                accel,
+            });
+            let at_rest = state.twist_flange_in_base.iter().all(|v| v.abs() < 1e-9);
+            let (pose, t) = (state.base_from_flange, state.time_s);
             assert_eq!(p.tick(at_rest, &pose, t), Outcome::Runs);
             assert!(t < 5.0, "moveL did not arrive: {pose:?}");
         }
-        let (dp, dr) = pose_error(&pose, &target);
+        let t = state.time_s;
+        let (dp, dr) = pose_error(&state.base_from_flange, &ur_pose_to_isometry(&target));
         assert!(dp.norm() < 1e-4 && dr.norm() < 1e-3, "{dp:?} {dr:?}");
         // 24 mm at 0.1 m/s with 1 m/s² ramps: about 0.34 s, well under a second.
         assert!(t < 1.0, "{t} s");
