@@ -26,25 +26,36 @@ impl FrameReader {
         }
     }
 
-    /// The next whole package, if buffered.
-    fn next_frame(&mut self, peer: &str) -> Result<Option<Vec<u8>>, ClientError> {
-        let pending = &self.buf[self.start..];
-        let len = frame_len(pending).map_err(|source| ClientError::Decode {
+    /// The next whole package, decoded in place, if buffered.
+    fn next_reply(
+        &mut self,
+        peer: &str,
+        version: ProtocolVersion,
+    ) -> Result<Option<Reply>, ClientError> {
+        let decode = |source| ClientError::Decode {
             peer: peer.to_string(),
             source,
-        })?;
-        match len {
+        };
+        let pending = &self.buf[self.start..];
+        match frame_len(pending).map_err(decode)? {
             Some(n) if pending.len() >= n => {
-                let frame = pending[..n].to_vec();
+                // Consumed whether or not it decodes: a bad package is not read twice.
+                let reply = Reply::decode(&pending[..n], version);
                 self.start += n;
                 if self.start == self.buf.len() {
                     self.buf.clear();
                     self.start = 0;
                 }
-                Ok(Some(frame))
+                reply.map(Some).map_err(decode)
             }
             _ => Ok(None),
         }
+    }
+
+    /// Whether a whole package is buffered.
+    fn has_frame(&self) -> bool {
+        let pending = &self.buf[self.start..];
+        matches!(frame_len(pending), Ok(Some(n)) if pending.len() >= n)
     }
 
     fn compact(&mut self) {
@@ -157,11 +168,8 @@ impl RtdeClient {
     pub async fn recv(&mut self) -> Result<Reply, ClientError> {
         let deadline = tokio::time::Instant::now() + self.timeout;
         loop {
-            if let Some(frame) = self.frames.next_frame(&self.peer)? {
-                return Reply::decode(&frame, self.version).map_err(|source| ClientError::Decode {
-                    peer: self.peer.clone(),
-                    source,
-                });
+            if let Some(reply) = self.frames.next_reply(&self.peer, self.version)? {
+                return Ok(reply);
             }
             let peer = self.peer.clone();
             match tokio::time::timeout_at(deadline, self.frames.fill(&mut self.stream, &peer)).await
@@ -401,11 +409,8 @@ impl RtdeReader {
     pub async fn recv(&mut self, timeout: Duration) -> Result<Reply, ClientError> {
         let deadline = tokio::time::Instant::now() + timeout;
         loop {
-            if let Some(frame) = self.frames.next_frame(&self.peer)? {
-                return Reply::decode(&frame, self.version).map_err(|source| ClientError::Decode {
-                    peer: self.peer.clone(),
-                    source,
-                });
+            if let Some(reply) = self.frames.next_reply(&self.peer, self.version)? {
+                return Ok(reply);
             }
             let peer = self.peer.clone();
             match tokio::time::timeout_at(deadline, self.frames.fill(&mut self.stream, &peer)).await
@@ -425,7 +430,7 @@ impl RtdeReader {
     /// Whether another whole package is already buffered (a reader that wants the newest
     /// sample drains these first).
     pub fn has_buffered_frame(&self) -> bool {
-        matches!(frame_len(&self.frames.buf[self.frames.start..]), Ok(Some(n)) if self.frames.buf.len() - self.frames.start >= n)
+        self.frames.has_frame()
     }
 }
 
@@ -479,12 +484,7 @@ impl BlockingRtdeReader {
         let deadline = std::time::Instant::now() + timeout;
         let mut read_once = false;
         loop {
-            if let Some(frame) = self.frames.next_frame(&self.peer)? {
-                let reply =
-                    Reply::decode(&frame, self.version).map_err(|source| ClientError::Decode {
-                        peer: self.peer.clone(),
-                        source,
-                    })?;
+            if let Some(reply) = self.frames.next_reply(&self.peer, self.version)? {
                 return Ok((reply, self.last_read));
             }
             let remaining = deadline.saturating_duration_since(std::time::Instant::now());
@@ -504,9 +504,8 @@ impl BlockingRtdeReader {
                     })?;
                 self.read_timeout = Some(limit);
             }
-            let peer = self.peer.clone();
             read_once = true;
-            match self.frames.fill_blocking(&mut self.stream, &peer) {
+            match self.frames.fill_blocking(&mut self.stream, &self.peer) {
                 Ok(()) => self.last_read = std::time::Instant::now(),
                 Err(ClientError::Io { source, .. })
                     if matches!(
@@ -529,7 +528,7 @@ impl BlockingRtdeReader {
     /// Whether another whole package is already buffered (a reader that wants the newest
     /// sample drains these first).
     pub fn has_buffered_frame(&self) -> bool {
-        matches!(frame_len(&self.frames.buf[self.frames.start..]), Ok(Some(n)) if self.frames.buf.len() - self.frames.start >= n)
+        self.frames.has_frame()
     }
 }
 
