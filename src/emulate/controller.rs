@@ -326,9 +326,8 @@ impl Controller {
                         }
                         ControlMode::Stop => {
                             self.twist_cmd = [0.0; 6];
-                            let moving =
-                                self.arm.twist_flange_in_base.iter().any(|v| v.abs() > 1e-9);
-                            self.output_int[script::STATE_REGISTER] = if moving { 2 } else { 0 };
+                            self.output_int[script::STATE_REGISTER] =
+                                if arm_at_rest(&self.arm) { 0 } else { 2 };
                         }
                         ControlMode::End => end = Some("program ended (mode 2)".into()),
                     }
@@ -350,14 +349,13 @@ impl Controller {
             Some(Running::Stopl { a }) => {
                 self.twist_cmd = [0.0; 6];
                 self.accel = *a;
-                if self.arm.twist_flange_in_base.iter().all(|v| v.abs() < 1e-9) {
+                if arm_at_rest(&self.arm) {
                     end = Some("stopl finished".into());
                 }
             }
             Some(Running::UrRtde(program)) => {
-                let at_rest = self.arm.twist_flange_in_base.iter().all(|v| v.abs() < 1e-9);
                 let pose = self.arm.base_from_flange;
-                if let Outcome::Ends(reason) = program.tick(at_rest, &pose, now) {
+                if let Outcome::Ends(reason) = program.tick(arm_at_rest(&self.arm), &pose, now) {
                     end = Some(reason);
                 }
                 self.output_int[0] = program.answer();
@@ -479,6 +477,11 @@ impl Controller {
 fn register(name: &str, prefix: &str) -> Option<usize> {
     let n: usize = name.strip_prefix(prefix)?.parse().ok()?;
     (n < 48).then_some(n)
+}
+
+/// Whether the flange is at rest (every twist component below 1 nm/s or 1 nrad/s).
+fn arm_at_rest(arm: &ArmState) -> bool {
+    arm.twist_flange_in_base.iter().all(|v| v.abs() < 1e-9)
 }
 
 /// Rotates a sensor wrench into the base frame (the emulated `actual_TCP_force`; the sensor

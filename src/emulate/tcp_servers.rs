@@ -35,8 +35,9 @@ async fn script_connection(stream: TcpStream, shared: Arc<Shared>, realtime: boo
     let mut text = Vec::<u8>::new();
     let mut program: Option<String> = None;
     let mut chunk = vec![0u8; 16 * 1024];
-    // Unsent tail of the last realtime frame: finished before a new frame starts, and new
-    // frames are dropped meanwhile (a partial frame would desynchronise the reader).
+    // Unsent tail of the last frame pushed (realtime, version or robot state): finished before
+    // a new frame starts, and new frames are dropped meanwhile (a partial frame would
+    // desynchronise the reader).
     let mut pending: Vec<u8> = Vec::new();
     // 10 Hz on the primary and secondary ports: the first snapshot at or after each due tick
     // (a coalesced snapshot delays a state, it does not drop one).
