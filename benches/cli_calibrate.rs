@@ -5,6 +5,9 @@
 //!
 //! Run: `cargo bench --bench cli_calibrate` (target: under 1 s per run).
 
+// criterion's `criterion_group!` defines an undocumented public function.
+#![allow(missing_docs)]
+
 use std::io::Write;
 use std::process::{Command, Stdio};
 

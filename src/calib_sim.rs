@@ -7,11 +7,13 @@
 //! hole block; the arm is then held still (`speedl` zero) for a settling time before the
 //! readings are averaged.
 
-use ft_calib::{CalibrationReport, FitOptions, Sample, Wrench};
-use nalgebra::{Isometry3, Translation3, UnitQuaternion, Vector3};
+use ft_calib::{
+    Calibration, CalibrationParts, CalibrationReport, FitOptions, ModelKind, Sample, Wrench,
+};
+use nalgebra::{Isometry3, Translation3, Unit, UnitQuaternion, Vector3};
 use sim::{SensorTruth, Sim};
 
-use admittance::Twist;
+use peghole_spatial::Twist;
 
 /// How the simulated calibration samples.
 #[derive(Debug, Clone, PartialEq)]
@@ -131,6 +133,19 @@ pub fn calibrate(
         poses,
         truth: sim.truth(),
         report,
+    })
+}
+
+/// The simulator's truth expressed as a [`Calibration`] (full model: any mounting, any tilt).
+pub fn truth_calibration(truth: &SensorTruth) -> Result<Calibration, ft_calib::CalibError> {
+    let g = truth.gravity_in_base.norm();
+    Calibration::new(CalibrationParts {
+        model: ModelKind::Full,
+        bias_in_sensor: truth.bias,
+        gravity_n: truth.mass_kg * g,
+        centroid_in_sensor_m: truth.centroid_in_sensor,
+        sensor_from_wrist: truth.sensor_from_flange.rotation,
+        gravity_dir_in_base: Unit::new_normalize(truth.gravity_in_base),
     })
 }
 

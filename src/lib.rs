@@ -1,16 +1,8 @@
-//! peghole: the library behind the `peghole` binary. It joins the pure crates
-//! (`ft-calib`, `admittance`), the simulator (`sim`), hardware I/O (`ur-io`) and the run log
-//! (`peghole-log`) into commands.
+//! The internals of the `peghole` binary that its tests share: scenario files, the simulated
+//! plant and the simulated calibration. Embedders depend on the crates instead —
+//! `peghole-task` for the task, `peghole-robot` for a UR arm, `peghole-emulator` for the wire
+//! emulator, `sim` for the simulator (see `docs/ARCHITECTURE.md`).
 
-pub mod calib_drive;
 pub mod calib_sim;
-pub mod cli;
-pub mod emulate;
-pub mod motion;
-pub mod plant;
-pub mod realtime;
-pub mod robot_plant;
-pub mod run;
 pub mod scenario;
 pub mod sim_plant;
-pub mod task;

@@ -26,7 +26,7 @@ use nalgebra::Isometry3;
 use serde::{Deserialize, Serialize};
 use sim::SimConfig;
 
-use crate::task::{TaskConfig, TaskConfigError, TaskGeometry};
+use peghole_task::{InsertionSetup, TaskConfig, TaskConfigError, TaskGeometry};
 
 /// One run's complete configuration.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -186,6 +186,16 @@ impl Scenario {
             base_from_hole: self.sim.base_from_hole(),
             flange_from_tip: self.sim.flange_from_tip(),
             flange_from_sensor: self.flange_from_sensor(calibration),
+        }
+    }
+
+    /// Everything [`peghole_task::run_insertion`] needs for this scenario, with the sensor
+    /// mounting from `calibration`.
+    pub fn insertion_setup(&self, calibration: &Calibration) -> InsertionSetup {
+        InsertionSetup {
+            task: self.task.clone(),
+            geometry: self.task_geometry(calibration),
+            controller: self.controller_config(calibration),
         }
     }
 

@@ -7,15 +7,17 @@
 
 use std::sync::atomic::AtomicBool;
 
-use admittance::Twist;
 use ft_calib::Calibration;
 use nalgebra::Isometry3;
+use peghole_spatial::Twist;
 use sim::{Diagnostics, Sim, SimConfig, SimError};
 
-use crate::plant::{Observation, Plant, PlantError};
-use crate::run::{InsertionError, LogSink, RunReport, run_insertion};
+use peghole_log::LogSink;
+use peghole_task::{
+    InsertionError, Observation, Plant, PlantError, RunReport, TaskGeometry, run_insertion,
+};
+
 use crate::scenario::Scenario;
-use crate::task::TaskGeometry;
 
 /// A [`Plant`] backed by [`sim::Sim`].
 pub struct SimPlant {
@@ -104,6 +106,7 @@ impl Plant for SimPlant {
                     "non-finite speedl command {:?}",
                     twist_cmd_in_base.to_array()
                 ),
+                cause: None,
             });
         }
         self.stopped = false;
@@ -149,7 +152,8 @@ pub fn run_sim_insertion(
     interrupt: Option<&AtomicBool>,
 ) -> Result<SimRun, SimRunError> {
     let mut plant = SimPlant::new(&scenario.sim, seed)?;
-    let report = run_insertion(&mut plant, scenario, calibration, log, interrupt)?;
+    let setup = scenario.insertion_setup(calibration);
+    let report = run_insertion(&mut plant, &setup, calibration, &mut log.clone(), interrupt)?;
     Ok(SimRun {
         report,
         diagnostics: plant.sim().diagnostics(),

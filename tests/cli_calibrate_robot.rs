@@ -4,7 +4,7 @@
 //! The samples it records (CSV and run log) re-fit to the same calibration.
 
 use assert_cmd::Command;
-use peghole::cli::calibrate_sources::truth_calibration;
+use peghole::calib_sim::truth_calibration;
 use peghole::scenario::Scenario;
 
 mod robot_rig;

@@ -13,7 +13,7 @@ use std::path::PathBuf;
 use std::process::{Child, Command, Stdio};
 use std::time::{Duration, Instant};
 
-use peghole::emulate::KinematicArm;
+use peghole_emulator::KinematicArm;
 
 /// Standard gravity (the kinematic arm's 1 kg tool weighs this many newtons).
 const G: f64 = 9.806_65;

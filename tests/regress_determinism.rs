@@ -3,9 +3,10 @@
 
 use ft_calib::FitOptions;
 use peghole::calib_sim::{self, CalibSimOptions};
-use peghole::run::{LogSink, pose_array};
 use peghole::scenario::Scenario;
 use peghole::sim_plant::run_sim_insertion;
+use peghole_log::LogSink;
+use peghole_spatial::pose_array;
 
 fn run(seed: u64) -> ([u64; 7], u64, u64) {
     let scenario = Scenario::default();

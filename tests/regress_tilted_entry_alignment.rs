@@ -12,9 +12,9 @@
 
 use ft_calib::FitOptions;
 use peghole::calib_sim::{self, CalibSimOptions};
-use peghole::run::LogSink;
 use peghole::scenario::Scenario;
 use peghole::sim_plant::run_sim_insertion;
+use peghole_log::LogSink;
 
 #[test]
 fn approach_alignment_makes_the_tilted_entry_gentle() {

@@ -15,10 +15,10 @@ use ft_calib::{Calibration, CalibrationReport, FitOptions, Model, Sample, Wrench
 use nalgebra::{UnitQuaternion, Vector3};
 use peghole_log::Logger;
 
-use crate::calib_drive::DriveOptions;
 use crate::cli::calibrate_sources as sources;
 use crate::cli::insert::RobotPorts;
-use crate::scenario::Scenario;
+use peghole::scenario::Scenario;
+use peghole_task::calib_drive::DriveOptions;
 
 /// Flags of `peghole calibrate`.
 #[derive(Debug, Clone, clap::Args)]
@@ -314,7 +314,7 @@ fn run_robot(args: &Args, robot: &str, ft: &str) -> anyhow::Result<ExitCode> {
         Some(path) => {
             let mut meta =
                 crate::cli::insert::run_meta(&scenario, "calibrate --robot", 0, None, true)?;
-            meta.phase_names = crate::calib_drive::CalibPhase::NAMES
+            meta.phase_names = peghole_task::calib_drive::CalibPhase::NAMES
                 .iter()
                 .map(|s| (*s).to_owned())
                 .collect();
@@ -353,7 +353,7 @@ fn run_robot(args: &Args, robot: &str, ft: &str) -> anyhow::Result<ExitCode> {
 }
 
 /// Driven samples as a `--samples` CSV (flange pose as UR reports it, raw reading).
-fn samples_csv(samples: &[crate::calib_drive::DrivenSample]) -> String {
+fn samples_csv(samples: &[peghole_task::calib_drive::DrivenSample]) -> String {
     let mut text = String::from("tcp_x,tcp_y,tcp_z,tcp_rx,tcp_ry,tcp_rz,fx,fy,fz,tx,ty,tz\n");
     for s in samples {
         let p = s.base_from_flange.translation.vector;

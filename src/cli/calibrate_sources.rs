@@ -5,22 +5,20 @@
 use std::path::Path;
 
 use anyhow::Context;
-use ft_calib::{
-    Calibration, CalibrationParts, CalibrationReport, FitOptions, ModelKind, Sample, Wrench,
-};
-use nalgebra::{Quaternion, Unit, UnitQuaternion};
+use ft_calib::{Calibration, CalibrationReport, FitOptions, Sample, Wrench};
+use nalgebra::{Quaternion, UnitQuaternion};
 use std::sync::atomic::AtomicBool;
 
-use admittance::Twist;
 use peghole_log::{CycleRecord, Level, LogHandle, Logger};
-use sim::{SensorTruth, Sim};
+use peghole_spatial::Twist;
+use sim::Sim;
 
-use crate::calib_drive::{self, CalibPhase, DriveObserver, DriveOptions, DrivenSample};
-use crate::calib_sim::{self, CalibSimOptions};
-use crate::plant::Observation;
-use crate::robot_plant::{RobotConfig, RobotPlant};
-use crate::run::pose_array;
-use crate::scenario::Scenario;
+use peghole::calib_sim::{self, CalibSimOptions};
+use peghole::scenario::Scenario;
+use peghole_robot::{RobotConfig, RobotPlant};
+use peghole_spatial::pose_array;
+use peghole_task::Observation;
+use peghole_task::calib_drive::{self, CalibPhase, DriveObserver, DriveOptions, DrivenSample};
 
 /// A simulated calibration's result with the simulator's truth beside it.
 pub struct SimCalibrationRun {
@@ -58,7 +56,8 @@ pub fn calibrate_in_sim(
     })
     .context("simulated calibration")?;
     Ok(SimCalibrationRun {
-        truth: truth_calibration(&cal.truth)?,
+        truth: calib_sim::truth_calibration(&cal.truth)
+            .context("the simulator's truth is not a valid calibration")?,
         report: cal.report,
     })
 }
@@ -141,20 +140,6 @@ impl DriveObserver for CycleLog {
             h.log(Level::Info, text.to_owned());
         }
     }
-}
-
-/// The simulator's truth expressed as a [`Calibration`] (full model: any mounting, any tilt).
-pub fn truth_calibration(truth: &SensorTruth) -> anyhow::Result<Calibration> {
-    let g = truth.gravity_in_base.norm();
-    Calibration::new(CalibrationParts {
-        model: ModelKind::Full,
-        bias_in_sensor: truth.bias,
-        gravity_n: truth.mass_kg * g,
-        centroid_in_sensor_m: truth.centroid_in_sensor,
-        sensor_from_wrist: truth.sensor_from_flange.rotation,
-        gravity_dir_in_base: Unit::new_normalize(truth.gravity_in_base),
-    })
-    .context("the simulator's truth is not a valid calibration")
 }
 
 /// Reads the static samples a logged calibration run recorded (`/calib/sample`).

@@ -1,5 +1,5 @@
 //! `peghole emulate`: serve the UR and Net F/T wire protocols on a loopback address, backed by
-//! the simulator (see [`crate::emulate`]).
+//! the simulator (see the `peghole-emulator` crate).
 
 use std::net::IpAddr;
 use std::path::PathBuf;
@@ -8,11 +8,11 @@ use std::time::Duration;
 
 use anyhow::Context;
 
-use crate::emulate::{
+use peghole::scenario::Scenario;
+use peghole_emulator::{
     ArmPhysics, Emulator, EmulatorConfig, FaultPlan, KinematicArm, NetFtSettings, Personality,
     Ports, SimArm,
 };
-use crate::scenario::Scenario;
 
 /// Flags of `peghole emulate`.
 #[derive(Debug, clap::Args)]

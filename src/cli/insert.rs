@@ -15,12 +15,14 @@ use ft_calib::{Calibration, FitOptions};
 use peghole_log::{LogSummary, Logger, RunMeta, SceneGeometry};
 use serde::Serialize;
 
-use crate::calib_sim::{self, CalibSimOptions};
-use crate::robot_plant::{CountsSource, RobotConfig, RobotPlant};
-use crate::run::{LogSink, PhaseSpan, RunReport, phase_names, pose_array, run_insertion};
-use crate::scenario::Scenario;
-use crate::sim_plant::run_sim_insertion;
-use crate::task::TaskGeometry;
+use peghole::calib_sim::{self, CalibSimOptions};
+use peghole::scenario::Scenario;
+use peghole::sim_plant::run_sim_insertion;
+use peghole_log::LogSink;
+use peghole_robot::{CountsSource, RobotConfig, RobotPlant};
+use peghole_spatial::pose_array;
+use peghole_task::TaskGeometry;
+use peghole_task::{Phase, PhaseSpan, RunReport, run_insertion};
 
 /// Flags of `peghole insert`.
 #[derive(Debug, clap::Args)]
@@ -263,7 +265,14 @@ fn run_robot(
             config.robot_host, config.ft_host
         )
     })?;
-    let report = run_insertion(&mut plant, scenario, calibration, log, Some(interrupt))?;
+    let setup = scenario.insertion_setup(calibration);
+    let report = run_insertion(
+        &mut plant,
+        &setup,
+        calibration,
+        &mut log.clone(),
+        Some(interrupt),
+    )?;
     Ok((report, None))
 }
 
@@ -372,7 +381,7 @@ pub(crate) fn run_meta(
         command: command.to_owned(),
         version: env!("CARGO_PKG_VERSION").to_owned(),
         seed: (!robot).then_some(seed),
-        phase_names: phase_names(),
+        phase_names: Phase::names(),
         config_toml: scenario.to_toml()?,
         gains_json: serde_json::to_string(&scenario.controller.gains)?,
         calibration_json: match calibration {

@@ -17,10 +17,10 @@ use rand_chacha::ChaCha8Rng;
 use rayon::prelude::*;
 use serde::Serialize;
 
-use crate::calib_sim::{self, CalibSimOptions};
-use crate::run::LogSink;
-use crate::scenario::Scenario;
-use crate::sim_plant::run_sim_insertion;
+use peghole::calib_sim::{self, CalibSimOptions};
+use peghole::scenario::Scenario;
+use peghole::sim_plant::run_sim_insertion;
+use peghole_log::LogSink;
 
 /// Flags of `peghole sweep`.
 #[derive(Debug, clap::Args)]

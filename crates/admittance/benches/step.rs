@@ -1,12 +1,15 @@
 //! One control cycle of the 6-DoF admittance controller: the whole `step` (guards, filter,
 //! frame change to the peg tip, six exact-ZOH axis updates, twist mapping, limits).
 
+// criterion's `criterion_group!` defines an undocumented public function.
+#![allow(missing_docs)]
+
 use std::hint::black_box;
 
 use admittance::{AdmittanceConfig, AdmittanceController, ControlFrame, ControlInput};
 use criterion::{Criterion, criterion_group, criterion_main};
-use ft_calib::Wrench;
 use nalgebra::{Isometry3, Translation3, UnitQuaternion, Vector3};
+use peghole_spatial::Wrench;
 
 fn step(c: &mut Criterion) {
     let mut group = c.benchmark_group("admittance/step");

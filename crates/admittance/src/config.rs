@@ -3,11 +3,11 @@
 //! Every type here that can be invalid is checked on construction (and on deserialisation, via
 //! `try_from`), so a `Gains` or `Limits` value that exists is valid and the controller trusts it.
 
-use ft_calib::Wrench;
 use nalgebra::{Isometry3, Translation3, UnitQuaternion, Vector3};
+use peghole_spatial::Wrench;
 use serde::{Deserialize, Serialize};
 
-use crate::Twist;
+use peghole_spatial::Twist;
 
 /// Axis names in control-frame order, used in error messages.
 pub(crate) const AXIS_NAMES: [&str; 6] = ["x", "y", "z", "rx", "ry", "rz"];

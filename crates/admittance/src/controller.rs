@@ -11,14 +11,14 @@
 //!    speed and acceleration, and feed any clamping back into the state (anti-windup), so the
 //!    internal velocity never runs away from what the robot was told.
 
-use ft_calib::Wrench;
 use nalgebra::{Isometry3, UnitQuaternion, Vector3};
+use peghole_spatial::Wrench;
 
-use crate::Twist;
 use crate::config::{
     AdmittanceConfig, ConfigError, ControlFrame, Limits, Setpoint, check_value, is_finite_isometry,
 };
 use crate::discrete::{AxisZoh, low_pass_alpha};
+use peghole_spatial::Twist;
 
 /// What the controller reads each cycle.
 #[derive(Debug, Clone, Copy, PartialEq)]

@@ -22,7 +22,7 @@
 //! ```
 //! use admittance::{AdmittanceConfig, AdmittanceController, ControlInput, Twist};
 //! use admittance::stability::{self, LoopParams, Model};
-//! use ft_calib::Wrench;
+//! use peghole_spatial::Wrench;
 //! use nalgebra::Isometry3;
 //!
 //! // The paper's gains, F_d = 10 N along the tool z axis, control point at the peg tip.
@@ -53,8 +53,7 @@ mod config;
 mod controller;
 mod discrete;
 pub mod stability;
-mod twist;
 
 pub use config::{AdmittanceConfig, ConfigError, ControlFrame, Gains, Limits, Setpoint};
 pub use controller::{AdmittanceController, ControlInput, ControlOutput, Fault};
-pub use twist::Twist;
+pub use peghole_spatial::{Twist, Wrench};

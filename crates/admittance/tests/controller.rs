@@ -5,8 +5,8 @@ use admittance::{
     AdmittanceConfig, AdmittanceController, ConfigError, ControlFrame, ControlInput, ControlOutput,
     Fault, Gains, Limits, Setpoint, Twist,
 };
-use ft_calib::Wrench;
 use nalgebra::{Isometry3, Translation3, UnitQuaternion, Vector3};
+use peghole_spatial::Wrench;
 
 /// Limits that never bind, so the linear law can be compared with its closed form.
 fn no_limits() -> Limits {

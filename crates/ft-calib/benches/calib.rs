@@ -1,6 +1,9 @@
 //! Hot paths of ft-calib: compensation of one reading, the paper fit on a usual pose set, and
 //! a robust full fit on a long recording with contacts.
 
+// criterion's `criterion_group!` defines an undocumented public function.
+#![allow(missing_docs)]
+
 #[path = "../tests/common/mod.rs"]
 mod common;
 

@@ -4,7 +4,7 @@ use nalgebra::{Matrix3, Rotation3, Unit, UnitQuaternion, Vector3};
 use serde::{Deserialize, Serialize};
 
 use crate::error::CalibError;
-use crate::wrench::Wrench;
+use peghole_spatial::Wrench;
 
 /// Standard gravity, m/s² (CGPM 1901), used only to quote the tool weight as a mass.
 pub const STANDARD_GRAVITY_M_PER_S2: f64 = 9.80665;

@@ -7,8 +7,8 @@ use serde::Serialize;
 use crate::calibration::{Calibration, ModelKind, check_rotation_finite, check_wrench_finite};
 use crate::error::CalibError;
 use crate::stats;
-use crate::wrench::Wrench;
 use crate::{full, paper};
+use peghole_spatial::Wrench;
 
 /// One static reading of the free tool.
 #[derive(Debug, Clone, Copy, PartialEq)]

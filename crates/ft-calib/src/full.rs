@@ -15,7 +15,7 @@ use crate::error::CalibError;
 use crate::fit::{ModelFit, Obs, StdErrors, degenerate, sym_cov};
 use crate::lstsq;
 use crate::paper;
-use crate::wrench::Wrench;
+use peghole_spatial::Wrench;
 
 /// Full-model samples needed: 9 force parameters need more than 3 samples' 9 equations to
 /// leave a residual from which the noise (and so the standard errors) can be estimated.

@@ -77,7 +77,6 @@ mod lstsq;
 mod paper;
 mod plan;
 mod stats;
-mod wrench;
 
 pub use calibration::{Calibration, CalibrationParts, ModelKind, STANDARD_GRAVITY_M_PER_S2};
 pub use error::CalibError;
@@ -85,5 +84,5 @@ pub use fit::{
     CalibrationReport, CrossValidation, FitOptions, Model, POOR_CONDITION_NUMBER,
     PaperGravityEstimates, Sample, StdErrors, cross_validate, fit,
 };
+pub use peghole_spatial::Wrench;
 pub use plan::{PLAN_MAX_TILT_RAD, PLAN_MAX_YAW_RAD, PLAN_MIN_POSES, PosePlan, plan_poses};
-pub use wrench::Wrench;

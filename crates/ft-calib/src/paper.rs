@@ -6,7 +6,7 @@ use crate::calibration::{Calibration, ModelKind};
 use crate::error::CalibError;
 use crate::fit::{ModelFit, Obs, PaperGravityEstimates, StdErrors, degenerate, sym_cov};
 use crate::lstsq;
-use crate::wrench::Wrench;
+use peghole_spatial::Wrench;
 
 /// Paper-model samples needed: eq. (6) asks for N ≥ 3 distinct orientations.
 pub(crate) const MIN_SAMPLES: usize = 3;

@@ -65,6 +65,8 @@ mod error;
 mod json;
 mod logger;
 mod record;
+#[cfg(feature = "task")]
+mod task_sink;
 mod viz;
 mod writer;
 
@@ -80,6 +82,8 @@ pub use logger::{LogHandle, Logger, POLL_INTERVAL, QUEUE_CAPACITY};
 pub use record::{
     CalibSample, CycleRecord, IDENTITY_POSE, Level, LogSummary, RunMeta, SceneGeometry,
 };
+#[cfg(feature = "task")]
+pub use task_sink::LogSink;
 pub use viz::{FRAME_BASE, FRAME_FLANGE, FRAME_HOLE, FRAME_SENSOR, FRAME_TIP};
 pub use writer::{
     ATTACHMENT_CALIBRATION, ATTACHMENT_CONFIG, Event, LogWriter, METADATA_RUN, TOPIC_CALIB,

@@ -8,9 +8,12 @@
 //! enter; without one the passive wrist stalls on the chamfer edge, which is not the contact
 //! load of an insertion.)
 
-use admittance::Twist;
+// criterion's `criterion_group!` defines an undocumented public function.
+#![allow(missing_docs)]
+
 use criterion::{Criterion, Throughput, criterion_group, criterion_main};
 use nalgebra::Vector3;
+use peghole_spatial::Twist;
 use sim::{Sim, SimConfig};
 
 /// 1 mm above the entry + 25 mm + spring take-up, at 5 mm/s.

@@ -30,7 +30,7 @@
 //!
 //! ```
 //! use sim::{Sim, SimConfig};
-//! use admittance::Twist;
+//! use peghole_spatial::Twist;
 //! use nalgebra::Vector3;
 //!
 //! let mut sim = Sim::new(&SimConfig::default(), 42).unwrap();

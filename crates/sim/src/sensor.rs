@@ -1,7 +1,7 @@
 //! The F/T sensor's reading: true wrench + bias + seeded Gaussian noise, quantised to counts.
 
-use ft_calib::Wrench;
 use nalgebra::Vector3;
+use peghole_spatial::Wrench;
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use rand_distr::{Distribution, Normal};

@@ -2,9 +2,9 @@
 //! from it by an explicit 6-DoF spring-damper, the peg collider on the tool, the hole block,
 //! and the F/T sensor that reads the spring.
 
-use admittance::Twist;
-use ft_calib::Wrench;
 use nalgebra::{Isometry3, Matrix3, Point3, Translation3, UnitQuaternion, Vector2, Vector3};
+use peghole_spatial::Twist;
+use peghole_spatial::Wrench;
 use rapier3d_f64::math::{Pose, Vector};
 use rapier3d_f64::prelude::*;
 
@@ -294,7 +294,7 @@ impl Sim {
     /// base) and return the observation at the new time. A non-finite command is replaced by
     /// a stop (a real controller would reject it) and counted in
     /// [`Diagnostics::rejected_commands`].
-    pub fn step(&mut self, twist_cmd_in_base: &admittance::Twist) -> SimObservation {
+    pub fn step(&mut self, twist_cmd_in_base: &peghole_spatial::Twist) -> SimObservation {
         let cmd = if twist_cmd_in_base.is_finite() {
             *twist_cmd_in_base
         } else {

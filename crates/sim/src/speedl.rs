@@ -3,8 +3,8 @@
 
 use std::collections::VecDeque;
 
-use admittance::Twist;
 use nalgebra::{Vector3, Vector6};
+use peghole_spatial::Twist;
 
 use crate::config::RobotConfig;
 

@@ -1,7 +1,7 @@
 //! Same scenario and seed → bit-identical run (rapier `issue_868_same_machine_determinism`).
 
-use admittance::Twist;
 use nalgebra::Vector3;
+use peghole_spatial::Twist;
 use sim::{Sim, SimConfig};
 
 /// Bits of everything a run reports over the default insertion's first 400 ms: descent onto

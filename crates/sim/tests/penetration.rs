@@ -2,8 +2,8 @@
 //! test 1): rapier's soft contact is a spring k = m_eff·ω², so a steady force F penetrates
 //! δ = F/(m_eff·ω²); and δ must stay far below the 50 µm radial gap at the task's largest force.
 
-use admittance::Twist;
 use nalgebra::Vector3;
+use peghole_spatial::Twist;
 use sim::{Sim, SimConfig};
 
 /// Press the aligned, centred peg onto the hole floor until the axial wrist spring carries

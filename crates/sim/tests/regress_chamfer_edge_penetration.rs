@@ -3,8 +3,8 @@
 //! inside the wall for 0.2 s (found with the default scenario, passive wrist). The thick convex
 //! staves of `hole.rs` keep every contact shallow.
 
-use admittance::Twist;
 use nalgebra::Vector3;
+use peghole_spatial::Twist;
 use sim::{Sim, SimConfig};
 
 #[test]

@@ -1,9 +1,9 @@
 //! The sensor reads what ARCHITECTURE.md says it reads, and the plant honours the API
 //! (teleports for calibration, commands, nominal frames).
 
-use admittance::Twist;
-use ft_calib::Wrench;
 use nalgebra::{Isometry3, Translation3, UnitQuaternion, Vector3};
+use peghole_spatial::Twist;
+use peghole_spatial::Wrench;
 use sim::{Sim, SimConfig, SimError};
 
 /// Mean of `n` static readings at the current pose.

@@ -36,6 +36,15 @@ pub mod package_type {
     pub const PAUSE: u8 = b'P';
 }
 
+/// Values of the `runtime_state` output (RTDE guide, output table; ur_rtde
+/// `rtde_control_interface.h`): whether a program runs on the controller.
+pub mod runtime_state {
+    /// No program running.
+    pub const STOPPED: u32 = 1;
+    /// A program runs.
+    pub const PLAYING: u32 = 2;
+}
+
 /// The RTDE protocol version in force on a connection (v1 until a `V` request is accepted).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
 pub enum ProtocolVersion {

@@ -3,8 +3,8 @@
 
 #![allow(dead_code)]
 
-use admittance::Twist;
 use nalgebra::Vector3;
+use peghole_spatial::Twist;
 use sim::{Diagnostics, Sim, SimConfig};
 
 /// Flange descent speed, m/s (sim-rapier.md §11.6).

@@ -4,11 +4,11 @@
 use std::sync::atomic::Ordering;
 use std::time::Duration;
 
-use admittance::Twist;
 use nalgebra::Vector3;
-use peghole::emulate::{Emulator, EmulatorConfig, FaultPlan, KinematicArm, Ports};
-use peghole::plant::{Plant, PlantError};
-use peghole::robot_plant::{CountsSource, RobotConfig, RobotPlant};
+use peghole_emulator::{Emulator, EmulatorConfig, FaultPlan, KinematicArm, Ports};
+use peghole_robot::{CountsSource, RobotConfig, RobotPlant};
+use peghole_robot::{Plant, PlantError};
+use peghole_spatial::Twist;
 
 /// Standard gravity (the kinematic arm's 1 kg tool weighs this many newtons).
 const G: f64 = 9.806_65;
@@ -63,7 +63,7 @@ fn run(
     plant: &mut RobotPlant,
     cycles: usize,
     twist: &Twist,
-) -> Result<Vec<peghole::plant::Observation>, PlantError> {
+) -> Result<Vec<peghole_robot::Observation>, PlantError> {
     let mut out = Vec::new();
     for _ in 0..cycles {
         out.push(plant.observe()?);
@@ -173,7 +173,7 @@ fn saturation_bit_is_a_fault() {
     e.faults().ft_saturated.store(true, Ordering::SeqCst);
     let err = run_until_error(&mut plant);
     assert!(
-        matches!(&err, PlantError::Fault { source_name: "netft", detail } if detail.contains("saturation")),
+        matches!(&err, PlantError::Fault { source_name: "netft", detail, .. } if detail.contains("saturation")),
         "{err}"
     );
 }
@@ -187,7 +187,7 @@ fn scheduled_protective_stop_is_a_robot_fault() {
     let mut plant = RobotPlant::connect(config_for(&e)).expect("connects");
     let err = run_until_error(&mut plant);
     assert!(
-        matches!(&err, PlantError::Fault { source_name: "robot", detail } if detail.contains("PROTECTIVE_STOP")),
+        matches!(&err, PlantError::Fault { source_name: "robot", detail, .. } if detail.contains("PROTECTIVE_STOP")),
         "{err}"
     );
     assert!(e.snapshot().run_elapsed_s.is_some_and(|t| t >= 0.2));
@@ -241,6 +241,7 @@ fn connect_refuses_a_robot_in_protective_stop() {
 
 #[cfg(target_os = "linux")]
 #[test]
+#[allow(unsafe_code)] // reads the thread's policy back through libc
 fn a_failed_connect_with_rt_priority_leaves_the_thread_as_it_was() {
     // Nothing listens on these ports: connect fails after the priority was applied (or was
     // refused, on a machine that does not allow SCHED_FIFO: the error says which).

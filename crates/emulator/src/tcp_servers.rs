@@ -131,7 +131,7 @@ fn robot_state(s: &Snapshot) -> ur_io::primary::RobotState {
     use ur_io::primary::{
         JOINT_MODE_RUNNING, JointData, MasterboardData, RobotModeData, RobotState,
     };
-    let running = s.runtime_state == super::runtime_state::PLAYING;
+    let running = s.runtime_state == ur_io::rtde::runtime_state::PLAYING;
     RobotState {
         mode: RobotModeData {
             timestamp_us: (s.timestamp_s * 1e6) as u64,
@@ -181,7 +181,7 @@ fn realtime_message(s: &Snapshot) -> Vec<u8> {
     d[95..101].copy_from_slice(&[253.0; 6]);
     d[101] = f64::from(s.safety_mode);
     d[117] = s.speed_scaling;
-    d[131] = if s.runtime_state == super::runtime_state::PLAYING {
+    d[131] = if s.runtime_state == ur_io::rtde::runtime_state::PLAYING {
         1.0
     } else {
         0.0

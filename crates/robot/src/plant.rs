@@ -1,4 +1,5 @@
-//! A real UR arm with an ATI Net F/T sensor (or `peghole emulate`) behind the [`Plant`] seam.
+//! The robot plant: setup, the control thread's RTDE halves, the Net F/T reader and the hold
+//! thread.
 //!
 //! The model: setup (dashboard checks, Net F/T configuration, RTDE negotiation, the program
 //! upload) runs on a tokio runtime inside the plant. The 500 Hz path then has no hop between
@@ -21,8 +22,8 @@ use std::sync::{Arc, Mutex};
 use std::thread::JoinHandle;
 use std::time::{Duration, Instant};
 
-use admittance::Twist;
-use ft_calib::Wrench;
+use peghole_spatial::{Twist, Wrench, ur_pose_to_isometry};
+use peghole_task::{Observation, Plant, PlantError};
 use ur_io::dashboard::{RobotMode, SafetyMode};
 use ur_io::netft::CountsPerUnit;
 use ur_io::rtde::{ControllerVersion, Recipe, Value};
@@ -31,9 +32,6 @@ use ur_io::{
     BlockingRtdeReader, BlockingRtdeWriter, ClientError, DashboardClient, NetFtClient, NetFtSample,
     RtdeClient, ScriptClient,
 };
-
-use crate::motion::ur_pose_to_isometry;
-use crate::plant::{Observation, Plant, PlantError};
 
 /// Where the Net F/T counts per unit come from.
 #[derive(Debug, Clone, PartialEq)]
@@ -170,6 +168,20 @@ fn input_names() -> Vec<String> {
     v
 }
 
+/// Why a state package could not be read.
+#[derive(Debug, thiserror::Error)]
+enum StateError {
+    /// The payload does not match the recipe.
+    #[error(transparent)]
+    Decode(#[from] ur_io::DecodeError),
+    /// A field decoded to another type than the recipe's.
+    #[error("RTDE field {field} has the wrong type")]
+    WrongType {
+        /// The output variable.
+        field: &'static str,
+    },
+}
+
 /// One decoded RTDE state package.
 #[derive(Debug, Clone, Copy, PartialEq)]
 struct RobotState {
@@ -182,9 +194,9 @@ struct RobotState {
 }
 
 impl RobotState {
-    fn decode(recipe: &Recipe, payload: &[u8], arrival: Instant) -> Result<Self, String> {
-        let v = recipe.decode(payload).map_err(|e| e.to_string())?;
-        let bad = |name: &str| format!("RTDE field {name} has the wrong type");
+    fn decode(recipe: &Recipe, payload: &[u8], arrival: Instant) -> Result<Self, StateError> {
+        let v = recipe.decode(payload)?;
+        let bad = |field: &'static str| StateError::WrongType { field };
         Ok(Self {
             arrival,
             timestamp_s: v[0].as_f64().ok_or_else(|| bad("timestamp"))?,
@@ -199,7 +211,7 @@ impl RobotState {
 #[derive(Debug, Default)]
 struct FtLatest {
     sample: Option<(Instant, NetFtSample)>,
-    fault: Option<String>,
+    fault: Option<Arc<ClientError>>,
     lost: u64,
     reordered: u64,
 }
@@ -352,8 +364,8 @@ impl RobotPlant {
         let Some(p) = config.rt_priority else {
             return Self::connect_as_is(config);
         };
-        let previous = crate::realtime::set_current_thread_fifo(p)
-            .map_err(|e| ConnectError::Invalid(e.to_string()))?;
+        let previous =
+            crate::set_current_thread_fifo(p).map_err(|e| ConnectError::Invalid(e.to_string()))?;
         let r = Self::connect_as_is(config);
         if r.is_err() {
             // A failed connect leaves the caller's thread as it found it.
@@ -468,7 +480,7 @@ impl RobotPlant {
                 let d = rtde.recv_data().await.map_err(client("RTDE stream"))?;
                 let s = RobotState::decode(&output, &d.payload, Instant::now())
                     .map_err(|e| ConnectError::NotReady(format!("RTDE state: {e}")))?;
-                if s.runtime_state == crate::emulate::runtime_state::PLAYING {
+                if s.runtime_state == ur_io::rtde::runtime_state::PLAYING {
                     break;
                 }
                 if tokio::time::Instant::now() > deadline {
@@ -559,8 +571,9 @@ impl RobotPlant {
                         // Silence is judged by observe() from the sample's age.
                         Err(ClientError::Timeout { .. }) => {}
                         Err(e) => {
-                            latest.fault = Some(e.to_string());
-                            if !matches!(e, ClientError::SensorFault { .. }) {
+                            let sensor_fault = matches!(e, ClientError::SensorFault { .. });
+                            latest.fault = Some(Arc::new(e));
+                            if !sensor_fault {
                                 return;
                             }
                         }
@@ -633,7 +646,7 @@ impl RobotPlant {
         }
         r.map_err(|e| PlantError::Disconnected {
             peer: self.config.robot_host.clone(),
-            detail: e.to_string(),
+            source: Box::new(e),
         })
     }
 
@@ -643,10 +656,17 @@ impl RobotPlant {
             let (reply, arrival) = self.rtde.recv(timeout)?;
             match reply {
                 ur_io::rtde::Reply::Data(d) => {
+                    let peer = || self.config.robot_host.clone();
                     return RobotState::decode(&self.output_recipe, &d.payload, arrival).map_err(
-                        |detail| ClientError::Protocol {
-                            peer: self.config.robot_host.clone(),
-                            detail,
+                        |e| match e {
+                            StateError::Decode(source) => ClientError::Decode {
+                                peer: peer(),
+                                source,
+                            },
+                            e @ StateError::WrongType { .. } => ClientError::Protocol {
+                                peer: peer(),
+                                detail: e.to_string(),
+                            },
                         },
                     );
                 }
@@ -666,7 +686,7 @@ impl RobotPlant {
     fn disconnected(&self, e: ClientError) -> PlantError {
         PlantError::Disconnected {
             peer: self.config.robot_host.clone(),
-            detail: e.to_string(),
+            source: Box::new(e),
         }
     }
 }
@@ -718,6 +738,7 @@ impl Plant for RobotPlant {
             return Err(PlantError::Fault {
                 source_name: "robot",
                 detail: format!("safety mode {name} ({})", state.safety_mode),
+                cause: None,
             });
         }
         if state.robot_mode != RobotMode::Running.code() {
@@ -725,10 +746,11 @@ impl Plant for RobotPlant {
             return Err(PlantError::Fault {
                 source_name: "robot",
                 detail: format!("robot mode {name}"),
+                cause: None,
             });
         }
         if !self.stopped.load(Ordering::Relaxed)
-            && state.runtime_state != crate::emulate::runtime_state::PLAYING
+            && state.runtime_state != ur_io::rtde::runtime_state::PLAYING
         {
             return Err(PlantError::Fault {
                 source_name: "robot",
@@ -736,6 +758,7 @@ impl Plant for RobotPlant {
                     "control program no longer running (runtime_state {}; watchdog or stop)",
                     state.runtime_state
                 ),
+                cause: None,
             });
         }
         let (sample, age) = {
@@ -743,7 +766,8 @@ impl Plant for RobotPlant {
             if let Some(f) = &ft.fault {
                 return Err(PlantError::Fault {
                     source_name: "netft",
-                    detail: f.clone(),
+                    detail: f.to_string(),
+                    cause: Some(Box::new(Arc::clone(f))),
                 });
             }
             let Some((at, s)) = ft.sample else {
@@ -779,6 +803,7 @@ impl Plant for RobotPlant {
             return Err(PlantError::Fault {
                 source_name: "robot",
                 detail: "non-finite twist command refused".into(),
+                cause: None,
             });
         }
         self.send(

@@ -10,11 +10,11 @@
 
 use std::time::{Duration, Instant};
 
-use admittance::Twist;
 use nalgebra::Vector3;
-use peghole::emulate::{Emulator, EmulatorConfig, KinematicArm, Ports};
-use peghole::plant::Plant;
-use peghole::robot_plant::{CountsSource, RobotConfig, RobotPlant};
+use peghole_emulator::{Emulator, EmulatorConfig, KinematicArm, Ports};
+use peghole_robot::Plant;
+use peghole_robot::{CountsSource, RobotConfig, RobotPlant};
+use peghole_spatial::Twist;
 
 fn main() {
     // `cargo bench` passes `--bench`; a filter argument that is not ours means "not me".
@@ -205,6 +205,7 @@ fn spawn_probe(cpu: usize, secs: f64) -> std::thread::JoinHandle<ProbeReport> {
 }
 
 #[cfg(target_os = "linux")]
+#[allow(unsafe_code)] // sched_setaffinity(2) through libc, as the real-time helpers do
 fn pin_to(cpu: usize) -> bool {
     // SAFETY: a zeroed cpu_set_t is the empty set; CPU_SET and sched_setaffinity get a valid
     // pointer to it and its size; pid 0 is the calling thread.

@@ -10,7 +10,7 @@
 
 use nalgebra::Isometry3;
 
-use crate::motion::{approach, pose_error, ur_pose_to_isometry};
+use peghole_spatial::{approach, pose_error, ur_pose_to_isometry};
 
 /// Command codes (`rtde_control_interface.h`, `RTDE::RobotCommand::Type`).
 pub(crate) mod cmd {
@@ -253,7 +253,7 @@ impl UrRtdeControl {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::emulate::physics::{ArmPhysics, KinematicArm, MotionCommand};
+    use crate::physics::{ArmPhysics, KinematicArm, MotionCommand};
 
     fn doubles(v: &[f64]) -> [f64; 48] {
         let mut d = [0.0; 48];

@@ -2,53 +2,74 @@
 //!
 //! One cycle: `observe` → compensate the raw wrench with the calibration (paper eqs. 20–21) →
 //! task step (approach, or the admittance controller in contact) → `command` → push one log
-//! record. The loop ends when the task is done or failed; on a plant error (a stalled stream, a
-//! fault, Ctrl-C) it stops the arm at once and returns the error with what was measured so
-//! far. The arm is stopped on every exit path; finishing the log is the caller's (it owns the
-//! [`peghole_log::Logger`]), which it does whatever this returns.
+//! record to the [`RunSink`]. The loop ends when the task is done or failed; on a plant error (a
+//! stalled stream, a fault, Ctrl-C) it stops the arm at once and returns the error with what was
+//! measured so far. The arm is stopped on every exit path; finishing the log is the caller's
+//! (it owns whatever the sink writes to), which it does whatever this returns.
 
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::Instant;
 
-use admittance::AdmittanceController;
+use admittance::{AdmittanceConfig, AdmittanceController};
 use ft_calib::{Calibration, Wrench};
 use nalgebra::Isometry3;
-use peghole_log::{CycleRecord, Level, LogHandle};
 use serde::Serialize;
 
+use crate::insertion::{
+    ContactController, Failure, Phase, Task, TaskConfig, TaskGeometry, TaskOutput,
+};
 use crate::plant::{Observation, Plant, PlantError};
-use crate::scenario::Scenario;
-use crate::task::{ContactController, Failure, Phase, Task, TaskOutput};
 
-/// The phases in the order the log's `phase` index uses.
-pub const PHASES: [Phase; 5] = [
-    Phase::Approach,
-    Phase::OrientationAdjustment,
-    Phase::Insertion,
-    Phase::Done,
-    Phase::Failed,
-];
-
-/// The phase names for `RunMeta::phase_names`, in [`PHASES`] order.
-pub fn phase_names() -> Vec<String> {
-    PHASES.iter().map(|p| p.name().to_owned()).collect()
+/// How urgent a [`RunSink`] message is.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Severity {
+    /// Normal progress (a phase change).
+    Info,
+    /// Something the operator should look at; the run goes on.
+    Warning,
+    /// The run failed or stopped.
+    Error,
 }
 
-fn phase_index(phase: Phase) -> u8 {
-    PHASES
-        .iter()
-        .position(|&p| p == phase)
-        .expect("invariant: PHASES lists every phase") as u8
+/// One control cycle as the run loop saw it, handed to [`RunSink::cycle`].
+#[derive(Debug, Clone, Copy)]
+pub struct CycleView<'a> {
+    /// Cycle index from 0.
+    pub cycle: u64,
+    /// What the plant delivered.
+    pub observation: &'a Observation,
+    /// The raw wrench compensated by the calibration (paper eqs. 20–21), in {S}.
+    pub wrench_ext_in_sensor: &'a Wrench,
+    /// What the task decided, the command sent included.
+    pub output: &'a TaskOutput,
 }
 
-/// How the loop logs.
-#[derive(Clone, Default)]
-pub struct LogSink {
-    /// Where records go; `None` runs without a log.
-    pub handle: Option<LogHandle>,
-    /// Wait for room in the queue instead of dropping (for simulated runs, which are not
-    /// real-time and may outpace the logger). Never set on a robot.
-    pub lossless: bool,
+/// Where the run loop reports, cycle by cycle: the seam to a log.
+///
+/// `peghole-log` implements it for its MCAP logger (feature `task`); a test or an embedder can
+/// collect into memory, and `()` discards everything. Called on the control thread, so an
+/// implementation must not block on a real robot.
+pub trait RunSink {
+    /// A control cycle ended (its command has been sent).
+    fn cycle(&mut self, _view: &CycleView<'_>) {}
+    /// The task entered `phase` on `cycle`; `message` is a line for the operator.
+    fn phase_changed(&mut self, _cycle: u64, _phase: Phase, _severity: Severity, _message: &str) {}
+    /// The run stopped on a plant error (the arm has been told to stop).
+    fn stopped(&mut self, _error: &PlantError) {}
+}
+
+impl RunSink for () {}
+
+/// What an insertion runs with: the task's thresholds, the cell as the task believes it, and the
+/// controller (gains, limits, `F_d`, frames).
+#[derive(Debug, Clone, PartialEq)]
+pub struct InsertionSetup {
+    /// Phase thresholds, speeds and limits; must have passed [`TaskConfig::validate`].
+    pub task: TaskConfig,
+    /// The taught hole, the tip and the sensor mounting.
+    pub geometry: TaskGeometry,
+    /// The admittance controller's configuration (checked when the controller is built).
+    pub controller: AdmittanceConfig,
 }
 
 /// One phase's time span, s of plant time.
@@ -114,47 +135,40 @@ pub enum InsertionError {
     Run(#[from] RunError),
 }
 
-/// Runs the scenario's insertion on any plant: the paper's admittance controller at the plant's
-/// period, the task with the scenario's thresholds and geometry, compensation by `calibration`.
-pub fn run_insertion<P: Plant>(
+/// Runs an insertion on any plant: the paper's admittance controller at the plant's period, the
+/// task with `setup`'s thresholds and geometry, compensation by `calibration`.
+pub fn run_insertion<P: Plant + ?Sized>(
     plant: &mut P,
-    scenario: &Scenario,
+    setup: &InsertionSetup,
     calibration: &Calibration,
-    log: &LogSink,
+    sink: &mut dyn RunSink,
     interrupt: Option<&AtomicBool>,
 ) -> Result<RunReport, InsertionError> {
-    let controller =
-        AdmittanceController::new(scenario.controller_config(calibration), plant.period_s())?;
-    let mut task = Task::new(
-        scenario.task.clone(),
-        scenario.task_geometry(calibration),
-        controller,
-    );
-    Ok(run_task(plant, calibration, &mut task, log, interrupt)?)
+    let controller = AdmittanceController::new(setup.controller.clone(), plant.period_s())?;
+    let mut task = Task::new(setup.task.clone(), setup.geometry, controller);
+    Ok(run_task(plant, calibration, &mut task, sink, interrupt)?)
 }
 
 /// Runs the task on `plant` until it is done or failed, or the plant fails.
 ///
 /// `interrupt` is polled every cycle (set it from a Ctrl-C handler): the run then stops the
 /// arm and returns [`PlantError::Interrupted`].
-pub fn run_task<P: Plant, C: ContactController>(
+pub fn run_task<P: Plant + ?Sized, C: ContactController>(
     plant: &mut P,
     calibration: &Calibration,
     task: &mut Task<C>,
-    log: &LogSink,
+    sink: &mut dyn RunSink,
     interrupt: Option<&AtomicBool>,
 ) -> Result<RunReport, RunError> {
     let mut state = LoopState::new();
-    let result = cycles(plant, calibration, task, log, interrupt, &mut state);
+    let result = cycles(plant, calibration, task, sink, interrupt, &mut state);
     // Stop on every path; a stop that fails after a failure is secondary, report the first.
     let stop = plant.stop();
     let report = state.report(task);
     match (result, stop) {
         (Ok(()), Ok(())) => Ok(report),
         (Err(source), _) | (Ok(()), Err(source)) => {
-            if let Some(h) = &log.handle {
-                h.log(Level::Error, format!("run stopped: {source}"));
-            }
+            sink.stopped(&source);
             Err(RunError {
                 source,
                 report: Box::new(report),
@@ -163,11 +177,11 @@ pub fn run_task<P: Plant, C: ContactController>(
     }
 }
 
-fn cycles<P: Plant, C: ContactController>(
+fn cycles<P: Plant + ?Sized, C: ContactController>(
     plant: &mut P,
     calibration: &Calibration,
     task: &mut Task<C>,
-    log: &LogSink,
+    sink: &mut dyn RunSink,
     interrupt: Option<&AtomicBool>,
     state: &mut LoopState,
 ) -> Result<(), PlantError> {
@@ -180,7 +194,7 @@ fn cycles<P: Plant, C: ContactController>(
             calibration.compensate(&obs.wrench_raw_in_sensor, &obs.base_from_flange.rotation);
         let out = task.step(&obs, &wrench_ext_in_sensor);
         plant.command(&out.twist_cmd_in_base)?;
-        state.record(&obs, &wrench_ext_in_sensor, &out, log);
+        state.record(&obs, &wrench_ext_in_sensor, &out, sink);
         if out.phase.is_terminal() {
             return Ok(());
         }
@@ -223,7 +237,13 @@ impl LoopState {
         }
     }
 
-    fn record(&mut self, obs: &Observation, ext: &Wrench, out: &TaskOutput, log: &LogSink) {
+    fn record(
+        &mut self,
+        obs: &Observation,
+        ext: &Wrench,
+        out: &TaskOutput,
+        sink: &mut dyn RunSink,
+    ) {
         let cycle = self.steps;
         let t = obs.time_s;
         if let Some(first) = self.first_time_s {
@@ -245,23 +265,20 @@ impl LoopState {
                 start_s: t,
                 end_s: t,
             });
-            if let Some(h) = &log.handle {
-                h.phase_changed(cycle, phase_index(out.phase));
-                let message = match &out.failure {
-                    Some(f) => format!("phase {} at t = {t:.3} s: {f}", out.phase),
-                    None => format!(
-                        "phase {} at t = {t:.3} s, depth {:.2} mm",
-                        out.phase,
-                        out.depth_m * 1e3
-                    ),
-                };
-                let level = if out.failure.is_some() {
-                    Level::Error
-                } else {
-                    Level::Info
-                };
-                h.log(level, message);
-            }
+            let message = match &out.failure {
+                Some(f) => format!("phase {} at t = {t:.3} s: {f}", out.phase),
+                None => format!(
+                    "phase {} at t = {t:.3} s, depth {:.2} mm",
+                    out.phase,
+                    out.depth_m * 1e3
+                ),
+            };
+            let severity = if out.failure.is_some() {
+                Severity::Error
+            } else {
+                Severity::Info
+            };
+            sink.phase_changed(cycle, out.phase, severity, &message);
             self.current_phase = Some(out.phase);
         }
 
@@ -277,24 +294,12 @@ impl LoopState {
         self.final_depth_m = out.depth_m;
         self.final_base_from_flange = obs.base_from_flange;
 
-        if let Some(h) = &log.handle {
-            let rec = CycleRecord {
-                cycle,
-                time_s: t,
-                phase: phase_index(out.phase),
-                wrench_raw_in_sensor: obs.wrench_raw_in_sensor.to_array(),
-                wrench_ext_in_sensor: ext.to_array(),
-                wrench_filtered: out.wrench_ext_at_control.to_array(),
-                twist_cmd_in_base: out.twist_cmd_in_base.to_array(),
-                base_from_flange: pose_array(&obs.base_from_flange),
-                depth_m: out.depth_m,
-            };
-            if log.lossless {
-                h.push_wait(&rec);
-            } else {
-                h.push(&rec);
-            }
-        }
+        sink.cycle(&CycleView {
+            cycle,
+            observation: obs,
+            wrench_ext_in_sensor: ext,
+            output: out,
+        });
     }
 
     fn report<C: ContactController>(&mut self, task: &Task<C>) -> RunReport {
@@ -317,11 +322,4 @@ impl LoopState {
             final_base_from_flange: self.final_base_from_flange,
         }
     }
-}
-
-/// `[x, y, z, qx, qy, qz, qw]` as the log records poses.
-pub fn pose_array(pose: &Isometry3<f64>) -> [f64; 7] {
-    let t = pose.translation.vector;
-    let q = pose.rotation.coords; // nalgebra stores (i, j, k, w)
-    [t.x, t.y, t.z, q.x, q.y, q.z, q.w]
 }

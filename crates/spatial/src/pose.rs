@@ -1,5 +1,6 @@
-//! Cartesian motion helpers shared by the calibration driver and the emulator: UR pose
-//! vectors, pose errors, and the braking approach speed that closes them.
+//! Poses: UR pose vectors, the log's `[x, y, z, qx, qy, qz, qw]` arrays, pose errors, and the
+//! braking approach speed that closes them (shared by the calibration driver, the robot plant
+//! and the emulator's `moveL`).
 
 use nalgebra::{Isometry3, Translation3, UnitQuaternion, Vector3};
 
@@ -16,6 +17,13 @@ pub fn isometry_to_ur_pose(pose: &Isometry3<f64>) -> [f64; 6] {
     let t = pose.translation.vector;
     let r = pose.rotation.scaled_axis();
     [t.x, t.y, t.z, r.x, r.y, r.z]
+}
+
+/// `[x, y, z, qx, qy, qz, qw]` (m, unit quaternion), as the run log records poses.
+pub fn pose_array(pose: &Isometry3<f64>) -> [f64; 7] {
+    let t = pose.translation.vector;
+    let q = pose.rotation.coords; // nalgebra stores (i, j, k, w)
+    [t.x, t.y, t.z, q.x, q.y, q.z, q.w]
 }
 
 /// Position error (m) and orientation error (rotation vector, rad), both in {B}: the twist
@@ -57,5 +65,16 @@ mod tests {
             approach(Vector3::zeros(), 50.0, 1.0, 0.05),
             Vector3::zeros()
         );
+    }
+
+    #[test]
+    fn pose_array_is_translation_then_quaternion_xyzw() {
+        let pose = ur_pose_to_isometry(&[0.1, 0.2, 0.3, 0.0, 0.0, std::f64::consts::PI / 2.0]);
+        let a = pose_array(&pose);
+        let h = std::f64::consts::FRAC_1_SQRT_2;
+        let expected = [0.1, 0.2, 0.3, 0.0, 0.0, h, h];
+        for (got, want) in a.iter().zip(expected) {
+            assert!((got - want).abs() < 1e-12, "{a:?}");
+        }
     }
 }

@@ -25,9 +25,9 @@
 //! nominal hole frame), so it includes the wrist's elastic deflection exactly as it would on the
 //! robot.
 
-use admittance::{AdmittanceController, ControlInput, ControlOutput, Setpoint, Twist};
-use ft_calib::Wrench;
+use admittance::{AdmittanceController, ControlInput, ControlOutput, Setpoint};
 use nalgebra::{Isometry3, Vector3};
+use peghole_spatial::{Twist, Wrench};
 use serde::{Deserialize, Serialize};
 
 use crate::plant::Observation;
@@ -210,6 +210,25 @@ pub enum Phase {
 }
 
 impl Phase {
+    /// Every phase, in the order of [`Phase::index`] (the run log's `phase` field).
+    pub const ALL: [Phase; 5] = [
+        Phase::Approach,
+        Phase::OrientationAdjustment,
+        Phase::Insertion,
+        Phase::Done,
+        Phase::Failed,
+    ];
+
+    /// The phase's position in [`Phase::ALL`], as the run log records it.
+    pub fn index(self) -> u8 {
+        self as u8
+    }
+
+    /// The names of [`Phase::ALL`], in order (the log's phase-name table).
+    pub fn names() -> Vec<String> {
+        Self::ALL.iter().map(|p| p.name().to_owned()).collect()
+    }
+
     /// The phase's name as it appears in logs and `--json` output.
     pub fn name(self) -> &'static str {
         match self {

@@ -1,12 +1,15 @@
 //! `peghole`: force-feedback peg-in-hole for UR arms with ATI Net F/T sensors.
 //!
-//! A thin `main`: parse flags, run one subcommand from `peghole::cli`, print any error once.
+//! A thin `main`: parse flags, run one subcommand (`cli/<subcommand>.rs`), print any error once.
 //! Exit codes: 0 success, 1 any error (a wrong flag included), 2 a task that ran and failed.
 
 use std::process::ExitCode;
 
 use clap::Parser;
-use peghole::cli::{Cli, run};
+
+mod cli;
+
+use cli::{Cli, run};
 
 fn main() -> ExitCode {
     let cli = match Cli::try_parse() {

@@ -10,19 +10,12 @@ use ur_io::script::{self, ControlMode, ControlProgramParams, Program, Statement}
 
 use super::physics::{ArmPhysics, ArmState, MotionCommand};
 use super::ur_rtde_control::{Outcome, UrRtdeControl};
-use crate::motion::isometry_to_ur_pose;
+use peghole_spatial::isometry_to_ur_pose;
+use ur_io::rtde::runtime_state;
 
 /// The controller clock at power-up, s. URCL's `isRobotBooted()` waits a second unless
 /// `timestamp ≥ 40` (protocols.md §1.7 rule 9), so the emulated controller has been up 40 s.
 pub const BOOT_TIMESTAMP_S: f64 = 40.0;
-
-/// `runtime_state` values (ur_rtde `rtde_control_interface.h`).
-pub mod runtime_state {
-    /// No program running.
-    pub const STOPPED: u32 = 1;
-    /// A program runs.
-    pub const PLAYING: u32 = 2;
-}
 
 /// What the controller is running.
 #[derive(Debug, Clone, PartialEq)]
@@ -536,7 +529,7 @@ impl Snapshot {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::emulate::physics::KinematicArm;
+    use crate::physics::KinematicArm;
 
     fn controller() -> Controller {
         Controller::new(

@@ -1,3 +1,5 @@
+#![allow(unsafe_code)] // sched_setscheduler(2) through libc: the only unsafe code in peghole.
+
 //! Real-time scheduling for the thread that runs the control loop.
 //!
 //! At 500 Hz a cycle is 2 ms, and on a stock kernel any busier thread can push the control

@@ -4,7 +4,7 @@
 
 use std::time::{Duration, Instant};
 
-use peghole::emulate::{Emulator, EmulatorConfig, FaultPlan, KinematicArm, Personality, Ports};
+use peghole_emulator::{Emulator, EmulatorConfig, FaultPlan, KinematicArm, Personality, Ports};
 use ur_io::dashboard::{RobotMode, SafetyMode};
 use ur_io::netft::CountsPerUnit;
 use ur_io::rtde::{RecipeError, Reply, Value};

@@ -4,9 +4,8 @@
 //! The task never knows which one it talks to. A control cycle is: `observe()` (blocks until the
 //! next cycle's data), run the pure controller, `command()` the resulting `speedl` twist.
 
-use admittance::Twist;
-use ft_calib::Wrench;
 use nalgebra::Isometry3;
+use peghole_spatial::{Twist, Wrench};
 
 /// What the task sees at the start of one control cycle.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -22,6 +21,9 @@ pub struct Observation {
     /// both come from the same step).
     pub wrench_age_s: f64,
 }
+
+/// An error from a plant's own layer (its client library), kept whole so the chain survives.
+pub type BoxError = Box<dyn std::error::Error + Send + Sync + 'static>;
 
 /// Why a plant could not deliver a cycle or take a command. Every variant means: stop the arm.
 #[derive(Debug, thiserror::Error)]
@@ -42,16 +44,21 @@ pub enum PlantError {
     Fault {
         /// "netft", "robot", "sim".
         source_name: &'static str,
-        /// What was reported.
+        /// What was reported, in the device's terms.
         detail: String,
+        /// The error behind the report, when there is one (a decoding error on the sensor
+        /// stream); `None` for a state the device reported itself (a safety mode).
+        #[source]
+        cause: Option<BoxError>,
     },
     /// A connection failed or closed.
-    #[error("connection to {peer} lost: {detail}")]
+    #[error("connection to {peer} lost: {source}")]
     Disconnected {
         /// Which peer.
         peer: String,
-        /// The I/O error text.
-        detail: String,
+        /// Why: the client's error, with its own chain.
+        #[source]
+        source: BoxError,
     },
     /// The user interrupted the run (Ctrl-C).
     #[error("interrupted by the user")]

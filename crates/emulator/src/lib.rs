@@ -1,8 +1,10 @@
-//! `peghole emulate`: a UR controller and an ATI Net F/T box on loopback, speaking the real
-//! wire protocols, with the arm and sensor simulated.
+//! A UR controller and an ATI Net F/T box on loopback, speaking the real wire protocols, with
+//! the arm and sensor simulated: what `peghole emulate` serves, and what a test of a robot
+//! client (peghole's own `peghole-robot`, ur_rtde, urx, a ROS
+//! driver) connects to.
 //!
 //! The model: one [`Controller`] (registers, program, safety state) owns an [`ArmPhysics`]
-//! backend ([`SimArm`] for the rapier cell, [`KinematicArm`] for wire tests). A ticker thread
+//! backend (`SimArm` for the rapier cell, feature `sim`; [`KinematicArm`] for wire tests). A ticker thread
 //! runs one controller cycle per period (2 ms e-Series, 8 ms CB3) in real time and publishes a
 //! [`Snapshot`]; each RTDE connection sends its recipe from the newest snapshot (never a
 //! backlog, protocols.md §1.7 rule 10). Scripts on 30001–30003, dashboard lines on 29999 and
@@ -19,25 +21,45 @@
 //! connections; raise a protective stop. Scheduled faults count time from the start of
 //! peghole's control program (the "run").
 //!
-//! ```no_run
-//! use peghole::emulate::{Emulator, EmulatorConfig, KinematicArm};
+//! ```
+//! use std::io::{BufRead, BufReader, Write};
+//! use std::net::TcpStream;
 //!
-//! let config = EmulatorConfig { host: "127.0.0.5".parse().unwrap(), ..EmulatorConfig::default() };
+//! use peghole_emulator::{Emulator, EmulatorConfig, KinematicArm, Ports};
+//!
+//! // The standard ports are 30004, 29999, …; ephemeral ones let tests run side by side.
+//! let config = EmulatorConfig { ports: Ports::ephemeral(), ..EmulatorConfig::default() };
 //! let arm = KinematicArm::new(0.002, KinematicArm::default_pose());
-//! let emulator = Emulator::start(config, Box::new(arm)).unwrap();
-//! println!("RTDE on {}", emulator.addresses().rtde);
+//! let emulator = Emulator::start(config, Box::new(arm))?;
+//!
+//! // Any dashboard client works: a greeting line, then one reply line per command.
+//! let mut dashboard = TcpStream::connect(emulator.addresses().dashboard)?;
+//! let mut lines = BufReader::new(dashboard.try_clone()?);
+//! let mut greeting = String::new();
+//! lines.read_line(&mut greeting)?;
+//! assert!(greeting.starts_with("Connected: Universal Robots Dashboard Server"));
+//! dashboard.write_all(b"robotmode\n")?;
+//! let mut mode = String::new();
+//! lines.read_line(&mut mode)?;
+//! assert_eq!(mode.trim(), "Robotmode: RUNNING");
 //! emulator.shutdown();
+//! # Ok::<(), Box<dyn std::error::Error>>(())
 //! ```
 
 mod controller;
 mod netft_server;
 mod physics;
 mod rtde_server;
+#[cfg(feature = "sim")]
+mod sim_arm;
 mod tcp_servers;
 mod ur_rtde_control;
 
-pub use controller::{BOOT_TIMESTAMP_S, Controller, Snapshot, runtime_state};
-pub use physics::{ArmPhysics, ArmState, KinematicArm, MotionCommand, SimArm};
+pub use controller::{BOOT_TIMESTAMP_S, Controller, Snapshot};
+pub use physics::{ArmPhysics, ArmState, KinematicArm, MotionCommand};
+#[cfg(feature = "sim")]
+pub use sim_arm::SimArm;
+pub use ur_io::rtde::runtime_state;
 
 use std::net::{IpAddr, SocketAddr};
 use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
@@ -97,6 +119,22 @@ pub struct Ports {
     pub netft_http: u16,
     /// Net F/T TCP command interface (49151).
     pub netft_tcp: u16,
+}
+
+impl Ports {
+    /// Every port 0: the system picks free ones (for tests, and several emulators at once).
+    pub fn ephemeral() -> Self {
+        Self {
+            rtde: 0,
+            primary: 0,
+            secondary: 0,
+            realtime: 0,
+            dashboard: 0,
+            netft_rdt: 0,
+            netft_http: 0,
+            netft_tcp: 0,
+        }
+    }
 }
 
 impl Default for Ports {

@@ -1,0 +1,58 @@
+//! A real UR arm with an ATI Net F/T sensor behind `peghole-task`'s [`Plant`] seam.
+//!
+//! The model: [`RobotPlant::connect`] does the setup on a tokio runtime of its own — dashboard
+//! checks (robot mode, safety mode), the Net F/T box's counts per unit and its stream, RTDE v2
+//! negotiation and recipes, the upload of peghole's control program — and then hands the RTDE
+//! connection to the calling thread as blocking sockets. From there the control loop runs on
+//! that thread at the controller's rate (500 Hz e-Series, 125 Hz CB3): [`Plant::observe`]
+//! blocks for the next state package and pairs it with the newest F/T record; [`Plant::command`]
+//! writes the `speedl` twist into the program's input registers. Stalls, sensor status bits,
+//! safety modes and dropped connections become [`PlantError`]s, and the task stops the arm.
+//! Below that, a hold thread sends stop when the control thread is stuck, and the controller's
+//! own RTDE watchdog stops the program when the PC goes silent.
+//!
+//! [`set_current_thread_fifo`] gives the control thread `SCHED_FIFO` (`RobotConfig::rt_priority`
+//! does it for you at connect time).
+//!
+//! ```
+//! use peghole_emulator::{Emulator, EmulatorConfig, KinematicArm, Ports};
+//! use peghole_robot::{CountsSource, RobotConfig, RobotPlant};
+//! use peghole_spatial::Twist;
+//! use peghole_task::Plant;
+//!
+//! // A real cell is `RobotConfig::new("192.168.1.10", "192.168.1.1")` with the standard ports;
+//! // here the emulator stands in for both on loopback.
+//! let config = EmulatorConfig { ports: Ports::ephemeral(), ..EmulatorConfig::default() };
+//! let arm = KinematicArm::new(0.002, KinematicArm::default_pose()); // 1 kg tool, pointing down
+//! let emulator = Emulator::start(config, Box::new(arm))?;
+//! let a = emulator.addresses();
+//! let host = a.rtde.ip().to_string();
+//! let mut robot = RobotConfig::new(host.clone(), host);
+//! robot.rtde_port = a.rtde.port();
+//! robot.script_port = a.secondary.port();
+//! robot.dashboard_port = a.dashboard.port();
+//! robot.netft_port = a.netft_rdt.port();
+//! robot.counts = CountsSource::Tcp { port: a.netft_tcp.port() };
+//! // A doctest shares the machine with other tests: allow for scheduling stalls.
+//! robot.rtde_stall_cycles = 250;
+//! robot.ft_stall_s = 0.5;
+//! robot.program.watchdog_min_hz = 2.0;
+//!
+//! let mut plant = RobotPlant::connect(robot)?;
+//! assert_eq!(plant.period_s(), 0.002);
+//! let obs = plant.observe()?;
+//! // The tool hangs down the sensor's z axis: about 9.8 N of weight along +z.
+//! assert!((obs.wrench_raw_in_sensor.force.z - 9.806_65).abs() < 0.1);
+//! plant.command(&Twist::zero())?;
+//! plant.stop()?;
+//! # drop(plant);
+//! # emulator.shutdown();
+//! # Ok::<(), Box<dyn std::error::Error>>(())
+//! ```
+
+mod plant;
+mod realtime;
+
+pub use peghole_task::{Observation, Plant, PlantError};
+pub use plant::{ConnectError, CountsSource, LatencyHistogram, LoopStats, RobotConfig, RobotPlant};
+pub use realtime::{PreviousScheduling, RealtimeError, set_current_thread_fifo};
