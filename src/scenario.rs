@@ -1,5 +1,12 @@
-//! Scenario files: everything one insertion run needs — the simulated cell, the controller and
-//! the task — in one TOML file with three tables, `[sim]`, `[controller]` and `[task]`.
+//! Scenario files: everything one insertion run needs — what the program believes about the
+//! cell, the simulated cell, the controller and the task — in one TOML file with four tables,
+//! `[cell]`, `[sim]`, `[controller]` and `[task]`.
+//!
+//! `[cell]` is the belief: the taught hole pose (any orientation), the peg tip and the sensor
+//! origin on the flange. The task works from it alone, on a robot and in simulation, and a
+//! robot run never takes it from anywhere else. `[sim]` is the simulated truth: the simulator
+//! builds its hole where `[cell]` puts it, moved by `[sim.initial]`'s teaching error, and
+//! starts the peg at `[sim.initial]`'s errors from the taught hole.
 //!
 //! Every table is `deny_unknown_fields` and `default`: a file gives only the keys it changes,
 //! and a misspelt key is an error that names it. [`Scenario::default`] mirrors the paper's
@@ -22,16 +29,141 @@ use std::path::{Path, PathBuf};
 
 use admittance::AdmittanceConfig;
 use ft_calib::Calibration;
-use nalgebra::Isometry3;
+use nalgebra::{Isometry3, Translation3, UnitQuaternion, Vector3};
 use serde::{Deserialize, Serialize};
 use sim::SimConfig;
 
 use peghole_task::{InsertionSetup, TaskConfig, TaskConfigError, TaskGeometry};
 
+/// A pose as a scenario file writes it: a translation and a rotation vector (axis × angle),
+/// as a UR pendant shows `[x, y, z, rx, ry, rz]`.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct PoseSpec {
+    /// Translation, m.
+    pub translation_m: [f64; 3],
+    /// Rotation vector, rad.
+    pub rotation_vector_rad: [f64; 3],
+}
+
+impl PoseSpec {
+    /// The pose as an isometry.
+    pub fn to_isometry(&self) -> Isometry3<f64> {
+        Isometry3::from_parts(
+            Translation3::from(Vector3::from(self.translation_m)),
+            UnitQuaternion::from_scaled_axis(Vector3::from(self.rotation_vector_rad)),
+        )
+    }
+
+    /// An isometry as a pose spec.
+    pub fn from_isometry(pose: &Isometry3<f64>) -> Self {
+        let t = pose.translation.vector;
+        let r = pose.rotation.scaled_axis();
+        Self {
+            translation_m: [t.x, t.y, t.z],
+            rotation_vector_rad: [r.x, r.y, r.z],
+        }
+    }
+
+    fn is_finite(&self) -> bool {
+        self.translation_m
+            .iter()
+            .chain(&self.rotation_vector_rad)
+            .all(|v| v.is_finite())
+    }
+}
+
+/// `[cell]`: what the program believes about the cell. `peghole teach` writes it.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct CellConfig {
+    /// The hole entry frame in the robot base: origin at the centre of the entry, z along the
+    /// bore axis into the hole; any orientation.
+    pub hole_in_base: PoseSpec,
+    /// The peg-tip frame {T} in the flange frame: origin at the tip centre, z along the peg
+    /// axis out of the flange (into the hole once inserted).
+    pub tip_in_flange: PoseSpec,
+    /// The F/T sensor's measuring origin in the flange frame, m (from the mechanical drawing;
+    /// the calibration identifies the rotation).
+    pub sensor_origin_in_flange_m: [f64; 3],
+}
+
+impl Default for CellConfig {
+    /// The default simulated cell's geometry: the hole 0.45 m in front of the base at 0.05 m,
+    /// axis down; the tip and sensor where the default tool has them.
+    fn default() -> Self {
+        let sim = SimConfig::default();
+        Self {
+            hole_in_base: PoseSpec {
+                translation_m: [0.45, 0.0, 0.05],
+                rotation_vector_rad: [std::f64::consts::PI, 0.0, 0.0],
+            },
+            tip_in_flange: PoseSpec::from_isometry(&sim.flange_from_tip()),
+            sensor_origin_in_flange_m: sim.sensor.origin_in_flange_m,
+        }
+    }
+}
+
+impl CellConfig {
+    /// The taught hole frame in the base.
+    pub fn base_from_hole(&self) -> Isometry3<f64> {
+        self.hole_in_base.to_isometry()
+    }
+
+    /// The tip frame in the flange.
+    pub fn flange_from_tip(&self) -> Isometry3<f64> {
+        self.tip_in_flange.to_isometry()
+    }
+
+    /// Checks every value; the error names the key.
+    pub fn validate(&self) -> Result<(), ScenarioError> {
+        for (key, pose) in [
+            ("cell.hole_in_base", &self.hole_in_base),
+            ("cell.tip_in_flange", &self.tip_in_flange),
+        ] {
+            if !pose.is_finite() {
+                return Err(ScenarioError::Cell {
+                    key,
+                    problem: "every value must be a finite number".into(),
+                });
+            }
+        }
+        if !self.sensor_origin_in_flange_m.iter().all(|v| v.is_finite()) {
+            return Err(ScenarioError::Cell {
+                key: "cell.sensor_origin_in_flange_m",
+                problem: "every value must be a finite number".into(),
+            });
+        }
+        let tip = Vector3::from(self.tip_in_flange.translation_m).norm();
+        if !(0.005..=2.0).contains(&tip) {
+            return Err(ScenarioError::Cell {
+                key: "cell.tip_in_flange.translation_m",
+                problem: format!(
+                    "the tip is {tip:.4} m from the flange; a peg tip is between 5 mm and 2 m from it"
+                ),
+            });
+        }
+        let hole = Vector3::from(self.hole_in_base.translation_m).norm();
+        if hole > 5.0 {
+            return Err(ScenarioError::Cell {
+                key: "cell.hole_in_base.translation_m",
+                problem: format!(
+                    "the hole is {hole:.2} m from the base, beyond any UR arm's reach"
+                ),
+            });
+        }
+        Ok(())
+    }
+}
+
 /// One run's complete configuration.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct Scenario {
+    /// What the program believes about the cell: the taught hole, the tip, the sensor origin.
+    /// The task's geometry comes from here alone.
+    #[serde(default)]
+    pub cell: CellConfig,
     /// The simulated cell (geometry, contact, tool, wrist, sensor truth, robot lag, initial
     /// errors). Ignored, apart from the geometry the task needs, on a real robot.
     #[serde(default)]
@@ -50,6 +182,7 @@ pub struct Scenario {
 impl Default for Scenario {
     fn default() -> Self {
         Self {
+            cell: CellConfig::default(),
             sim: SimConfig::default(),
             controller: default_controller(),
             task: TaskConfig::default(),
@@ -99,6 +232,14 @@ pub enum ScenarioError {
     /// A `[task]` value is out of range.
     #[error("invalid [task] section: {0}")]
     Task(#[from] TaskConfigError),
+    /// A `[cell]` value is unusable.
+    #[error("invalid [cell] section: {key}: {problem}")]
+    Cell {
+        /// The key.
+        key: &'static str,
+        /// What is wrong with it.
+        problem: String,
+    },
     /// The target depth cannot be reached in this hole.
     #[error(
         "task.target_depth_m = {target_depth_m} m must be less than sim.geometry.hole_depth_m = \
@@ -138,17 +279,28 @@ impl Scenario {
     }
 
     fn parse(text: &str, origin: Option<&Path>) -> Result<Self, ScenarioError> {
-        let scenario: Scenario = toml::from_str(text).map_err(|e| ScenarioError::Parse {
+        let mut scenario: Scenario = toml::from_str(text).map_err(|e| ScenarioError::Parse {
             origin: origin.map(Path::to_owned),
             message: e.to_string(),
         })?;
         scenario.validate()?;
+        scenario.sim.hole_in_base = scenario.cell.base_from_hole();
         Ok(scenario)
+    }
+
+    /// The simulated cell as a run builds it: `[sim]` with its hole placed where `[cell]`
+    /// says (the teaching error of `[sim.initial]` moves the true hole from there).
+    pub fn sim_config(&self) -> SimConfig {
+        SimConfig {
+            hole_in_base: self.cell.base_from_hole(),
+            ..self.sim.clone()
+        }
     }
 
     /// Checks every section and the keys that tie them together; the error names the key.
     pub fn validate(&self) -> Result<(), ScenarioError> {
-        self.sim.validate()?;
+        self.cell.validate()?;
+        self.sim_config().validate()?;
         self.controller.validate()?;
         self.task.validate()?;
         if self.task.target_depth_m >= self.sim.geometry.hole_depth_m {
@@ -169,22 +321,21 @@ impl Scenario {
         }
     }
 
-    /// The sensor frame in the flange frame as a run uses it: the scenario's sensor origin and
-    /// the calibration's mounting rotation (`flange_from_sensor = R_SWᵀ`).
+    /// The sensor frame in the flange frame as a run uses it: `[cell]`'s sensor origin and the
+    /// calibration's mounting rotation (`flange_from_sensor = R_SWᵀ`).
     pub fn flange_from_sensor(&self, calibration: &Calibration) -> Isometry3<f64> {
         Isometry3::from_parts(
-            self.controller.flange_from_sensor.translation,
+            Translation3::from(Vector3::from(self.cell.sensor_origin_in_flange_m)),
             calibration.sensor_from_wrist().inverse(),
         )
     }
 
-    /// The geometry the task works with: the taught hole pose (`sim.geometry.hole_entry_in_base_m`,
-    /// bore axis along −z of the base, as the simulated cell builds it), the peg tip
-    /// (`sim.tool.tip_offset_m` along the flange z) and the calibrated sensor mounting.
+    /// The geometry the task works with, all from `[cell]`: the taught hole pose (any
+    /// orientation), the peg tip, and the sensor origin with the calibrated mounting rotation.
     pub fn task_geometry(&self, calibration: &Calibration) -> TaskGeometry {
         TaskGeometry {
-            base_from_hole: self.sim.base_from_hole(),
-            flange_from_tip: self.sim.flange_from_tip(),
+            base_from_hole: self.cell.base_from_hole(),
+            flange_from_tip: self.cell.flange_from_tip(),
             flange_from_sensor: self.flange_from_sensor(calibration),
         }
     }
@@ -202,6 +353,49 @@ impl Scenario {
     /// The scenario as a TOML document that [`Scenario::from_toml_str`] reads back.
     pub fn to_toml(&self) -> Result<String, ScenarioError> {
         Ok(toml::to_string_pretty(self)?)
+    }
+
+    /// Reads the `[cell]` table of a file: a whole scenario, or a file with only `[cell]` (what
+    /// `peghole teach` writes). A file without a `[cell]` table is refused: a robot run must
+    /// not fall back to a built-in hole.
+    pub fn load_cell(path: &Path) -> Result<CellConfig, ScenarioError> {
+        let text = std::fs::read_to_string(path).map_err(|source| ScenarioError::Io {
+            path: path.to_owned(),
+            source,
+        })?;
+        let parse_error = |message: String| ScenarioError::Parse {
+            origin: Some(path.to_owned()),
+            message,
+        };
+        let table: toml::Table = toml::from_str(&text).map_err(|e| parse_error(e.to_string()))?;
+        if !table.contains_key("cell") {
+            return Err(parse_error(
+                "no [cell] table (the taught hole): write one with `peghole teach`".into(),
+            ));
+        }
+        // Every physical key must be in the file: a robot run takes nothing from a default.
+        if let Some(cell) = table.get("cell").and_then(toml::Value::as_table) {
+            for key in ["hole_in_base", "tip_in_flange", "sensor_origin_in_flange_m"] {
+                if !cell.contains_key(key) {
+                    return Err(parse_error(format!(
+                        "[cell] has no `{key}`: a robot run needs every key of [cell] \
+                         (`peghole teach` writes them all)"
+                    )));
+                }
+            }
+        }
+        if table.len() > 1 {
+            // A whole scenario: every table is checked, the [cell] included.
+            return Ok(Self::parse(&text, Some(path))?.cell);
+        }
+        #[derive(Deserialize)]
+        #[serde(deny_unknown_fields)]
+        struct CellOnly {
+            cell: CellConfig,
+        }
+        let only: CellOnly = toml::from_str(&text).map_err(|e| parse_error(e.to_string()))?;
+        only.cell.validate()?;
+        Ok(only.cell)
     }
 }
 

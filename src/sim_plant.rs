@@ -51,12 +51,11 @@ impl SimPlant {
         &mut self.sim
     }
 
-    /// The task geometry as the simulated cell has it: the true hole pose, the nominal tip
-    /// and the true sensor mounting. (In the simulator the taught hole pose is exact; the
-    /// initial errors are in the peg's starting pose.)
+    /// The task geometry as the simulated cell was taught: the taught hole pose (the true
+    /// one differs by the teaching error), the nominal tip and the true sensor mounting.
     pub fn task_geometry(&self) -> TaskGeometry {
         TaskGeometry {
-            base_from_hole: self.sim.base_from_hole(),
+            base_from_hole: self.sim.base_from_taught_hole(),
             flange_from_tip: self.sim.flange_from_tip(),
             flange_from_sensor: self.sim.flange_from_sensor(),
         }
@@ -151,7 +150,7 @@ pub fn run_sim_insertion(
     log: &LogSink,
     interrupt: Option<&AtomicBool>,
 ) -> Result<SimRun, SimRunError> {
-    let mut plant = SimPlant::new(&scenario.sim, seed)?;
+    let mut plant = SimPlant::new(&scenario.sim_config(), seed)?;
     let setup = scenario.insertion_setup(calibration);
     let report = run_insertion(&mut plant, &setup, calibration, &mut log.clone(), interrupt)?;
     Ok(SimRun {

@@ -27,6 +27,7 @@ fn json(out: &std::process::Output) -> serde_json::Value {
 fn robot_calibration_against_the_emulator_identifies_the_sensor_and_carries_the_insertion() {
     let dir = tempfile::tempdir().expect("tempdir");
     let cal = dir.path().join("cal.json");
+    let cell = robot_rig::write_cell(&Scenario::default(), dir.path());
     let csv = dir.path().join("samples.csv");
     let log = dir.path().join("cal.mcap");
     let _emulator = robot_rig::start_emulator(HOST, 240.0, std::iter::empty::<&str>());
@@ -133,6 +134,8 @@ fn robot_calibration_against_the_emulator_identifies_the_sensor_and_carries_the_
         "--json",
         "--calibration",
         cal.to_str().expect("utf-8"),
+        "--cell",
+        cell.to_str().expect("utf-8"),
     ];
     insert.extend(robot_rig::LOADED_MACHINE_LIMITS);
     let out = Command::cargo_bin("peghole")

@@ -42,8 +42,13 @@ fn default_insertion_succeeds_and_logs_every_cycle() {
     assert_eq!(j["success"], true, "{j:#}");
 
     let scenario = Scenario::default();
-    let depth = j["final_depth_m"].as_f64().expect("final_depth_m");
-    assert!(depth >= scenario.task.target_depth_m, "{depth}");
+    assert_eq!(j["outcome"], "inserted", "{j:#}");
+    // Insertion depth counts from where the tip met the surface (the chamfer, here).
+    let inserted = j["final_depth_m"].as_f64().expect("final_depth_m");
+    assert!(inserted >= scenario.task.target_depth_m, "{inserted}");
+    let surface = j["surface_depth_m"].as_f64().expect("a surface was met");
+    let depth = j["final_tip_depth_m"].as_f64().expect("final_tip_depth_m");
+    assert!((depth - surface - inserted).abs() < 1e-12, "{j:#}");
     // The wrist spring deflects under the 10 N push, so the true tip lags the flange-based
     // estimate by F/k_z ≈ 10 N / 5e3 N/m = 2 mm at most (less while friction carries part).
     let true_depth = j["true_depth_m"].as_f64().expect("true_depth_m");
@@ -104,7 +109,7 @@ fn human_output_has_the_timeline_and_the_verdict() {
         "peak force",
         "final force",
         "depth",
-        "SUCCESS",
+        "INSERTED",
         "real time",
     ] {
         assert!(text.contains(needle), "missing {needle:?} in\n{text}");
@@ -194,9 +199,56 @@ fn bad_flags_are_refused() {
         .expect("runs");
     assert_eq!(output.status.code(), Some(1));
     assert!(String::from_utf8_lossy(&output.stderr).contains("--sim"));
-    // --robot without a calibration refuses to start.
+    // --robot without the cell geometry refuses before anything connects (nothing listens
+    // on 127.0.0.1's robot ports here: a connect attempt would fail with another message).
     let output = peghole()
         .args(["insert", "--robot", "127.0.0.1", "--ft", "127.0.0.1"])
+        .output()
+        .expect("runs");
+    assert_eq!(output.status.code(), Some(1));
+    let stderr = String::from_utf8_lossy(&output.stderr);
+    assert!(
+        stderr.contains("without the cell geometry") && stderr.contains("peghole teach"),
+        "{stderr}"
+    );
+    // A cell file that lacks a key is refused too: a robot run takes nothing from a default.
+    let dir = tempfile::tempdir().expect("tempdir");
+    let partial = write(
+        dir.path(),
+        "partial.toml",
+        "[cell.hole_in_base]\ntranslation_m = [0.4, 0.0, 0.1]\nrotation_vector_rad = [3.14159, 0.0, 0.0]\n",
+    );
+    let output = peghole()
+        .args([
+            "insert",
+            "--robot",
+            "127.0.0.1",
+            "--ft",
+            "127.0.0.1",
+            "--cell",
+        ])
+        .arg(&partial)
+        .output()
+        .expect("runs");
+    assert_eq!(output.status.code(), Some(1));
+    let stderr = String::from_utf8_lossy(&output.stderr);
+    assert!(stderr.contains("tip_in_flange"), "{stderr}");
+    // With a cell but without a calibration it refuses as well.
+    let cell = write(
+        dir.path(),
+        "cell.toml",
+        "[cell]\nsensor_origin_in_flange_m = [0.0, 0.0, 0.012]\n[cell.hole_in_base]\ntranslation_m = [0.4, 0.0, 0.1]\nrotation_vector_rad = [3.14159, 0.0, 0.0]\n[cell.tip_in_flange]\ntranslation_m = [0.0, 0.0, 0.2]\nrotation_vector_rad = [0.0, 0.0, 0.0]\n",
+    );
+    let output = peghole()
+        .args([
+            "insert",
+            "--robot",
+            "127.0.0.1",
+            "--ft",
+            "127.0.0.1",
+            "--cell",
+        ])
+        .arg(&cell)
         .output()
         .expect("runs");
     assert_eq!(output.status.code(), Some(1));
@@ -227,14 +279,15 @@ fn bad_flags_are_refused() {
 }
 
 #[test]
-fn a_peg_beyond_the_chamfer_fails_with_exit_2() {
-    // 2 mm off the axis: the tip lands on the flat top face, far outside the 0.5 mm chamfer,
-    // and the task cannot enter without a search — it must report a failure, not hang.
+fn a_hole_beyond_the_search_radius_ends_hole_not_found_with_exit_2() {
+    // 5 mm off the axis, no chamfer: the tip lands on the flat top face, the search spirals
+    // out to its 3 mm radius and gives up with "hole not found" — not a false success, not a
+    // hang, and the wrist compressed on the surface is not reported as depth.
     let dir = tempfile::tempdir().expect("tempdir");
     let path = write(
         dir.path(),
         "off.toml",
-        "[sim.initial]\nlateral_error_in_base_m = [0.002, 0.0]\n[task]\njam_window_s = 0.5\n",
+        "[sim.geometry]\nchamfer_m = 0.0\n[sim.initial]\nlateral_error_in_base_m = [0.005, 0.0]\n",
     );
     let output = peghole()
         .args(["insert", "--sim", "--json", "--no-log", "--scenario"])
@@ -244,8 +297,24 @@ fn a_peg_beyond_the_chamfer_fails_with_exit_2() {
     let j = json_of(&output);
     assert_eq!(output.status.code(), Some(2), "{j:#}");
     assert_eq!(j["success"], false);
+    assert_eq!(j["outcome"], "hole_not_found", "{j:#}");
     assert!(
-        j["failure"].as_str().expect("failure").contains("jammed"),
+        j["failure"]
+            .as_str()
+            .expect("failure")
+            .contains("hole not found"),
+        "{j:#}"
+    );
+    assert!(
+        j["search_time_s"].as_f64().expect("search time") > 1.0,
+        "{j:#}"
+    );
+    assert!(
+        j["final_depth_m"].as_f64().expect("depth").abs() < 5e-4,
+        "{j:#}"
+    );
+    assert!(
+        j["true_depth_m"].as_f64().expect("true depth") < 1e-4,
         "{j:#}"
     );
     assert_eq!(
@@ -255,6 +324,75 @@ fn a_peg_beyond_the_chamfer_fails_with_exit_2() {
             .map(|p| &p["name"]),
         Some(&Value::from("failed"))
     );
+}
+
+#[test]
+fn a_peg_beside_an_unchamfered_hole_searches_and_inserts() {
+    // 1 mm off the axis of a hole with no chamfer: without a search the peg would sit on the
+    // surface; with it, it finds the hole and inserts.
+    let dir = tempfile::tempdir().expect("tempdir");
+    let path = write(
+        dir.path(),
+        "off.toml",
+        "[sim.geometry]\nchamfer_m = 0.0\n[sim.initial]\nlateral_error_in_base_m = [0.001, 0.0]\n",
+    );
+    let output = peghole()
+        .args(["insert", "--sim", "--json", "--no-log", "--scenario"])
+        .arg(&path)
+        .output()
+        .expect("runs");
+    let j = json_of(&output);
+    assert_eq!(output.status.code(), Some(0), "{j:#}");
+    assert_eq!(j["outcome"], "inserted", "{j:#}");
+    assert!(
+        j["search_time_s"].as_f64().expect("search time") > 0.0,
+        "{j:#}"
+    );
+    let names: Vec<&str> = j["phases"]
+        .as_array()
+        .expect("phases")
+        .iter()
+        .filter_map(|p| p["name"].as_str())
+        .collect();
+    assert!(names.contains(&"search"), "{names:?}");
+    assert!(
+        j["true_depth_m"].as_f64().expect("true depth") >= 0.025,
+        "{j:#}"
+    );
+}
+
+#[test]
+fn tilted_and_horizontal_holes_insert_in_simulation() {
+    // The hole where [cell] puts it, in any orientation: 30° from vertical at a non-default
+    // position, and horizontal (gravity across the bore axis). Approach, alignment, depth and
+    // every frame follow the taught hole frame.
+    let dir = tempfile::tempdir().expect("tempdir");
+    for (name, cell) in [
+        (
+            "tilted",
+            "[cell.hole_in_base]\ntranslation_m = [0.40, 0.12, 0.08]\nrotation_vector_rad = [3.0345439, 0.0, -0.8131001]\n",
+        ),
+        (
+            "horizontal",
+            "[cell.hole_in_base]\ntranslation_m = [0.55, 0.0, 0.25]\nrotation_vector_rad = [0.0, 1.5707963267948966, 0.0]\n",
+        ),
+    ] {
+        let path = write(dir.path(), &format!("{name}.toml"), cell);
+        let output = peghole()
+            .args(["insert", "--sim", "--json", "--no-log", "--scenario"])
+            .arg(&path)
+            .output()
+            .expect("runs");
+        let j = json_of(&output);
+        assert_eq!(output.status.code(), Some(0), "{name}: {j:#}");
+        assert_eq!(j["outcome"], "inserted", "{name}: {j:#}");
+        let true_depth = j["true_depth_m"].as_f64().expect("true depth");
+        assert!(true_depth >= 0.025, "{name}: {j:#}");
+        assert!(
+            j["final_tilt_deg"].as_f64().expect("tilt") < 0.5,
+            "{name}: {j:#}"
+        );
+    }
 }
 
 #[test]

@@ -17,6 +17,7 @@ fn robot_insertion_against_the_emulator_succeeds_and_logs() {
     // The calibration a user would bring from `peghole calibrate`: here the simulated one.
     let scenario = Scenario::default();
     let cal_path = robot_rig::write_sim_calibration(&scenario, dir.path());
+    let cell_path = robot_rig::write_cell(&scenario, dir.path());
     let log = dir.path().join("robot.mcap");
 
     let _emulator = robot_rig::start_emulator(HOST, 60.0, std::iter::empty::<&str>());
@@ -24,6 +25,17 @@ fn robot_insertion_against_the_emulator_succeeds_and_logs() {
     let refused = Command::cargo_bin("peghole")
         .expect("binary")
         .args(["insert", "--robot", HOST, "--ft", HOST, "--no-log"])
+        .output()
+        .expect("runs");
+    assert_eq!(refused.status.code(), Some(1));
+    assert!(String::from_utf8_lossy(&refused.stderr).contains("peghole teach"));
+    // ... and, with the cell, without a calibration.
+    let refused = Command::cargo_bin("peghole")
+        .expect("binary")
+        .args([
+            "insert", "--robot", HOST, "--ft", HOST, "--no-log", "--cell",
+        ])
+        .arg(&cell_path)
         .output()
         .expect("runs");
     assert_eq!(refused.status.code(), Some(1));
@@ -43,6 +55,8 @@ fn robot_insertion_against_the_emulator_succeeds_and_logs() {
         .args(robot_rig::LOADED_MACHINE_LIMITS)
         .args(["--json", "--calibration"])
         .arg(&cal_path)
+        .arg("--cell")
+        .arg(&cell_path)
         .arg("--log")
         .arg(&log)
         .output()
@@ -55,6 +69,7 @@ fn robot_insertion_against_the_emulator_succeeds_and_logs() {
     });
     assert_eq!(output.status.code(), Some(0), "{j:#}");
     assert_eq!(j["success"], true, "{j:#}");
+    assert_eq!(j["outcome"], "inserted", "{j:#}");
     assert_eq!(j["command"], "insert --robot");
     assert!(j["final_depth_m"].as_f64().expect("depth") >= scenario.task.target_depth_m);
     assert_eq!(j["log"]["dropped"], 0, "{j:#}");

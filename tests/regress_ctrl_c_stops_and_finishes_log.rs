@@ -52,6 +52,8 @@ fn ctrl_c_mid_approach_stops_the_arm_and_finishes_the_log() {
         .arg(&cal_path)
         .arg("--scenario")
         .arg(&scenario_path)
+        .arg("--cell")
+        .arg(&scenario_path)
         .arg("--log")
         .arg(&log)
         .stdout(Stdio::piped())

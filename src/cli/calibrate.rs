@@ -651,7 +651,7 @@ pub fn read_samples_csv(path: &Path) -> anyhow::Result<Vec<Sample>> {
 
 /// Writes `bytes` to `path` through a temporary file in the same directory and a rename, so
 /// `path` is either left untouched or holds the complete new content.
-fn write_atomically(path: &Path, bytes: &[u8]) -> std::io::Result<()> {
+pub(crate) fn write_atomically(path: &Path, bytes: &[u8]) -> std::io::Result<()> {
     let dir = match path.parent() {
         Some(d) if !d.as_os_str().is_empty() => d.to_path_buf(),
         _ => PathBuf::from("."),

@@ -37,7 +37,7 @@ pub fn calibrate_in_sim(
     fit_options: &FitOptions,
     logger: Option<&Logger>,
 ) -> anyhow::Result<SimCalibrationRun> {
-    let mut sim = Sim::new(&scenario.sim, seed).context("building the simulated cell")?;
+    let mut sim = Sim::new(&scenario.sim_config(), seed).context("building the simulated cell")?;
     let handle = logger.map(Logger::handle);
     let options = CalibSimOptions {
         poses,

@@ -150,6 +150,17 @@ impl Args {
 
 /// Runs `peghole emulate`.
 pub fn run(args: Args) -> anyhow::Result<ExitCode> {
+    /// A year: any longer run of the emulator is a typo, and `Duration` cannot hold 1e300 s.
+    const MAX_DURATION_S: f64 = 365.0 * 24.0 * 3600.0;
+    let duration = match args.duration_s {
+        None => None,
+        Some(d) if d.is_finite() && d > 0.0 && d <= MAX_DURATION_S => {
+            Some(Duration::from_secs_f64(d))
+        }
+        Some(d) => anyhow::bail!(
+            "--duration-s must be a number of seconds in (0, {MAX_DURATION_S}] (a year), got {d:e}"
+        ),
+    };
     let config = args.config()?;
     let physics: Box<dyn ArmPhysics> = if args.kinematic {
         Box::new(KinematicArm::new(0.002, KinematicArm::default_pose()))
@@ -159,7 +170,10 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
                 .with_context(|| format!("loading scenario {}", path.display()))?,
             None => Scenario::default(),
         };
-        Box::new(SimArm::new(&scenario.sim, args.seed).context("building the simulated cell")?)
+        Box::new(
+            SimArm::new(&scenario.sim_config(), args.seed)
+                .context("building the simulated cell")?,
+        )
     };
     let emulator = Emulator::start(config, physics).context("starting the emulator")?;
     let a = emulator.addresses();
@@ -181,12 +195,11 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
         .build()
         .context("tokio runtime")?;
     rt.block_on(async {
-        match args.duration_s {
-            Some(d) if d.is_finite() && d >= 0.0 => {
-                let _ =
-                    tokio::time::timeout(Duration::from_secs_f64(d), tokio::signal::ctrl_c()).await;
+        match duration {
+            Some(d) => {
+                let _ = tokio::time::timeout(d, tokio::signal::ctrl_c()).await;
             }
-            _ => {
+            None => {
                 let _ = tokio::signal::ctrl_c().await;
             }
         }

@@ -15,6 +15,7 @@ use ft_calib::{Calibration, FitOptions};
 use peghole_log::{LogSummary, Logger, RunMeta, SceneGeometry};
 use serde::Serialize;
 
+use nalgebra::{Isometry3, Vector3};
 use peghole::calib_sim::{self, CalibSimOptions};
 use peghole::scenario::Scenario;
 use peghole::sim_plant::run_sim_insertion;
@@ -40,6 +41,11 @@ pub struct Args {
     /// Scenario file (TOML); the built-in default mirrors the paper's experiment.
     #[arg(long, value_name = "FILE")]
     pub scenario: Option<PathBuf>,
+    /// The cell as taught: a file with a `[cell]` table (`peghole teach -o cell.toml`) or a
+    /// whole scenario. Required with `--robot`; in simulation it replaces the scenario's
+    /// `[cell]` (the simulated hole is built there).
+    #[arg(long, value_name = "FILE")]
+    pub cell: Option<PathBuf>,
     /// Seed of the simulated sensor noise.
     #[arg(long, default_value_t = 0)]
     pub seed: u64,
@@ -66,7 +72,7 @@ pub struct Args {
 
 /// Runs `peghole insert`.
 pub fn run(args: Args) -> anyhow::Result<ExitCode> {
-    let scenario = match &args.scenario {
+    let mut scenario = match &args.scenario {
         Some(path) => Scenario::load(path)?,
         None => Scenario::default(),
     };
@@ -80,6 +86,21 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
     };
     if robot.is_none() && !args.sim {
         bail!("choose a plant: --sim (simulator) or --robot HOST --ft HOST");
+    }
+    match &args.cell {
+        Some(path) => {
+            scenario.cell = Scenario::load_cell(path)?;
+            scenario.sim.hole_in_base = scenario.cell.base_from_hole();
+            scenario
+                .validate()
+                .with_context(|| format!("the scenario with the cell of {}", path.display()))?;
+        }
+        None if args.robot.is_some() => bail!(
+            "--robot refuses to start without the cell geometry (where the hole is, where the \
+             tip is): teach the hole with `peghole teach --robot HOST -o cell.toml` (or \
+             `--from-pose` with the pendant's pose) and pass `--cell cell.toml`"
+        ),
+        None => {}
     }
 
     let calibration = match (&args.calibration, &robot) {
@@ -305,7 +326,8 @@ pub fn load_calibration(path: &Path) -> anyhow::Result<Calibration> {
 /// Runs the simulated calibration on its own copy of the cell (the insertion starts from the
 /// scenario's initial pose in a fresh one).
 fn simulated_calibration(scenario: &Scenario, seed: u64) -> anyhow::Result<CalibrationSource> {
-    let mut sim = sim::Sim::new(&scenario.sim, seed).context("building the simulated cell")?;
+    let mut sim =
+        sim::Sim::new(&scenario.sim_config(), seed).context("building the simulated cell")?;
     let cal = calib_sim::calibrate(
         &mut sim,
         &CalibSimOptions::default(),
@@ -369,9 +391,12 @@ pub(crate) fn run_meta(
     robot: bool,
 ) -> anyhow::Result<RunMeta> {
     let mut geometry = TaskGeometry {
-        base_from_hole: scenario.sim.base_from_hole(),
-        flange_from_tip: scenario.sim.flange_from_tip(),
-        flange_from_sensor: scenario.sim.flange_from_sensor(),
+        base_from_hole: scenario.cell.base_from_hole(),
+        flange_from_tip: scenario.cell.flange_from_tip(),
+        flange_from_sensor: Isometry3::from_parts(
+            Vector3::from(scenario.cell.sensor_origin_in_flange_m).into(),
+            scenario.sim.flange_from_sensor().rotation,
+        ),
     };
     if let Some(calibration) = calibration {
         geometry = scenario.task_geometry(calibration);
@@ -436,9 +461,19 @@ pub(crate) fn ctrl_c_flag() -> Arc<AtomicBool> {
 struct Summary {
     command: String,
     success: bool,
+    /// What happened to the part: inserted, hole_not_found, jammed, wedged, over_force_abort,
+    /// fault.
+    outcome: &'static str,
     failure: Option<String>,
-    /// Tip depth below the hole entry from the measured flange pose (what the task sees), m.
+    /// Insertion depth: the tip's depth below where it met the surface (from the measured
+    /// flange pose), m.
     final_depth_m: f64,
+    /// The tip's depth below the taught hole entry, m.
+    final_tip_depth_m: f64,
+    /// Where the tip first met a surface, m below the taught entry; `None`: no contact.
+    surface_depth_m: Option<f64>,
+    /// Time spent searching for the hole, s.
+    search_time_s: f64,
     /// The simulator's true tip depth (the wrist deflection makes it differ), m; sim only.
     true_depth_m: Option<f64>,
     /// Largest compensated external force magnitude, N.
@@ -512,8 +547,12 @@ impl Summary {
         Self {
             command: command.to_owned(),
             success: r.success,
+            outcome: r.outcome.name(),
             failure: r.failure.as_ref().map(ToString::to_string),
             final_depth_m: r.final_depth_m,
+            final_tip_depth_m: r.final_tip_depth_m,
+            surface_depth_m: r.surface_depth_m,
+            search_time_s: r.search_time_s,
             true_depth_m: truth.map(|d| d.inserted_depth_m),
             max_force_n: r.max_force_n,
             max_force_time_s: r.max_force_time_s,
@@ -560,17 +599,28 @@ fn print_table(s: &Summary, report: &RunReport) {
         s.max_force_n, s.max_force_time_s
     );
     println!("final force  {:.2} N", s.final_force_n);
+    let surface = match s.surface_depth_m {
+        Some(d) => format!("surface met {:.2} mm below the taught entry", d * 1e3),
+        None => "no surface met".to_owned(),
+    };
     match (s.true_depth_m, s.final_tilt_deg) {
         (Some(depth), Some(tilt)) => println!(
-            "depth        {:.2} mm measured, {:.2} mm true (tilt {tilt:.3}°)",
+            "depth        {:.2} mm measured below the surface, {:.2} mm true (tilt {tilt:.3}°); {surface}",
             s.final_depth_m * 1e3,
             depth * 1e3
         ),
-        _ => println!("depth        {:.2} mm measured", s.final_depth_m * 1e3),
+        _ => println!(
+            "depth        {:.2} mm measured below the surface; {surface}",
+            s.final_depth_m * 1e3
+        ),
     }
+    if s.search_time_s > 0.0 {
+        println!("search       {:.2} s", s.search_time_s);
+    }
+    let outcome = s.outcome.replace('_', " ").to_uppercase();
     match &s.failure {
-        None => println!("result       SUCCESS"),
-        Some(f) => println!("result       FAILED: {f}"),
+        None => println!("result       {outcome}"),
+        Some(f) => println!("result       {outcome}: {f}"),
     }
     println!(
         "time         {:.3} s plant, {:.3} s wall ({:.1}× real time), {} steps",

@@ -16,6 +16,7 @@ pub mod log;
 pub mod plot;
 pub mod stability;
 pub mod sweep;
+pub mod teach;
 
 /// Force-feedback peg-in-hole for Universal Robots arms with ATI Net F/T sensors.
 #[derive(Debug, Parser)]
@@ -31,6 +32,8 @@ pub enum Command {
     Calibrate(calibrate::Args),
     /// Closed-loop stability of admittance gains against an environment stiffness.
     Stability(stability::Args),
+    /// Teach the hole: write the `[cell]` table from the arm's pose with the peg in the entry.
+    Teach(teach::Args),
     /// Run the peg-in-hole task (in simulation or on a robot).
     Insert(insert::Args),
     /// Monte Carlo sweep of the insertion over initial errors and friction.
@@ -48,6 +51,7 @@ pub fn run(cli: Cli) -> anyhow::Result<ExitCode> {
     match cli.command {
         Command::Calibrate(a) => calibrate::run(a),
         Command::Stability(a) => stability::run(a),
+        Command::Teach(a) => teach::run(a),
         Command::Insert(a) => insert::run(a),
         Command::Sweep(a) => sweep::run(a),
         Command::Emulate(a) => emulate::run(a),

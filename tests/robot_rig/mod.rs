@@ -28,7 +28,7 @@ pub const LOADED_MACHINE_LIMITS: [&str; 6] = [
 /// Calibrates `scenario`'s simulated sensor (as `peghole calibrate --sim -o` would) and writes
 /// the calibration JSON into `dir`, returning its path.
 pub fn write_sim_calibration(scenario: &Scenario, dir: &Path) -> PathBuf {
-    let mut sim = sim::Sim::new(&scenario.sim, 0).expect("the scenario's cell builds");
+    let mut sim = sim::Sim::new(&scenario.sim_config(), 0).expect("the scenario's cell builds");
     let cal = calib_sim::calibrate(
         &mut sim,
         &CalibSimOptions::default(),
@@ -40,6 +40,22 @@ pub fn write_sim_calibration(scenario: &Scenario, dir: &Path) -> PathBuf {
     .calibration;
     let path = dir.join("cal.json");
     std::fs::write(&path, serde_json::to_string(&cal).expect("json")).expect("write");
+    path
+}
+
+/// Writes `scenario`'s `[cell]` (what `peghole teach` would have taught for the emulated cell)
+/// into `dir`, returning its path: `insert --robot` refuses to start without one.
+pub fn write_cell(scenario: &Scenario, dir: &Path) -> PathBuf {
+    #[derive(serde::Serialize)]
+    struct CellFile<'a> {
+        cell: &'a peghole::scenario::CellConfig,
+    }
+    let path = dir.join("cell.toml");
+    let text = toml::to_string_pretty(&CellFile {
+        cell: &scenario.cell,
+    })
+    .expect("toml");
+    std::fs::write(&path, text).expect("write");
     path
 }
 

@@ -510,6 +510,8 @@ impl Snapshot {
             "actual_TCP_pose" => Value::Vector6d(self.tcp_pose),
             "target_TCP_pose" => Value::Vector6d(self.target_tcp_pose),
             "actual_TCP_speed" => Value::Vector6d(self.arm.twist_flange_in_base),
+            // peghole works with the flange as the TCP (no offset on the pendant).
+            "tcp_offset" => Value::Vector6d([0.0; 6]),
             "target_TCP_speed" => Value::Vector6d(self.target_tcp_speed),
             "actual_TCP_force" => Value::Vector6d(wrench_in_base(&self.arm)),
             "ft_raw_wrench" => Value::Vector6d(self.arm.wrench_raw_in_sensor),

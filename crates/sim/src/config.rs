@@ -11,7 +11,7 @@ use crate::error::SimError;
 
 /// The whole simulated cell. `SimConfig::default()` mirrors the paper's experiment (UR5, ATI
 /// Mini45, Robotiq 2F-85, wooden Ø 25 mm peg, 0.1 mm diametral clearance).
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, Default)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct SimConfig {
     /// Peg and hole dimensions, hole placement.
@@ -28,8 +28,41 @@ pub struct SimConfig {
     pub sensor: SensorConfig,
     /// The UR `speedl` velocity loop and the gravity direction in the base frame.
     pub robot: RobotConfig,
-    /// Where the peg starts relative to the hole.
+    /// Where the peg starts relative to the hole, and how far the true hole is from the
+    /// taught one.
     pub initial: InitialConfig,
+    /// The hole entry frame as taught, in the robot base: origin at the entry centre, z along
+    /// the bore axis into the hole, any orientation (default: 0.45 m in front of the base at
+    /// 0.05 m height, axis straight down). The true hole is this pose moved by the teaching
+    /// error of [`InitialConfig`]. Not a key of `[sim]`: a scenario sets it from its
+    /// `[cell.hole_in_base]`, so the simulated cell and what the program believes cannot
+    /// disagree by accident.
+    #[serde(skip, default = "default_hole_in_base")]
+    pub hole_in_base: Isometry3<f64>,
+}
+
+/// The default taught hole: entry centre at (0.45, 0, 0.05) m, axis along −z of the base.
+pub fn default_hole_in_base() -> Isometry3<f64> {
+    Isometry3::from_parts(
+        Translation3::new(0.45, 0.0, 0.05),
+        UnitQuaternion::from_scaled_axis(Vector3::new(std::f64::consts::PI, 0.0, 0.0)),
+    )
+}
+
+impl Default for SimConfig {
+    fn default() -> Self {
+        Self {
+            geometry: GeometryConfig::default(),
+            contact: ContactConfig::default(),
+            solver: SolverConfig::default(),
+            tool: ToolConfig::default(),
+            wrist: WristComplianceConfig::default(),
+            sensor: SensorConfig::default(),
+            robot: RobotConfig::default(),
+            initial: InitialConfig::default(),
+            hole_in_base: default_hole_in_base(),
+        }
+    }
 }
 
 /// Peg and hole geometry (m). The hole is a blind bore in a block whose top face is the hole
@@ -60,8 +93,6 @@ pub struct GeometryConfig {
     /// Thickness of the floor plate under the bore, m (≥ 3 mm keeps parry's EPA away from
     /// thin-plate failures, sim-rapier.md §4.3).
     pub wall_thickness_m: f64,
-    /// Hole entry centre in the robot base frame, m. The hole axis points down (−z of the base).
-    pub hole_entry_in_base_m: [f64; 3],
 }
 
 impl Default for GeometryConfig {
@@ -75,7 +106,6 @@ impl Default for GeometryConfig {
             bore_contact: BoreContact::Exact,
             bore_staves: 128,
             wall_thickness_m: 0.003,
-            hole_entry_in_base_m: [0.45, 0.0, 0.05],
         }
     }
 }
@@ -292,8 +322,13 @@ impl Default for RobotConfig {
     }
 }
 
-/// The peg's starting pose relative to the hole: the position error left by an approach
-/// without force feedback.
+/// The peg's starting pose relative to the taught hole — the position error left by an
+/// approach without force feedback — and the teaching error (where the true hole is).
+///
+/// The lateral error and the tilt axis are given in the entry plane: base x and y for a hole
+/// whose axis points straight down; for any other axis, those two directions turned by the
+/// smallest rotation that takes −z of the base onto the hole axis (about base x for a hole
+/// that points straight up).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct InitialConfig {
@@ -306,8 +341,14 @@ pub struct InitialConfig {
     /// 1.5° exceeds the wedging-free limit c/μ ≈ 0.76° (sim-rapier.md §11.3): the orientation
     /// adjustment has work to do.
     pub tilt_rad: f64,
-    /// Direction of the tilt axis in the base xy plane, rad from base x.
+    /// Direction of the tilt axis in the entry plane, rad from its x direction.
     pub tilt_axis_azimuth_rad: f64,
+    /// The true hole entry's offset from the taught one, in the taught hole frame, m (z
+    /// along the bore axis: positive means the real entry is deeper than taught).
+    pub teach_error_in_hole_m: [f64; 3],
+    /// The true hole's rotation from the taught one, as a rotation vector in the taught hole
+    /// frame, rad.
+    pub teach_error_rotation_vector_rad: [f64; 3],
 }
 
 impl Default for InitialConfig {
@@ -317,6 +358,8 @@ impl Default for InitialConfig {
             lateral_error_in_base_m: [0.0004, 0.0],
             tilt_rad: 1.5_f64.to_radians(),
             tilt_axis_azimuth_rad: std::f64::consts::FRAC_PI_2,
+            teach_error_in_hole_m: [0.0; 3],
+            teach_error_rotation_vector_rad: [0.0; 3],
         }
     }
 }
@@ -373,9 +416,22 @@ impl SimConfig {
         check("geometry.hole_depth_m", g.hole_depth_m, Positive)?;
         check("geometry.chamfer_m", g.chamfer_m, NonNegative)?;
         check("geometry.wall_thickness_m", g.wall_thickness_m, Positive)?;
+        let hole = self.hole_in_base.to_homogeneous();
+        if !hole.iter().all(|v| v.is_finite()) {
+            return Err(SimError::InvalidValue {
+                field: "hole_in_base",
+                value: f64::NAN,
+                rule: Rule::Finite.describe(),
+            });
+        }
         check3(
-            "geometry.hole_entry_in_base_m",
-            &g.hole_entry_in_base_m,
+            "initial.teach_error_in_hole_m",
+            &self.initial.teach_error_in_hole_m,
+            Finite,
+        )?;
+        check3(
+            "initial.teach_error_rotation_vector_rad",
+            &self.initial.teach_error_rotation_vector_rad,
             Finite,
         )?;
         if g.hole_diameter_m <= g.peg_diameter_m {
@@ -542,13 +598,26 @@ impl SimConfig {
         Isometry3::translation(0.0, 0.0, self.tool.tip_offset_m)
     }
 
-    /// The hole entry frame in the base: origin at `geometry.hole_entry_in_base_m`, z into
-    /// the hole (−z of the base).
+    /// The true hole entry frame in the base: the taught [`SimConfig::hole_in_base`] moved by
+    /// the teaching error (origin at the entry centre, z into the hole).
     pub fn base_from_hole(&self) -> Isometry3<f64> {
-        Isometry3::from_parts(
-            Translation3::from(Vector3::from(self.geometry.hole_entry_in_base_m)),
-            UnitQuaternion::from_axis_angle(&Vector3::x_axis(), std::f64::consts::PI),
-        )
+        let i = &self.initial;
+        self.hole_in_base
+            * Isometry3::from_parts(
+                Translation3::from(Vector3::from(i.teach_error_in_hole_m)),
+                UnitQuaternion::from_scaled_axis(Vector3::from(i.teach_error_rotation_vector_rad)),
+            )
+    }
+
+    /// The rotation that carries base x and y into the entry plane, in which the initial
+    /// errors are given: the smallest rotation from −z of the base onto the taught hole axis
+    /// (half a revolution about base x for a hole pointing straight up; identity for the
+    /// default, downward hole). See [`InitialConfig`].
+    pub fn entry_plane_turn(&self) -> UnitQuaternion<f64> {
+        let axis = self.hole_in_base.rotation * Vector3::z();
+        UnitQuaternion::rotation_between(&-Vector3::z(), &axis).unwrap_or_else(|| {
+            UnitQuaternion::from_axis_angle(&Vector3::x_axis(), std::f64::consts::PI)
+        })
     }
 }
 

@@ -57,7 +57,7 @@ mod ur5;
 
 pub use config::{
     BoreContact, ContactConfig, GeometryConfig, InitialConfig, RobotConfig, SensorConfig,
-    SimConfig, SolverConfig, ToolConfig, WristComplianceConfig,
+    SimConfig, SolverConfig, ToolConfig, WristComplianceConfig, default_hole_in_base,
 };
 pub use error::SimError;
 pub use sim::{Diagnostics, SensorTruth, Sim, SimObservation};

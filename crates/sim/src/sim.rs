@@ -99,6 +99,7 @@ pub struct Sim {
     base_from_flange: Isometry3<f64>,
     twist_flange_in_base: Twist,
     base_from_hole: Isometry3<f64>,
+    base_from_taught_hole: Isometry3<f64>,
     flange_from_tip: Isometry3<f64>,
     flange_from_sensor: Isometry3<f64>,
     /// The compliance centre (on the peg axis, L_g above the tip), axes parallel to {W}.
@@ -210,7 +211,7 @@ impl Sim {
             Isometry3::translation(0.0, 0.0, t.tip_offset_m - config.wrist.centre_above_tip_m);
         let flange_from_sensor = config.flange_from_sensor();
 
-        let base_from_flange = initial_flange_pose(config, &base_from_hole, &flange_from_tip);
+        let base_from_flange = initial_flange_pose(config, &flange_from_tip);
         let centroid_in_flange = Vector3::from(t.centroid_in_flange_m);
         let principal = Vector3::from(t.principal_inertia_kg_m2);
         let tool = world.insert_body(
@@ -254,6 +255,7 @@ impl Sim {
             base_from_flange,
             twist_flange_in_base: Twist::zero(),
             base_from_hole,
+            base_from_taught_hole: config.hole_in_base,
             flange_from_tip,
             flange_from_sensor,
             flange_from_compliance,
@@ -471,10 +473,16 @@ impl Sim {
         self.flange_from_tip
     }
 
-    /// The hole entry frame in the base: origin at the entry centre, z into the hole (−z of
-    /// the base).
+    /// The true hole entry frame in the base: origin at the entry centre, z into the hole
+    /// (the taught pose moved by the teaching error).
     pub fn base_from_hole(&self) -> Isometry3<f64> {
         self.base_from_hole
+    }
+
+    /// The hole entry frame as taught ([`SimConfig::hole_in_base`]): where the program
+    /// believes the hole is.
+    pub fn base_from_taught_hole(&self) -> Isometry3<f64> {
+        self.base_from_taught_hole
     }
 
     /// The current flange pose in the base.
@@ -597,26 +605,26 @@ fn body_rotation(body: &RigidBody) -> Matrix3<f64> {
     q.to_rotation_matrix().into_inner()
 }
 
-/// The flange pose that puts the tip at the configured start: above the hole entry, with
-/// lateral error ε₀ and tilt θ₀ about the tip.
-fn initial_flange_pose(
-    config: &SimConfig,
-    base_from_hole: &Isometry3<f64>,
-    flange_from_tip: &Isometry3<f64>,
-) -> Isometry3<f64> {
+/// The flange pose that puts the tip at the configured start: above the taught hole entry,
+/// with lateral error ε₀ and tilt θ₀ about the tip, both in the entry plane.
+fn initial_flange_pose(config: &SimConfig, flange_from_tip: &Isometry3<f64>) -> Isometry3<f64> {
     let i = &config.initial;
-    let aligned_tip = base_from_hole * Isometry3::translation(0.0, 0.0, -i.tip_height_m);
+    let turn = config.entry_plane_turn();
+    // The taught hole frame's own rotation orients the tip (tool z along the hole axis).
+    let aligned_tip = config.hole_in_base * Isometry3::translation(0.0, 0.0, -i.tip_height_m);
     let tip = aligned_tip.translation.vector
-        + Vector3::new(
-            i.lateral_error_in_base_m[0],
-            i.lateral_error_in_base_m[1],
+        + turn
+            * Vector3::new(
+                i.lateral_error_in_base_m[0],
+                i.lateral_error_in_base_m[1],
+                0.0,
+            );
+    let axis = turn
+        * Vector3::new(
+            i.tilt_axis_azimuth_rad.cos(),
+            i.tilt_axis_azimuth_rad.sin(),
             0.0,
         );
-    let axis = Vector3::new(
-        i.tilt_axis_azimuth_rad.cos(),
-        i.tilt_axis_azimuth_rad.sin(),
-        0.0,
-    );
     let tilt = UnitQuaternion::from_scaled_axis(axis * i.tilt_rad);
     let base_from_tip = Isometry3::from_parts(Translation3::from(tip), tilt * aligned_tip.rotation);
     base_from_tip * flange_from_tip.inverse()

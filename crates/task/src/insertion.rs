@@ -94,8 +94,42 @@ pub struct TaskConfig {
     pub jam_window_s: f64,
     /// Minimum depth progress per `jam_window_s`, m. 0.5 mm.
     pub jam_min_progress_m: f64,
-    /// The whole task fails after this long, s. 30 s: ten times a nominal insertion.
+    /// The whole task fails after this long, s. 60 s: a full search (below) plus ten times a
+    /// nominal insertion.
     pub timeout_s: f64,
+    /// How far from the taught hole entry plane the cell may disagree with `[cell]`, m. A run
+    /// whose tip starts more than this below the taught entry is refused (the hole is not
+    /// where it was taught, or the tool is not the one described), and a surface met more than
+    /// this above the entry ends the run: the depth would otherwise count the wrist's
+    /// compression as insertion. 2 mm covers a fixture's tolerance stack and a hand-taught
+    /// entry; more is a cell geometry error.
+    pub entry_tolerance_m: f64,
+    /// Radius of the hole search around the point where the tip met the surface, m; 0 turns
+    /// the search off. 3 mm: a few times the error of a hand-taught hole.
+    pub search_radius_m: f64,
+    /// Distance between the turns of the search spiral, m. The peg drops in only where its
+    /// axis passes within the radial clearance (plus the chamfer) of the hole's, so the pitch
+    /// must be at most the diametral clearance plus twice the chamfer: 0.1 mm for the paper's
+    /// 0.1 mm fit with no chamfer.
+    pub search_pitch_m: f64,
+    /// Speed of the tip along the search spiral, m/s. 10 mm/s covers the 3 mm disc at 0.1 mm
+    /// pitch (283 mm of path) in under 30 s, slow enough for the contact force to stay at
+    /// `F_d` while the tip slides.
+    pub search_speed_m_per_s: f64,
+    /// The search gives up after this long, s.
+    pub search_timeout_s: f64,
+    /// The search has found the hole when the tip sinks this far below the surface it slides
+    /// on, m. 0.3 mm: well above the changes of the wrist's compression as friction varies, and
+    /// below a chamfer's depth.
+    pub search_drop_m: f64,
+    /// A run that reaches the target depth without ever touching anything checks that it is in
+    /// a bore: it moves the tip sideways at `verify_speed_m_per_s` until the wall pushes back
+    /// with `contact_force_n`, for at most this far, m. 2 mm is the clearance plus the
+    /// deflection of a soft wrist at the contact force; no wall within it means there is no
+    /// hole where the cell says.
+    pub verify_travel_m: f64,
+    /// Sideways speed of that check, m/s. 2 mm/s.
+    pub verify_speed_m_per_s: f64,
 }
 
 impl Default for TaskConfig {
@@ -115,7 +149,15 @@ impl Default for TaskConfig {
             target_depth_m: 0.025,
             jam_window_s: 2.0,
             jam_min_progress_m: 0.0005,
-            timeout_s: 30.0,
+            timeout_s: 60.0,
+            entry_tolerance_m: 0.002,
+            search_radius_m: 0.003,
+            search_pitch_m: 0.0001,
+            search_speed_m_per_s: 0.01,
+            search_timeout_s: 40.0,
+            search_drop_m: 0.0003,
+            verify_travel_m: 0.002,
+            verify_speed_m_per_s: 0.002,
         }
     }
 }
@@ -162,12 +204,21 @@ impl TaskConfig {
             ("jam_window_s", self.jam_window_s),
             ("jam_min_progress_m", self.jam_min_progress_m),
             ("timeout_s", self.timeout_s),
+            ("entry_tolerance_m", self.entry_tolerance_m),
+            ("search_pitch_m", self.search_pitch_m),
+            ("search_speed_m_per_s", self.search_speed_m_per_s),
+            ("search_timeout_s", self.search_timeout_s),
+            ("search_drop_m", self.search_drop_m),
+            ("verify_travel_m", self.verify_travel_m),
+            ("verify_speed_m_per_s", self.verify_speed_m_per_s),
         ];
-        if !(self.approach_align_gain_per_s.is_finite() && self.approach_align_gain_per_s >= 0.0) {
-            return Err(TaskConfigError::Negative {
-                key: "approach_align_gain_per_s",
-                value: self.approach_align_gain_per_s,
-            });
+        for (key, value) in [
+            ("approach_align_gain_per_s", self.approach_align_gain_per_s),
+            ("search_radius_m", self.search_radius_m),
+        ] {
+            if !(value.is_finite() && value >= 0.0) {
+                return Err(TaskConfigError::Negative { key, value });
+            }
         }
         for (key, value) in positive {
             if !(value.is_finite() && value > 0.0) {
@@ -207,16 +258,24 @@ pub enum Phase {
     Done,
     /// The task gave up; see [`Failure`].
     Failed,
+    /// The tip met the surface beside the hole: a spiral in the entry plane at constant
+    /// contact force until the tip drops into the hole.
+    Search,
+    /// The target depth was reached without any contact: a sideways move to find the bore
+    /// wall before calling it inserted.
+    Verify,
 }
 
 impl Phase {
     /// Every phase, in the order of [`Phase::index`] (the run log's `phase` field).
-    pub const ALL: [Phase; 5] = [
+    pub const ALL: [Phase; 7] = [
         Phase::Approach,
         Phase::OrientationAdjustment,
         Phase::Insertion,
         Phase::Done,
         Phase::Failed,
+        Phase::Search,
+        Phase::Verify,
     ];
 
     /// The phase's position in [`Phase::ALL`], as the run log records it.
@@ -237,6 +296,8 @@ impl Phase {
             Phase::Insertion => "insertion",
             Phase::Done => "done",
             Phase::Failed => "failed",
+            Phase::Search => "search",
+            Phase::Verify => "verify",
         }
     }
 
@@ -291,7 +352,141 @@ pub enum Failure {
     ControllerAbort {
         /// The controller's description of the fault.
         detail: String,
+        /// True for the force or torque abort limit, false for a non-finite input.
+        over_force: bool,
     },
+    /// The stuck peg is held by a two-point contact: large tip torque and lateral force near
+    /// the entry (Whitney's wedging, sim-rapier.md §11.3). A heuristic label: stuck with the
+    /// tip torque above `settled_torque_nm` and the lateral force above
+    /// `settled_lateral_force_n`; otherwise a stuck peg is [`Failure::Jammed`].
+    #[error(
+        "wedged at depth {depth_m:.4} m: no progress in {window_s:.2} s with {torque_nm:.2} N·m \
+         and {lateral_force_n:.1} N sideways at the tip"
+    )]
+    Wedged {
+        /// Insertion depth below the surface contact when the wedge was declared, m.
+        depth_m: f64,
+        /// `task.jam_window_s`.
+        window_s: f64,
+        /// Filtered contact torque at the tip, N·m.
+        torque_nm: f64,
+        /// Filtered lateral contact force at the tip, N.
+        lateral_force_n: f64,
+    },
+    /// The tip starts further below the taught hole entry than the tolerance allows: the hole
+    /// is not where `[cell]` says, or the arm is already in it. Nothing was moved.
+    #[error(
+        "the tip starts {depth_m:.4} m below the taught hole entry (tolerance {tolerance_m:.4} m): \
+         the cell geometry is wrong (re-teach the hole with `peghole teach`) or the peg is already \
+         in the hole"
+    )]
+    StartsBelowEntry {
+        /// Tip depth below the taught entry at the first cycle, m.
+        depth_m: f64,
+        /// `task.entry_tolerance_m`.
+        tolerance_m: f64,
+    },
+    /// The tip met a surface well above the taught hole entry.
+    #[error(
+        "the tip met a surface {height_m:.4} m above the taught hole entry (tolerance \
+         {tolerance_m:.4} m): the cell geometry is wrong (re-teach the hole with `peghole teach`)"
+    )]
+    SurfaceAboveEntry {
+        /// Height of the contact above the taught entry plane, m.
+        height_m: f64,
+        /// `task.entry_tolerance_m`.
+        tolerance_m: f64,
+    },
+    /// The search covered its radius (or ran out of time) without the tip dropping in.
+    #[error(
+        "hole not found: searched {searched_radius_m:.4} m around the contact point in \
+         {search_time_s:.1} s (limit {radius_m:.4} m)"
+    )]
+    HoleNotFound {
+        /// How far from the contact point the spiral got, m.
+        searched_radius_m: f64,
+        /// `task.search_radius_m`.
+        radius_m: f64,
+        /// Time spent searching, s.
+        search_time_s: f64,
+    },
+    /// The tip reached the target depth without touching anything and found no bore wall.
+    #[error(
+        "reached the target depth without touching anything and found no wall within \
+         {travel_m:.4} m sideways: there is no hole where the cell geometry says (re-teach it \
+         with `peghole teach`)"
+    )]
+    NoWall {
+        /// Sideways travel of the check, m.
+        travel_m: f64,
+    },
+}
+
+impl Failure {
+    /// What this failure means for the part.
+    pub fn outcome(&self) -> Outcome {
+        match self {
+            Failure::NoContact { .. }
+            | Failure::SurfaceAboveEntry { .. }
+            | Failure::HoleNotFound { .. }
+            | Failure::NoWall { .. } => Outcome::HoleNotFound,
+            Failure::Jammed { .. } => Outcome::Jammed,
+            Failure::Wedged { .. } => Outcome::Wedged,
+            Failure::Timeout { phase, .. } => match phase {
+                Phase::Approach | Phase::Search | Phase::Verify => Outcome::HoleNotFound,
+                _ => Outcome::Jammed,
+            },
+            Failure::ControllerAbort { over_force, .. } => {
+                if *over_force {
+                    Outcome::OverForceAbort
+                } else {
+                    Outcome::Fault
+                }
+            }
+            Failure::StartsBelowEntry { .. } => Outcome::Fault,
+        }
+    }
+}
+
+/// What happened to the part, in one word (the `outcome` of `--json` output).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+#[non_exhaustive]
+pub enum Outcome {
+    /// The peg reached the target depth below the surface it met, after a contact.
+    Inserted,
+    /// No hole where the cell says: no contact, the search covered its radius, a surface far
+    /// above the taught entry, or no bore wall at the target depth.
+    HoleNotFound,
+    /// The peg stopped progressing in the bore.
+    Jammed,
+    /// The peg stopped progressing held by a two-point contact (see [`Failure::Wedged`]).
+    Wedged,
+    /// The contact force or torque exceeded the controller's abort limit.
+    OverForceAbort,
+    /// The run stopped for another reason: a plant fault (stream stall, safety stop, lost
+    /// connection, the operator's interrupt), a non-finite input, or a start the task refused.
+    Fault,
+}
+
+impl Outcome {
+    /// The outcome's name as it appears in `--json` output and logs.
+    pub fn name(self) -> &'static str {
+        match self {
+            Outcome::Inserted => "inserted",
+            Outcome::HoleNotFound => "hole_not_found",
+            Outcome::Jammed => "jammed",
+            Outcome::Wedged => "wedged",
+            Outcome::OverForceAbort => "over_force_abort",
+            Outcome::Fault => "fault",
+        }
+    }
+}
+
+impl std::fmt::Display for Outcome {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(self.name())
+    }
 }
 
 /// What one task step returns.
@@ -302,8 +497,14 @@ pub struct TaskOutput {
     pub twist_cmd_in_base: Twist,
     /// The phase after this step.
     pub phase: Phase,
-    /// Depth of the tip below the hole entry along the hole axis, m (negative above it).
+    /// Depth of the tip below the taught hole entry along the hole axis, m (negative above
+    /// it), from the measured flange pose: a position, which includes the wrist's deflection.
     pub depth_m: f64,
+    /// Insertion depth, m: the tip depth below where it met the surface (below the taught
+    /// entry when the first contact was inside the bore or there was none), and, after a
+    /// search, below the surface it slid on at full contact force — so the wrist compressed by
+    /// `F_d` on a surface is not counted. Success is this reaching `task.target_depth_m`.
+    pub inserted_m: f64,
     /// The contact wrench the tool applies to the environment (`W_c = −W_ext`), about the tip,
     /// in the tool frame, low-passed with `detect_filter_s`.
     pub contact_wrench_at_tip_in_tool: Wrench,
@@ -377,7 +578,38 @@ pub struct Task<C> {
     /// Jam detector checkpoint: time and depth of the last real progress.
     progress_time_s: f64,
     progress_depth_m: f64,
+    /// Depth at the start of the current settled stretch (to tell a peg resting on a surface
+    /// from one sinking in).
+    settled_depth_m: f64,
+    /// The depth insertion is measured from (see [`TaskOutput::inserted_m`]), m.
+    reference_depth_m: f64,
+    /// A contact has been declared at some point in the run.
+    touched: bool,
+    /// Where the approach met a surface: tip depth below the taught entry, m.
+    surface_met_m: Option<f64>,
+    /// The hole search, once one has started (kept to resume after a false drop).
+    search: Option<Search>,
+    /// The wall check after an insertion without contact.
+    verify_start_in_hole: Option<Vector3<f64>>,
+    /// Time spent in the search phase, s.
+    search_time_s: f64,
     failure: Option<Failure>,
+}
+
+/// The state of the hole search: an Archimedean spiral `r = b·φ` (b = pitch/2π) about the
+/// point where the tip met the surface, in the taught hole's entry plane.
+#[derive(Debug, Clone, Copy)]
+struct Search {
+    /// Spiral centre, in the taught hole frame (x, y), m.
+    centre_in_hole: Vector3<f64>,
+    /// Spiral angle φ, rad.
+    angle_rad: f64,
+    /// Depth of the surface the tip slides on, m (at full contact force).
+    surface_depth_m: f64,
+    /// Time of the previous search cycle, s.
+    last_s: f64,
+    /// Since when the spiral has been held because the tip started to sink, s.
+    paused_since_s: Option<f64>,
 }
 
 impl<C: ContactController> Task<C> {
@@ -401,8 +633,44 @@ impl<C: ContactController> Task<C> {
             settled_since_s: None,
             progress_time_s: 0.0,
             progress_depth_m: 0.0,
+            settled_depth_m: 0.0,
+            reference_depth_m: 0.0,
+            touched: false,
+            surface_met_m: None,
+            search: None,
+            verify_start_in_hole: None,
+            search_time_s: 0.0,
             failure: None,
         }
+    }
+
+    /// Time spent searching for the hole so far, s.
+    pub fn search_time_s(&self) -> f64 {
+        self.search_time_s
+    }
+
+    /// Depth of the tip below the taught entry where it first met a surface, m; `None` before
+    /// any contact.
+    pub fn surface_depth_m(&self) -> Option<f64> {
+        self.surface_met_m
+    }
+
+    /// What happened to the part so far: `None` while the task runs.
+    pub fn outcome(&self) -> Option<Outcome> {
+        match self.phase {
+            Phase::Done => Some(Outcome::Inserted),
+            Phase::Failed => Some(
+                self.failure
+                    .as_ref()
+                    .map_or(Outcome::Fault, Failure::outcome),
+            ),
+            _ => None,
+        }
+    }
+
+    /// The tip in the taught hole frame for a flange pose.
+    fn tip_in_hole(&self, base_from_flange: &Isometry3<f64>) -> Isometry3<f64> {
+        self.geometry.base_from_hole.inverse() * base_from_flange * self.geometry.flange_from_tip
     }
 
     /// The current phase.
@@ -438,6 +706,7 @@ impl<C: ContactController> Task<C> {
     pub fn step(&mut self, obs: &Observation, wrench_ext_in_sensor: &Wrench) -> TaskOutput {
         let depth_m = self.depth_m(&obs.base_from_flange);
         let now_s = obs.time_s;
+        let first_cycle = self.start_time_s.is_none();
         let start_s = *self.start_time_s.get_or_insert_with(|| {
             self.start_depth_m = depth_m;
             now_s
@@ -452,9 +721,28 @@ impl<C: ContactController> Task<C> {
         if self.phase.is_terminal() {
             return self.output(Twist::zero(), depth_m);
         }
-        if depth_m >= self.config.target_depth_m {
-            self.phase = Phase::Done;
-            return self.output(Twist::zero(), depth_m);
+        if first_cycle && depth_m > self.config.entry_tolerance_m {
+            return self.fail(
+                Failure::StartsBelowEntry {
+                    depth_m,
+                    tolerance_m: self.config.entry_tolerance_m,
+                },
+                depth_m,
+            );
+        }
+        if depth_m - self.reference_depth_m >= self.config.target_depth_m {
+            if self.touched {
+                self.phase = Phase::Done;
+                return self.output(Twist::zero(), depth_m);
+            }
+            if self.phase != Phase::Verify {
+                // Deep enough, yet nothing was ever touched: an open bore or thin air. Only a
+                // wall found sideways tells them apart.
+                self.phase = Phase::Verify;
+                self.contact_cycles = 0;
+                self.verify_start_in_hole =
+                    Some(self.tip_in_hole(&obs.base_from_flange).translation.vector);
+            }
         }
         let elapsed_s = now_s - start_s;
         if elapsed_s > self.config.timeout_s {
@@ -473,6 +761,8 @@ impl<C: ContactController> Task<C> {
             Phase::OrientationAdjustment | Phase::Insertion => {
                 self.comply(now_s, depth_m, obs, wrench_ext_in_sensor)
             }
+            Phase::Search => self.search(now_s, depth_m, obs, wrench_ext_in_sensor),
+            Phase::Verify => self.verify(depth_m, obs),
             Phase::Done | Phase::Failed => unreachable!("terminal phases returned above"),
         }
     }
@@ -490,6 +780,22 @@ impl<C: ContactController> Task<C> {
             self.contact_cycles = 0;
         }
         if self.contact_cycles >= self.config.contact_confirm_cycles {
+            let tolerance_m = self.config.entry_tolerance_m;
+            if depth_m < -tolerance_m {
+                return self.fail(
+                    Failure::SurfaceAboveEntry {
+                        height_m: -depth_m,
+                        tolerance_m,
+                    },
+                    depth_m,
+                );
+            }
+            // A contact near the entry plane is the surface the depth counts from; one deeper
+            // down is the bore wall of a peg that entered untouched, and the depth keeps
+            // counting from the taught entry.
+            self.reference_depth_m = if depth_m <= tolerance_m { depth_m } else { 0.0 };
+            self.touched = true;
+            self.surface_met_m = Some(depth_m);
             self.phase = Phase::OrientationAdjustment;
             self.contact_depth_m = depth_m;
             self.progress_time_s = now_s;
@@ -512,16 +818,159 @@ impl<C: ContactController> Task<C> {
                 depth_m,
             );
         }
-        // The tip moves along the hole axis while the tool axis turns toward it about the tip:
-        // v_flange = v_tip − ω × r, r = tip − flange origin in {B}.
-        let hole_axis_in_base = self.geometry.base_from_hole.rotation * Vector3::z();
+        let twist = self.move_tip(obs, &(Vector3::z() * self.config.approach_speed_m_per_s));
+        self.output(twist, depth_m)
+    }
+
+    /// The flange twist that moves the tip at `tip_velocity_in_hole` (taught hole frame) while
+    /// the tool axis turns toward the hole axis about the tip: `v_flange = v_tip − ω × r`,
+    /// `r` = tip − flange origin in {B}.
+    fn move_tip(&self, obs: &Observation, tip_velocity_in_hole: &Vector3<f64>) -> Twist {
+        let hole_rotation = self.geometry.base_from_hole.rotation;
+        let hole_axis_in_base = hole_rotation * Vector3::z();
         let base_from_tip = obs.base_from_flange * self.geometry.flange_from_tip;
         let tool_axis_in_base = base_from_tip.rotation * Vector3::z();
         let angular =
             tool_axis_in_base.cross(&hole_axis_in_base) * self.config.approach_align_gain_per_s;
         let r = obs.base_from_flange.rotation * self.geometry.flange_from_tip.translation.vector;
-        let linear = hole_axis_in_base * self.config.approach_speed_m_per_s - angular.cross(&r);
-        self.output(Twist::new(linear, angular), depth_m)
+        let linear = hole_rotation * tip_velocity_in_hole - angular.cross(&r);
+        Twist::new(linear, angular)
+    }
+
+    /// The wall check: the tip moves sideways (taught hole x) until the wall pushes back.
+    fn verify(&mut self, depth_m: f64, obs: &Observation) -> TaskOutput {
+        if self.contact_filtered.force.norm() > self.config.contact_force_n {
+            self.contact_cycles += 1;
+        } else {
+            self.contact_cycles = 0;
+        }
+        if self.contact_cycles >= self.config.contact_confirm_cycles {
+            self.touched = true;
+            self.phase = Phase::Done;
+            return self.output(Twist::zero(), depth_m);
+        }
+        let start = self
+            .verify_start_in_hole
+            .expect("invariant: the verify phase starts with its start point");
+        let here = self.tip_in_hole(&obs.base_from_flange).translation.vector;
+        let travel_m = (here - start).xy().norm();
+        if travel_m > self.config.verify_travel_m {
+            return self.fail(Failure::NoWall { travel_m }, depth_m);
+        }
+        let twist = self.move_tip(obs, &(Vector3::x() * self.config.verify_speed_m_per_s));
+        self.output(twist, depth_m)
+    }
+
+    /// One cycle of the hole search: the admittance controller keeps `F_d` along the tool
+    /// axis and complies in rotation; the tip's position in the entry plane follows the spiral
+    /// (feed-forward along it plus a proportional pull onto it). The search ends when the tip
+    /// sinks `search_drop_m` below the surface it slides on — the hole — and the orientation
+    /// adjustment takes over again; or when the spiral leaves `search_radius_m`.
+    fn search(
+        &mut self,
+        now_s: f64,
+        depth_m: f64,
+        obs: &Observation,
+        wrench_ext_in_sensor: &Wrench,
+    ) -> TaskOutput {
+        /// Pull of the tip onto the spiral, 1/s: corrects the flange's tracking error within a
+        /// few tens of ms without fighting the wrist's compliance.
+        const TRACK_GAIN_PER_S: f64 = 20.0;
+        let control = self.controller.step(&ControlInput {
+            base_from_flange: obs.base_from_flange,
+            wrench_ext_in_sensor: *wrench_ext_in_sensor,
+        });
+        self.wrench_ext_at_control = control.wrench_ext_at_control;
+        if let Some(fault) = control.fault {
+            return self.fail(controller_abort(&fault), depth_m);
+        }
+        let mut search = self
+            .search
+            .expect("invariant: the search phase starts with its state");
+        let dt_s = (now_s - search.last_s).max(0.0);
+        search.last_s = now_s;
+        self.search_time_s += dt_s;
+
+        if depth_m - search.surface_depth_m > self.config.search_drop_m {
+            // Dropped in: back to the paper's phases, depth counted from the surface.
+            self.search = Some(search);
+            self.phase = Phase::OrientationAdjustment;
+            self.contact_depth_m = search.surface_depth_m;
+            self.progress_time_s = now_s;
+            self.progress_depth_m = depth_m;
+            self.settled_since_s = None;
+            return self.output(control.twist_cmd_in_base, depth_m);
+        }
+
+        let b = self.config.search_pitch_m / std::f64::consts::TAU;
+        // A tip that starts to sink is over the hole: hold still and let it drop (moving on
+        // would drag its edge back out over the rim), for up to `settled_hold_s`.
+        let dipping = depth_m - search.surface_depth_m > self.config.search_drop_m / 3.0;
+        let paused = match (dipping, search.paused_since_s) {
+            (false, _) => {
+                search.paused_since_s = None;
+                false
+            }
+            (true, None) => {
+                search.paused_since_s = Some(now_s);
+                true
+            }
+            (true, Some(since)) => now_s - since < self.config.settled_hold_s,
+        };
+        // Arc length ds = b·√(1 + φ²)·dφ, at constant speed along the path.
+        let phi = search.angle_rad;
+        let speed = if paused {
+            0.0
+        } else {
+            self.config.search_speed_m_per_s
+        };
+        search.angle_rad += speed * dt_s / (b * (1.0 + phi * phi).sqrt());
+        let phi = search.angle_rad;
+        let radius_m = b * phi;
+        self.search = Some(search);
+        if radius_m > self.config.search_radius_m
+            || self.search_time_s > self.config.search_timeout_s
+        {
+            return self.fail(
+                Failure::HoleNotFound {
+                    searched_radius_m: radius_m.min(self.config.search_radius_m),
+                    radius_m: self.config.search_radius_m,
+                    search_time_s: self.search_time_s,
+                },
+                depth_m,
+            );
+        }
+        let (sin, cos) = phi.sin_cos();
+        let target = search.centre_in_hole + Vector3::new(radius_m * cos, radius_m * sin, 0.0);
+        let tangent = Vector3::new(cos - phi * sin, sin + phi * cos, 0.0).normalize();
+        let here = self.tip_in_hole(&obs.base_from_flange).translation.vector;
+        let lateral = tangent * speed + (target - here) * TRACK_GAIN_PER_S;
+
+        // The controller's tip velocity, with its entry-plane components replaced.
+        let adm = control.twist_cmd_in_base;
+        let r = obs.base_from_flange.rotation * self.geometry.flange_from_tip.translation.vector;
+        let hole_rotation = self.geometry.base_from_hole.rotation;
+        let tip_in_hole = hole_rotation.inverse() * (adm.linear + adm.angular.cross(&r));
+        let tip_cmd_in_hole = Vector3::new(lateral.x, lateral.y, tip_in_hole.z);
+        let linear = hole_rotation * tip_cmd_in_hole - adm.angular.cross(&r);
+        self.output(Twist::new(linear, adm.angular), depth_m)
+    }
+
+    fn start_search(&mut self, now_s: f64, depth_m: f64, obs: &Observation) {
+        let here = self.tip_in_hole(&obs.base_from_flange).translation.vector;
+        let search = self.search.get_or_insert(Search {
+            centre_in_hole: Vector3::new(here.x, here.y, 0.0),
+            angle_rad: 0.0,
+            surface_depth_m: depth_m,
+            last_s: now_s,
+            paused_since_s: None,
+        });
+        // Resumed after a false drop: same spiral, the surface as it is now.
+        search.surface_depth_m = depth_m;
+        search.last_s = now_s;
+        // The wrist is compressed by F_d on the surface: insertion counts from here.
+        self.reference_depth_m = depth_m;
+        self.phase = Phase::Search;
     }
 
     fn comply(
@@ -542,12 +991,7 @@ impl<C: ContactController> Task<C> {
         });
         self.wrench_ext_at_control = control.wrench_ext_at_control;
         if let Some(fault) = control.fault {
-            return self.fail(
-                Failure::ControllerAbort {
-                    detail: fault.to_string(),
-                },
-                depth_m,
-            );
+            return self.fail(controller_abort(&fault), depth_m);
         }
         let twist = control.twist_cmd_in_base;
 
@@ -555,24 +999,53 @@ impl<C: ContactController> Task<C> {
             self.progress_time_s = now_s;
             self.progress_depth_m = depth_m;
         } else if now_s - self.progress_time_s > self.config.jam_window_s {
-            return self.fail(
+            let w = &self.contact_filtered;
+            let inserted_m = depth_m - self.reference_depth_m;
+            let failure = if w.torque.norm() > self.config.settled_torque_nm
+                && w.force.xy().norm() > self.config.settled_lateral_force_n
+            {
+                Failure::Wedged {
+                    depth_m: inserted_m,
+                    window_s: self.config.jam_window_s,
+                    torque_nm: w.torque.norm(),
+                    lateral_force_n: w.force.xy().norm(),
+                }
+            } else {
                 Failure::Jammed {
-                    depth_m,
+                    depth_m: inserted_m,
                     window_s: self.config.jam_window_s,
                     min_progress_m: self.config.jam_min_progress_m,
-                },
-                depth_m,
-            );
+                }
+            };
+            return self.fail(failure, depth_m);
         }
 
         if self.phase == Phase::OrientationAdjustment {
             let w = &self.contact_filtered;
             let settled = w.torque.norm() < self.config.settled_torque_nm
                 && w.force.xy().norm() < self.config.settled_lateral_force_n;
-            if settled {
-                let since = *self.settled_since_s.get_or_insert(now_s);
+            // While F_d still ramps up the wrist is still being compressed: judge resting or
+            // sinking only at the full force.
+            if settled && self.ramping && self.config.search_radius_m > 0.0 {
+                self.settled_since_s = None;
+            } else if settled {
+                if self.settled_since_s.is_none() {
+                    self.settled_since_s = Some(now_s);
+                    self.settled_depth_m = depth_m;
+                }
+                let since = self.settled_since_s.unwrap_or(now_s);
                 if now_s - since >= self.config.settled_hold_s {
-                    self.phase = Phase::Insertion;
+                    let resting = depth_m - self.contact_depth_m < self.config.insertion_progress_m
+                        && (depth_m - self.settled_depth_m).abs() < self.config.search_drop_m;
+                    if resting && self.config.search_radius_m > 0.0 {
+                        // Pressing on a flat surface with nothing pushing sideways and not
+                        // sinking: the peg is beside the hole, not in it.
+                        self.start_search(now_s, depth_m, obs);
+                        return self.output(twist, depth_m);
+                    }
+                    if !resting {
+                        self.phase = Phase::Insertion;
+                    }
                 }
             } else {
                 self.settled_since_s = None;
@@ -633,10 +1106,21 @@ impl<C: ContactController> Task<C> {
             twist_cmd_in_base,
             phase: self.phase,
             depth_m,
+            inserted_m: depth_m - self.reference_depth_m,
             contact_wrench_at_tip_in_tool: self.contact_filtered,
             wrench_ext_at_control: self.wrench_ext_at_control,
             failure: None,
         }
+    }
+}
+
+fn controller_abort(fault: &admittance::Fault) -> Failure {
+    Failure::ControllerAbort {
+        detail: fault.to_string(),
+        over_force: matches!(
+            fault,
+            admittance::Fault::ForceLimit { .. } | admittance::Fault::TorqueLimit { .. }
+        ),
     }
 }
 
@@ -873,7 +1357,7 @@ mod tests {
         let mut task = Task::new(config, g, controller_pushing(0.0));
         let mut plant = FakePlant {
             time_s: 0.0,
-            base_from_flange: flange_at_depth(&g, -0.01),
+            base_from_flange: flange_at_depth(&g, -0.001),
             // One cycle of 50 N at step 10, then a sustained 5 N from step 100 on.
             wrench_ext_in_sensor: move |t: f64, _| {
                 let step = (t / PERIOD_S).round() as u64;
@@ -934,8 +1418,12 @@ mod tests {
             (held_s - config.settled_hold_s).abs() <= 2.0 * PERIOD_S,
             "{held_s}"
         );
-        assert!(outputs[done].depth_m >= config.target_depth_m);
-        assert!(outputs[done - 1].depth_m < config.target_depth_m);
+        // Insertion counts from where the tip met the surface.
+        assert!(outputs[done].inserted_m >= config.target_depth_m);
+        assert!(outputs[done - 1].inserted_m < config.target_depth_m);
+        let surface = task.surface_depth_m().expect("touched");
+        assert!((outputs[done].depth_m - surface - outputs[done].inserted_m).abs() < 1e-12);
+        assert_eq!(task.outcome(), Some(Outcome::Inserted));
         assert_eq!(outputs[done].twist_cmd_in_base, Twist::zero());
         assert!(task.failure().is_none());
     }
@@ -977,7 +1465,11 @@ mod tests {
     #[test]
     fn no_progress_is_a_jam() {
         let g = geometry();
-        let config = TaskConfig::default();
+        // No search: a peg resting on a surface is then stuck where it is.
+        let config = TaskConfig {
+            search_radius_m: 0.0,
+            ..TaskConfig::default()
+        };
         // The controller commands nothing: the peg sits at the entry with 10 N on it.
         let mut task = Task::new(config.clone(), g, controller_pushing(0.0));
         let mut plant = FakePlant {
@@ -991,6 +1483,7 @@ mod tests {
             matches!(last.failure, Some(Failure::Jammed { .. })),
             "{last:?}"
         );
+        assert_eq!(task.outcome(), Some(Outcome::Jammed));
         let contact = outputs
             .iter()
             .position(|o| o.phase != Phase::Approach)
@@ -1043,7 +1536,7 @@ mod tests {
         let outputs = run(&mut task, &mut plant, 1_000);
         let last = outputs.last().expect("ran");
         assert!(
-            matches!(&last.failure, Some(Failure::ControllerAbort { detail }) if detail.contains("abort limit 100.0 N"))
+            matches!(&last.failure, Some(Failure::ControllerAbort { detail, over_force: true }) if detail.contains("abort limit 100.0 N"))
         );
         assert_eq!(last.twist_cmd_in_base, Twist::zero());
         // Once failed, the task stays failed and commands zero.
@@ -1066,5 +1559,270 @@ mod tests {
             * Isometry3::translation(0.003, -0.002, 0.01)
             * g.flange_from_tip.inverse();
         assert!((task.depth_m(&shifted) - 0.01).abs() < 1e-12);
+    }
+
+    /// A kinematic cell with a real surface: the flange follows the command, but the tip
+    /// cannot go below the entry plane (hole z = 0) except within `hole_radius_m` of the hole
+    /// axis at `hole_xy_m`; on the surface the plant reports `surface_force_n` pushing back.
+    /// Inside the bore, a wall `wall_gap_m` from the axis pushes back with 5 N per 0.1 mm.
+    struct SurfacePlant {
+        time_s: f64,
+        base_from_flange: Isometry3<f64>,
+        geometry: TaskGeometry,
+        surface_z_m: f64,
+        hole_xy_m: [f64; 2],
+        hole_radius_m: f64,
+        surface_force_n: f64,
+        wall_gap_m: Option<f64>,
+        in_bore: bool,
+    }
+
+    impl SurfacePlant {
+        fn new(g: TaskGeometry, start_depth_m: f64) -> Self {
+            Self {
+                time_s: 0.0,
+                base_from_flange: flange_at_depth(&g, start_depth_m),
+                geometry: g,
+                surface_z_m: 0.0,
+                hole_xy_m: [0.0, 0.0],
+                hole_radius_m: 6e-5,
+                surface_force_n: 10.0,
+                wall_gap_m: None,
+                in_bore: false,
+            }
+        }
+
+        fn tip_in_hole(&self) -> Vector3<f64> {
+            (self.geometry.base_from_hole.inverse()
+                * self.base_from_flange
+                * self.geometry.flange_from_tip)
+                .translation
+                .vector
+        }
+
+        fn off_axis(&self, p: &Vector3<f64>) -> Vector3<f64> {
+            Vector3::new(p.x - self.hole_xy_m[0], p.y - self.hole_xy_m[1], 0.0)
+        }
+
+        fn observe(&self) -> (Observation, Wrench) {
+            let p = self.tip_in_hole();
+            let g = &self.geometry;
+            let sensor_from_tip = g.flange_from_sensor.inverse() * g.flange_from_tip;
+            let off = self.off_axis(&p);
+            let mut ext_at_tip_in_hole = Vector3::zeros();
+            if p.z >= self.surface_z_m - 1e-12 && off.norm() > self.hole_radius_m {
+                ext_at_tip_in_hole.z -= self.surface_force_n;
+            }
+            if let Some(gap) = self.wall_gap_m
+                && p.z > self.surface_z_m
+                && off.norm() > gap
+            {
+                ext_at_tip_in_hole -= off.normalize() * (off.norm() - gap) * 5e4;
+            }
+            // The tool frame is aligned with the hole frame in these tests.
+            let w = Wrench::new(ext_at_tip_in_hole, Vector3::zeros()).transformed(&sensor_from_tip);
+            let obs = Observation {
+                time_s: self.time_s,
+                base_from_flange: self.base_from_flange,
+                wrench_raw_in_sensor: w,
+                wrench_age_s: 0.0,
+            };
+            (obs, w)
+        }
+
+        fn command(&mut self, twist: &Twist) {
+            self.base_from_flange
+                .append_translation_mut(&Translation3::from(twist.linear * PERIOD_S));
+            self.time_s += PERIOD_S;
+            let p = self.tip_in_hole();
+            let off = self.off_axis(&p);
+            if p.z > self.surface_z_m && off.norm() > self.hole_radius_m {
+                let hole_rotation = self.geometry.base_from_hole.rotation;
+                let back = if self.in_bore {
+                    // The bore wall holds a tip that is already in: back onto the wall.
+                    off * (1.0 - self.hole_radius_m / off.norm())
+                } else {
+                    // The surface holds the tip: back up along the hole axis.
+                    Vector3::z() * (p.z - self.surface_z_m)
+                };
+                self.base_from_flange
+                    .append_translation_mut(&Translation3::from(-(hole_rotation * back)));
+            }
+            let p = self.tip_in_hole();
+            self.in_bore = p.z > self.surface_z_m + 1e-6;
+        }
+
+        fn run(
+            &mut self,
+            task: &mut Task<ScriptedController>,
+            max_steps: usize,
+        ) -> Vec<TaskOutput> {
+            let mut outputs = Vec::new();
+            for _ in 0..max_steps {
+                let (obs, w) = self.observe();
+                let out = task.step(&obs, &w);
+                self.command(&out.twist_cmd_in_base);
+                let end = out.phase.is_terminal();
+                outputs.push(out);
+                if end {
+                    break;
+                }
+            }
+            outputs
+        }
+    }
+
+    fn phases(outputs: &[TaskOutput]) -> Vec<Phase> {
+        let mut seen: Vec<Phase> = Vec::new();
+        for o in outputs {
+            if seen.last() != Some(&o.phase) {
+                seen.push(o.phase);
+            }
+        }
+        seen
+    }
+
+    #[test]
+    fn a_peg_beside_the_hole_searches_drops_in_and_inserts() {
+        let g = geometry();
+        let config = TaskConfig::default();
+        let mut task = Task::new(config.clone(), g, controller_pushing(0.01));
+        let mut plant = SurfacePlant::new(g, -0.001);
+        plant.hole_xy_m = [0.0010, -0.0006];
+        let outputs = plant.run(&mut task, 200_000);
+        let seen = phases(&outputs);
+        assert_eq!(
+            seen,
+            [
+                Phase::Approach,
+                Phase::OrientationAdjustment,
+                Phase::Search,
+                Phase::OrientationAdjustment,
+                Phase::Insertion,
+                Phase::Done
+            ],
+            "{:?}",
+            task.failure()
+        );
+        assert_eq!(task.outcome(), Some(Outcome::Inserted));
+        // The spiral reached the hole's radius at the configured speed and pitch: its path
+        // to radius r is about π r² / pitch long.
+        let r = (1.0e-3f64.powi(2) + 0.6e-3f64.powi(2)).sqrt();
+        let path_s =
+            std::f64::consts::PI * r * r / config.search_pitch_m / config.search_speed_m_per_s;
+        let t = task.search_time_s();
+        assert!(t > 0.5 * path_s && t < 1.5 * path_s, "{t} s vs {path_s} s");
+        let last = outputs.last().expect("ran");
+        assert!(last.inserted_m >= config.target_depth_m);
+        // The tip ends in the hole, on its axis.
+        let tip = plant.tip_in_hole();
+        assert!(
+            plant.off_axis(&tip).norm() <= plant.hole_radius_m,
+            "{tip:?}"
+        );
+    }
+
+    #[test]
+    fn no_hole_within_the_search_radius_is_hole_not_found() {
+        let g = geometry();
+        let config = TaskConfig {
+            search_radius_m: 0.0005,
+            ..TaskConfig::default()
+        };
+        let mut task = Task::new(config.clone(), g, controller_pushing(0.01));
+        let mut plant = SurfacePlant::new(g, -0.001);
+        plant.hole_xy_m = [0.005, 0.0];
+        let outputs = plant.run(&mut task, 200_000);
+        let last = outputs.last().expect("ran");
+        let Some(Failure::HoleNotFound {
+            searched_radius_m,
+            search_time_s,
+            ..
+        }) = last.failure.clone()
+        else {
+            panic!("expected HoleNotFound, got {:?}", last.failure);
+        };
+        assert!((searched_radius_m - 0.0005).abs() < 1e-12);
+        assert!(search_time_s > 0.0 && (search_time_s - task.search_time_s()).abs() < 1e-12);
+        assert_eq!(task.outcome(), Some(Outcome::HoleNotFound));
+        assert_eq!(last.twist_cmd_in_base, Twist::zero());
+        // A compressed wrist on the surface is not insertion depth.
+        assert!(last.inserted_m.abs() < 1e-3, "{}", last.inserted_m);
+    }
+
+    #[test]
+    fn a_tip_that_starts_below_the_taught_entry_is_refused_before_moving() {
+        let g = geometry();
+        let config = TaskConfig::default();
+        let mut task = Task::new(config, g, controller_pushing(0.01));
+        let mut plant = SurfacePlant::new(g, 0.045);
+        plant.hole_radius_m = 1.0; // no surface: the peg "is" 45 mm deep
+        let outputs = plant.run(&mut task, 10);
+        assert_eq!(outputs.len(), 1, "fails on the first cycle");
+        assert!(
+            matches!(outputs[0].failure, Some(Failure::StartsBelowEntry { .. })),
+            "{:?}",
+            outputs[0].failure
+        );
+        assert_eq!(outputs[0].twist_cmd_in_base, Twist::zero());
+        assert_eq!(task.outcome(), Some(Outcome::Fault));
+        let msg = task.failure().expect("failed").to_string();
+        assert!(msg.contains("cell geometry is wrong"), "{msg}");
+    }
+
+    #[test]
+    fn a_surface_far_above_the_taught_entry_is_a_cell_error() {
+        let g = geometry();
+        let mut task = Task::new(TaskConfig::default(), g, controller_pushing(0.01));
+        let mut plant = SurfacePlant::new(g, -0.02);
+        plant.surface_z_m = -0.01;
+        plant.hole_xy_m = [0.01, 0.0];
+        let outputs = plant.run(&mut task, 100_000);
+        let last = outputs.last().expect("ran");
+        assert!(
+            matches!(last.failure, Some(Failure::SurfaceAboveEntry { height_m, .. }) if (height_m - 0.01).abs() < 1e-4),
+            "{:?}",
+            last.failure
+        );
+        assert_eq!(task.outcome(), Some(Outcome::HoleNotFound));
+    }
+
+    #[test]
+    fn reaching_depth_untouched_succeeds_only_against_a_bore_wall() {
+        let g = geometry();
+        let config = TaskConfig::default();
+        // An open bore: nothing is touched on the way down; the wall pushes back from 0.02 mm
+        // off the axis and holds the tip 0.1 mm off it.
+        let mut task = Task::new(config.clone(), g, controller_pushing(0.01));
+        let mut plant = SurfacePlant::new(g, -0.002);
+        plant.hole_radius_m = 1e-4;
+        plant.wall_gap_m = Some(2e-5);
+        let outputs = plant.run(&mut task, 100_000);
+        assert_eq!(
+            phases(&outputs),
+            [Phase::Approach, Phase::Verify, Phase::Done],
+            "{:?}",
+            task.failure()
+        );
+        assert_eq!(task.outcome(), Some(Outcome::Inserted));
+        assert_eq!(task.surface_depth_m(), None, "no surface was met");
+
+        // Thin air: no wall within the check's travel.
+        let mut task = Task::new(config.clone(), g, controller_pushing(0.01));
+        let mut plant = SurfacePlant::new(g, -0.002);
+        plant.hole_radius_m = 1.0;
+        let outputs = plant.run(&mut task, 100_000);
+        let last = outputs.last().expect("ran");
+        assert!(
+            matches!(last.failure, Some(Failure::NoWall { travel_m }) if travel_m > config.verify_travel_m),
+            "{:?}",
+            last.failure
+        );
+        assert_eq!(task.outcome(), Some(Outcome::HoleNotFound));
+        assert!(
+            last.failure
+                .as_ref()
+                .is_some_and(|f| f.to_string().contains("peghole teach"))
+        );
     }
 }

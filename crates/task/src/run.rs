@@ -16,7 +16,7 @@ use nalgebra::Isometry3;
 use serde::Serialize;
 
 use crate::insertion::{
-    ContactController, Failure, Phase, Task, TaskConfig, TaskGeometry, TaskOutput,
+    ContactController, Failure, Outcome, Phase, Task, TaskConfig, TaskGeometry, TaskOutput,
 };
 use crate::plant::{Observation, Plant, PlantError};
 
@@ -86,10 +86,17 @@ pub struct PhaseSpan {
 /// What a run measured.
 #[derive(Debug, Clone, PartialEq)]
 pub struct RunReport {
-    /// The task reached the target depth.
+    /// The task reached the target depth after a contact ([`Outcome::Inserted`]).
     pub success: bool,
+    /// What happened to the part; [`Outcome::Fault`] for a run the plant stopped.
+    pub outcome: Outcome,
     /// Why the task failed, if it did.
     pub failure: Option<Failure>,
+    /// Time spent searching for the hole, s (0 when the peg found it by itself).
+    pub search_time_s: f64,
+    /// Where the tip first met a surface: its depth below the taught entry, m (`None`: no
+    /// contact).
+    pub surface_depth_m: Option<f64>,
     /// The phase timeline.
     pub phases: Vec<PhaseSpan>,
     /// Control cycles run.
@@ -106,8 +113,11 @@ pub struct RunReport {
     pub final_force_n: f64,
     /// Largest contact-wrench torque magnitude at the tip (filtered), N·m.
     pub max_torque_at_tip_nm: f64,
-    /// The tip depth below the hole entry on the last cycle, m (from the flange pose).
+    /// The insertion depth on the last cycle, m: below where the tip met the surface
+    /// ([`TaskOutput::inserted_m`]), never the wrist's compression on a surface.
     pub final_depth_m: f64,
+    /// The tip depth below the taught entry on the last cycle, m (from the flange pose).
+    pub final_tip_depth_m: f64,
     /// Flange pose on the last cycle.
     pub final_base_from_flange: Isometry3<f64>,
 }
@@ -215,6 +225,7 @@ struct LoopState {
     final_force_n: f64,
     max_torque_at_tip_nm: f64,
     final_depth_m: f64,
+    final_tip_depth_m: f64,
     final_base_from_flange: Isometry3<f64>,
 }
 
@@ -233,6 +244,7 @@ impl LoopState {
             final_force_n: 0.0,
             max_torque_at_tip_nm: 0.0,
             final_depth_m: 0.0,
+            final_tip_depth_m: 0.0,
             final_base_from_flange: Isometry3::identity(),
         }
     }
@@ -268,8 +280,9 @@ impl LoopState {
             let message = match &out.failure {
                 Some(f) => format!("phase {} at t = {t:.3} s: {f}", out.phase),
                 None => format!(
-                    "phase {} at t = {t:.3} s, depth {:.2} mm",
+                    "phase {} at t = {t:.3} s, depth {:.2} mm (tip {:.2} mm below the taught entry)",
                     out.phase,
+                    out.inserted_m * 1e3,
                     out.depth_m * 1e3
                 ),
             };
@@ -291,7 +304,8 @@ impl LoopState {
         self.max_torque_at_tip_nm = self
             .max_torque_at_tip_nm
             .max(out.contact_wrench_at_tip_in_tool.torque.norm());
-        self.final_depth_m = out.depth_m;
+        self.final_depth_m = out.inserted_m;
+        self.final_tip_depth_m = out.depth_m;
         self.final_base_from_flange = obs.base_from_flange;
 
         sink.cycle(&CycleView {
@@ -309,7 +323,10 @@ impl LoopState {
         }
         RunReport {
             success: task.phase() == Phase::Done,
+            outcome: task.outcome().unwrap_or(Outcome::Fault),
             failure: task.failure().cloned(),
+            search_time_s: task.search_time_s(),
+            surface_depth_m: task.surface_depth_m(),
             phases: self.phases.clone(),
             steps: self.steps,
             plant_time_s: self.last_time_s - self.first_time_s.unwrap_or(self.last_time_s),
@@ -319,6 +336,7 @@ impl LoopState {
             final_force_n: self.final_force_n,
             max_torque_at_tip_nm: self.max_torque_at_tip_nm,
             final_depth_m: self.final_depth_m,
+            final_tip_depth_m: self.final_tip_depth_m,
             final_base_from_flange: self.final_base_from_flange,
         }
     }
