@@ -328,37 +328,42 @@ fn a_hole_beyond_the_search_radius_ends_hole_not_found_with_exit_2() {
 
 #[test]
 fn a_peg_beside_an_unchamfered_hole_searches_and_inserts() {
-    // 1 mm off the axis of a hole with no chamfer: without a search the peg would sit on the
-    // surface; with it, it finds the hole and inserts.
+    // 1, 2 and 2.5 mm off the axis of a hole with no chamfer: without a search the peg would
+    // sit on the surface; with it, it finds the hole and inserts.
     let dir = tempfile::tempdir().expect("tempdir");
-    let path = write(
-        dir.path(),
-        "off.toml",
-        "[sim.geometry]\nchamfer_m = 0.0\n[sim.initial]\nlateral_error_in_base_m = [0.001, 0.0]\n",
-    );
-    let output = peghole()
-        .args(["insert", "--sim", "--json", "--no-log", "--scenario"])
-        .arg(&path)
-        .output()
-        .expect("runs");
-    let j = json_of(&output);
-    assert_eq!(output.status.code(), Some(0), "{j:#}");
-    assert_eq!(j["outcome"], "inserted", "{j:#}");
-    assert!(
-        j["search_time_s"].as_f64().expect("search time") > 0.0,
-        "{j:#}"
-    );
-    let names: Vec<&str> = j["phases"]
-        .as_array()
-        .expect("phases")
-        .iter()
-        .filter_map(|p| p["name"].as_str())
-        .collect();
-    assert!(names.contains(&"search"), "{names:?}");
-    assert!(
-        j["true_depth_m"].as_f64().expect("true depth") >= 0.025,
-        "{j:#}"
-    );
+    for lateral_mm in [1.0, 2.0, 2.5] {
+        let path = write(
+            dir.path(),
+            "off.toml",
+            &format!(
+                "[sim.geometry]\nchamfer_m = 0.0\n[sim.initial]\nlateral_error_in_base_m = [{}, 0.0]\n",
+                lateral_mm * 1e-3
+            ),
+        );
+        let output = peghole()
+            .args(["insert", "--sim", "--json", "--no-log", "--scenario"])
+            .arg(&path)
+            .output()
+            .expect("runs");
+        let j = json_of(&output);
+        assert_eq!(output.status.code(), Some(0), "{lateral_mm} mm: {j:#}");
+        assert_eq!(j["outcome"], "inserted", "{lateral_mm} mm: {j:#}");
+        assert!(
+            j["search_time_s"].as_f64().expect("search time") > 0.0,
+            "{lateral_mm} mm: {j:#}"
+        );
+        let names: Vec<&str> = j["phases"]
+            .as_array()
+            .expect("phases")
+            .iter()
+            .filter_map(|p| p["name"].as_str())
+            .collect();
+        assert!(names.contains(&"search"), "{lateral_mm} mm: {names:?}");
+        assert!(
+            j["true_depth_m"].as_f64().expect("true depth") >= 0.025,
+            "{lateral_mm} mm: {j:#}"
+        );
+    }
 }
 
 #[test]

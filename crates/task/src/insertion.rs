@@ -118,6 +118,13 @@ pub struct TaskConfig {
     pub search_speed_m_per_s: f64,
     /// The search gives up after this long, s.
     pub search_timeout_s: f64,
+    /// Contact force along the tool axis while searching, N (the controller's `F_d` is scaled
+    /// to it; full `F_d` again once the tip drops in). 3 N, the contact threshold: a third of
+    /// the insertion force cuts the friction that drags a compliant tip behind the spiral and
+    /// the force that hooks the peg's edge on the rim, and still seats the peg once it is over
+    /// the hole. In simulation (no chamfer, 1 / 2 / 2.5 mm off) the search found the hole at
+    /// 3 N in all three cases; at the full 10 N it missed the 2 and 2.5 mm ones.
+    pub search_force_n: f64,
     /// The search has found the hole when the tip sinks this far below the surface it slides
     /// on, m. 0.3 mm: well above the changes of the wrist's compression as friction varies, and
     /// below a chamfer's depth.
@@ -155,6 +162,7 @@ impl Default for TaskConfig {
             search_pitch_m: 0.0001,
             search_speed_m_per_s: 0.01,
             search_timeout_s: 40.0,
+            search_force_n: 3.0,
             search_drop_m: 0.0003,
             verify_travel_m: 0.002,
             verify_speed_m_per_s: 0.002,
@@ -208,6 +216,7 @@ impl TaskConfig {
             ("search_pitch_m", self.search_pitch_m),
             ("search_speed_m_per_s", self.search_speed_m_per_s),
             ("search_timeout_s", self.search_timeout_s),
+            ("search_force_n", self.search_force_n),
             ("search_drop_m", self.search_drop_m),
             ("verify_travel_m", self.verify_travel_m),
             ("verify_speed_m_per_s", self.verify_speed_m_per_s),
@@ -891,8 +900,16 @@ impl<C: ContactController> Task<C> {
         search.last_s = now_s;
         self.search_time_s += dt_s;
 
+        // The wrist relaxes to the lighter search force: the surface is the highest the tip
+        // has been since.
+        search.surface_depth_m = search.surface_depth_m.min(depth_m);
         if depth_m - search.surface_depth_m > self.config.search_drop_m {
-            // Dropped in: back to the paper's phases, depth counted from the surface.
+            // Dropped in: back to the paper's phases at full force, depth counted from the
+            // surface.
+            if let Some(full) = self.full_setpoint {
+                self.controller.set_setpoint(full);
+            }
+            self.reference_depth_m = search.surface_depth_m;
             self.search = Some(search);
             self.phase = Phase::OrientationAdjustment;
             self.contact_depth_m = search.surface_depth_m;
@@ -968,6 +985,18 @@ impl<C: ContactController> Task<C> {
         // Resumed after a false drop: same spiral, the surface as it is now.
         search.surface_depth_m = depth_m;
         search.last_s = now_s;
+        // Slide at a lighter push: less friction to drag the tip off the spiral, less force to
+        // hook its edge on the rim.
+        if let Some(full) = self.full_setpoint {
+            let magnitude = full.wrench_desired().to_vector6().norm();
+            if magnitude > self.config.search_force_n {
+                let v =
+                    full.wrench_desired().to_vector6() * (self.config.search_force_n / magnitude);
+                if let Ok(sp) = Setpoint::new(Wrench::from_vector6(&v), full.twist_desired()) {
+                    self.controller.set_setpoint(sp);
+                }
+            }
+        }
         // The wrist is compressed by F_d on the surface: insertion counts from here.
         self.reference_depth_m = depth_m;
         self.phase = Phase::Search;
@@ -1412,10 +1441,11 @@ mod tests {
         let insertion = first(Phase::Insertion).expect("insertion");
         let done = first(Phase::Done).expect("done");
         assert!(contact < insertion && insertion < done);
-        // Settled from the contact cycle on: the hold time decides the switch.
+        // Settled from the contact cycle on: once F_d has ramped up, the hold time decides
+        // the switch (and the peg is sinking, so it is insertion, not a search).
         let held_s = (insertion - contact) as f64 * PERIOD_S;
         assert!(
-            (held_s - config.settled_hold_s).abs() <= 2.0 * PERIOD_S,
+            (held_s - config.force_ramp_s - config.settled_hold_s).abs() <= 2.0 * PERIOD_S,
             "{held_s}"
         );
         // Insertion counts from where the tip met the surface.
