@@ -336,6 +336,31 @@ pub enum ConfigError {
         /// The unit text or code.
         unit: String,
     },
+    /// The HTTP reply to `GET /netftapi2.xml` is not `200`.
+    #[error("GET /netftapi2.xml: {status_line:?}")]
+    HttpStatus {
+        /// The reply's first line (at most [`MAX_HTTP_REPLY_LEN`] bytes of it).
+        status_line: String,
+    },
+}
+
+/// The most bytes of an HTTP reply to `GET /netftapi2.xml` that are read: a real page is a
+/// few kB, and 64 KiB is pynetft's limit too.
+pub const MAX_HTTP_REPLY_LEN: usize = 64 * 1024;
+
+/// Reads counts per unit from a whole HTTP reply to `GET /netftapi2.xml` (status line,
+/// headers, body): the status must be `200`, the body is [`parse_netftapi2`]'s. Bytes past
+/// [`MAX_HTTP_REPLY_LEN`] are ignored.
+pub fn parse_http_reply(reply: &[u8]) -> Result<CountsPerUnit, ConfigError> {
+    let reply = &reply[..reply.len().min(MAX_HTTP_REPLY_LEN)];
+    let text = String::from_utf8_lossy(reply);
+    let status_line = text.lines().next().unwrap_or("");
+    if status_line.split_whitespace().nth(1) != Some("200") {
+        return Err(ConfigError::HttpStatus {
+            status_line: status_line.to_owned(),
+        });
+    }
+    parse_netftapi2(&text)
 }
 
 fn newtons_per(unit: &str) -> Option<f64> {

@@ -7,8 +7,8 @@ use tokio::net::{TcpStream, UdpSocket};
 
 use super::{ClientError, timed};
 use crate::netft::{
-    CALINFO_REPLY_LEN, CalInfo, CountsPerUnit, FtStatus, RdtCommand, RdtRecord, RdtRequest,
-    SequenceEvent, SequenceTracker, encode_readcalinfo, parse_netftapi2,
+    ConfigError, MAX_HTTP_REPLY_LEN, CALINFO_REPLY_LEN, CalInfo, CountsPerUnit, FtStatus, RdtCommand, RdtRecord, RdtRequest,
+    SequenceEvent, SequenceTracker, encode_readcalinfo, parse_http_reply,
 };
 
 /// Malformed datagrams in a row before the stream counts as broken (pynetft uses 10 too).
@@ -231,29 +231,22 @@ pub async fn fetch_counts_http(
     )
     .await?;
     let mut body = Vec::new();
-    // A real page is a few kB; 64 KiB is pynetft's limit too.
     timed(
         &peer,
         "HTTP reply",
         timeout,
-        (&mut stream).take(64 * 1024).read_to_end(&mut body),
+        (&mut stream)
+            .take(MAX_HTTP_REPLY_LEN as u64)
+            .read_to_end(&mut body),
     )
     .await?;
-    let text = String::from_utf8_lossy(&body);
-    let status_ok = text
-        .lines()
-        .next()
-        .is_some_and(|l| l.split_whitespace().nth(1) == Some("200"));
-    if !status_ok {
-        return Err(ClientError::Protocol {
+    parse_http_reply(&body).map_err(|source| match source {
+        ConfigError::HttpStatus { status_line } => ClientError::Protocol {
             peer,
-            detail: format!(
-                "GET /netftapi2.xml: {:?}",
-                text.lines().next().unwrap_or("")
-            ),
-        });
-    }
-    parse_netftapi2(&text).map_err(|source| ClientError::Config { peer, source })
+            detail: format!("GET /netftapi2.xml: {status_line:?}"),
+        },
+        source => ClientError::Config { peer, source },
+    })
 }
 
 /// Reads counts per unit with READCALINFO over the TCP command interface (port 49151).
