@@ -91,6 +91,25 @@ pub enum ReadError {
         /// The reader's error.
         source: mcap::McapError,
     },
+    /// An index entry or record declares a length that runs past the end of the file or past
+    /// the reader's cap ([`crate::read::MAX_RECORD_LEN`]).
+    #[error(
+        "{}: {what} at byte {offset} declares {length} bytes, but the file has {file_len} \
+         (or the record is over the reader's cap)",
+        path.display()
+    )]
+    BadLength {
+        /// The file.
+        path: PathBuf,
+        /// The kind of record (`chunk`, `metadata`, `attachment`).
+        what: &'static str,
+        /// Its byte offset in the file.
+        offset: u64,
+        /// The length it declares, bytes.
+        length: u64,
+        /// The file's length, bytes.
+        file_len: u64,
+    },
     /// A channel the operation needs is not in the file.
     #[error("{} has no channel {topic} (channels: {present})", path.display())]
     MissingChannel {

@@ -1,14 +1,25 @@
 //! Reading a log back: what `peghole log info`, `plot` and `calibrate --from-log` need.
 //!
-//! The file is read into memory whole and checked (magic bytes at both ends, the summary,
-//! chunk CRCs as messages are read). A file that is not MCAP, truncated, damaged, or lacks a
-//! channel gives a [`ReadError`] naming the problem; nothing here panics on file content.
+//! The file is streamed, never read whole: opening it reads the magic bytes at both ends and
+//! the summary (footer → summary section); each pass over the messages reads the data section
+//! front to back through a buffered reader, chunk CRCs and the data-section CRC checked as it
+//! goes. Memory is bounded by [`MAX_RECORD_LEN`] (the largest record or chunk piece held at
+//! once), not by the file's size. Every length the file declares — a chunk, a record, an index
+//! entry — is checked against the file's length and that cap before anything is allocated. A
+//! file that is not MCAP, truncated, damaged, or lacks a channel gives a [`ReadError`] naming
+//! the problem; nothing here panics on file content.
+//!
+//! [`LogFile::for_each_cycle`] visits the cycle records one at a time, for callers that must
+//! not hold a long run in memory; [`LogFile::cycles`] collects them.
 
 use std::collections::BTreeMap;
+use std::fs::File;
+use std::io::{BufReader, Cursor, Read, Seek, SeekFrom};
 use std::path::{Path, PathBuf};
+use std::sync::Arc;
 
-use mcap::read::Options;
-use mcap::{MAGIC, Message, MessageStream, Summary};
+use mcap::sans_io::{LinearReaderOptions, SummaryReadEvent, SummaryReader, SummaryReaderOptions};
+use mcap::{MAGIC, Message, Summary};
 use serde::Serialize;
 
 use crate::cdr::decode_wrench_stamped;
@@ -17,10 +28,36 @@ use crate::json::{CalibSampleJson, CycleIn};
 use crate::record::{CalibSample, CycleRecord};
 use crate::writer::{METADATA_RUN, TOPIC_CALIB, TOPIC_CYCLE};
 
-/// An MCAP log in memory, its summary checked.
+/// The largest record (or chunk header, or decompressed record inside a chunk) the reader
+/// holds in memory, bytes. peghole's records are a few kB (a cycle record is ≈ 1 kB of JSON;
+/// the config and calibration attachments a few kB) and its chunks are closed at phase changes
+/// or at the mcap writer's default chunk size (768 KiB); 64 MiB leaves room for other
+/// writers' files while keeping a crafted length (a chunk that declares 2^40 bytes) from
+/// turning into an allocation.
+pub const MAX_RECORD_LEN: usize = 64 * 1024 * 1024;
+
+/// Bytes buffered per read from the file.
+const READ_BUFFER_LEN: usize = 256 * 1024;
+
+/// Footer record (opcode, length, summary start, summary offset start, CRC) and end magic.
+const FOOTER_AND_MAGIC_LEN: u64 = 1 + 8 + 8 + 8 + 4 + MAGIC.len() as u64;
+
+/// Where the log's bytes come from.
+enum Source {
+    File(PathBuf),
+    Memory(Arc<[u8]>),
+}
+
+/// A byte source the reader can seek in.
+trait ReadSeek: Read + Seek {}
+impl<T: Read + Seek> ReadSeek for T {}
+
+/// An MCAP log, its ends and its summary checked; messages are streamed from the file on
+/// each pass.
 pub struct LogFile {
     path: PathBuf,
-    bytes: Vec<u8>,
+    source: Source,
+    len: u64,
     summary: Option<Summary>,
 }
 
@@ -124,40 +161,160 @@ impl LogInfo {
 }
 
 impl LogFile {
-    /// Reads and checks `path`.
+    /// Opens and checks `path`: the magic bytes at both ends and the summary. Reads a few
+    /// kB, whatever the file's size.
     pub fn open(path: &Path) -> Result<LogFile, ReadError> {
-        let bytes = std::fs::read(path).map_err(|source| ReadError::Io {
+        let io = |source| ReadError::Io {
             path: path.to_owned(),
             source,
-        })?;
-        Self::from_bytes(bytes, path)
+        };
+        let file = File::open(path).map_err(io)?;
+        let len = file.metadata().map_err(io)?.len();
+        Self::check(Source::File(path.to_owned()), len, path)
     }
 
     /// Checks an in-memory file; `path` names it in errors.
     pub fn from_bytes(bytes: Vec<u8>, path: &Path) -> Result<LogFile, ReadError> {
-        let path = path.to_owned();
-        if !bytes.starts_with(MAGIC) {
-            return Err(ReadError::NotMcap { path });
-        }
-        if bytes.len() < 2 * MAGIC.len() || !bytes.ends_with(MAGIC) {
-            return Err(ReadError::Truncated {
-                len: bytes.len(),
-                path,
+        let len = bytes.len() as u64;
+        Self::check(Source::Memory(bytes.into()), len, path)
+    }
+
+    fn check(source: Source, len: u64, path: &Path) -> Result<LogFile, ReadError> {
+        let mut file = LogFile {
+            path: path.to_owned(),
+            source,
+            len,
+            summary: None,
+        };
+        let mut r = file.reader()?;
+        let mut start = [0u8; MAGIC.len()];
+        let got = read_up_to(&mut r, &mut start).map_err(|e| file.io(e))?;
+        if start[..got] != MAGIC[..] {
+            return Err(ReadError::NotMcap {
+                path: file.path.clone(),
             });
         }
-        let summary = match Summary::read(&bytes) {
-            Ok(s) => s,
-            Err(source) => return Err(ReadError::Corrupt { path, source }),
+        let truncated = || ReadError::Truncated {
+            len: usize::try_from(len).unwrap_or(usize::MAX),
+            path: path.to_owned(),
         };
-        check_data_crc(&bytes).map_err(|source| ReadError::Corrupt {
-            path: path.clone(),
-            source,
-        })?;
-        Ok(LogFile {
-            path,
-            bytes,
-            summary,
+        if len < 2 * MAGIC.len() as u64 {
+            return Err(truncated());
+        }
+        let mut end = [0u8; MAGIC.len()];
+        r.seek(SeekFrom::Start(len - MAGIC.len() as u64))
+            .and_then(|_| r.read_exact(&mut end))
+            .map_err(|e| file.io(e))?;
+        if end != MAGIC {
+            return Err(truncated());
+        }
+        if len < MAGIC.len() as u64 + FOOTER_AND_MAGIC_LEN {
+            return Err(file.corrupt(mcap::McapError::BadFooter));
+        }
+        let summary = file.read_summary(&mut r)?;
+        drop(r);
+        file.summary = summary;
+        file.check_indexes()?;
+        Ok(file)
+    }
+
+    /// A fresh reader over the file, at its start.
+    fn reader(&self) -> Result<Box<dyn ReadSeek + '_>, ReadError> {
+        Ok(match &self.source {
+            Source::File(p) => Box::new(BufReader::with_capacity(
+                READ_BUFFER_LEN,
+                File::open(p).map_err(|e| self.io(e))?,
+            )),
+            Source::Memory(b) => Box::new(Cursor::new(&b[..])),
         })
+    }
+
+    fn io(&self, source: std::io::Error) -> ReadError {
+        ReadError::Io {
+            path: self.path.clone(),
+            source,
+        }
+    }
+
+    /// Drives mcap's sans-I/O summary reader: the footer, then the summary section.
+    fn read_summary(&self, r: &mut dyn ReadSeek) -> Result<Option<Summary>, ReadError> {
+        let mut reader = SummaryReader::new_with_options(
+            SummaryReaderOptions::default()
+                .with_file_size(self.len)
+                .with_record_length_limit(MAX_RECORD_LEN),
+        );
+        while let Some(event) = reader.next_event() {
+            match event.map_err(|e| self.corrupt(e))? {
+                SummaryReadEvent::ReadRequest(need) => {
+                    let n = read_retrying(r, reader.insert(need)).map_err(|e| self.io(e))?;
+                    reader.notify_read(n);
+                }
+                SummaryReadEvent::SeekRequest(to) => {
+                    let at = r.seek(to).map_err(|e| self.io(e))?;
+                    reader.notify_seeked(at);
+                }
+            }
+        }
+        Ok(reader.finish())
+    }
+
+    /// Every chunk, metadata and attachment the summary points at lies inside the file.
+    fn check_indexes(&self) -> Result<(), ReadError> {
+        let Some(summary) = &self.summary else {
+            return Ok(());
+        };
+        let spans = summary
+            .chunk_indexes
+            .iter()
+            .map(|c| ("chunk", c.chunk_start_offset, c.chunk_length))
+            .chain(
+                summary
+                    .metadata_indexes
+                    .iter()
+                    .map(|m| ("metadata", m.offset, m.length)),
+            )
+            .chain(
+                summary
+                    .attachment_indexes
+                    .iter()
+                    .map(|a| ("attachment", a.offset, a.length)),
+            );
+        for (what, offset, length) in spans {
+            if offset.checked_add(length).is_none_or(|end| end > self.len) {
+                return Err(ReadError::BadLength {
+                    path: self.path.clone(),
+                    what,
+                    offset,
+                    length,
+                    file_len: self.len,
+                });
+            }
+        }
+        Ok(())
+    }
+
+    /// The whole record an index entry points at, its length checked against the file and
+    /// [`MAX_RECORD_LEN`].
+    fn record_at(&self, what: &'static str, offset: u64, length: u64) -> Result<Vec<u8>, ReadError> {
+        let bad = || ReadError::BadLength {
+            path: self.path.clone(),
+            what,
+            offset,
+            length,
+            file_len: self.len,
+        };
+        if offset.checked_add(length).is_none_or(|end| end > self.len) {
+            return Err(bad());
+        }
+        let n = usize::try_from(length)
+            .ok()
+            .filter(|n| *n <= MAX_RECORD_LEN)
+            .ok_or_else(bad)?;
+        let mut r = self.reader()?;
+        r.seek(SeekFrom::Start(offset)).map_err(|e| self.io(e))?;
+        let mut record = vec![0; n];
+        r.read_exact(&mut record).map_err(|e| self.io(e))?;
+        Ok(record)
     }
 
     /// The file's path.
@@ -172,13 +329,18 @@ impl LogFile {
         }
     }
 
-    /// Every message in file order, chunk CRCs checked.
+    /// Every message in file order, streamed: each chunk's CRC is checked before any of its
+    /// messages is yielded (so a damaged chunk is reported as damaged, not as a message that
+    /// does not decode), the data-section CRC at its end; chunks and records are capped at
+    /// [`MAX_RECORD_LEN`].
     fn messages(
         &self,
     ) -> Result<impl Iterator<Item = Result<Message<'static>, ReadError>> + '_, ReadError> {
-        let stream =
-            MessageStream::new_with_options(&self.bytes, Options::ValidateChunkCrcs.into())
-                .map_err(|e| self.corrupt(e))?;
+        let options = LinearReaderOptions::default()
+            .with_prevalidate_chunk_crcs(true)
+            .with_validate_data_section_crc(true)
+            .with_record_length_limit(MAX_RECORD_LEN);
+        let stream = mcap::io::MessageReader::new_with_options(self.reader()?, options);
         Ok(stream.map(|m| m.map_err(|e| self.corrupt(e))))
     }
 
@@ -222,7 +384,9 @@ impl LogFile {
         };
         for index in &summary.metadata_indexes {
             if index.name == METADATA_RUN {
-                let m = mcap::read::metadata(&self.bytes, index).map_err(|e| self.corrupt(e))?;
+                let record = self.record_at("metadata", index.offset, index.length)?;
+                let m = mcap::read::metadata(&record, &at_start(index))
+                    .map_err(|e| self.corrupt(e))?;
                 return Ok(Some(m.metadata));
             }
         }
@@ -252,15 +416,22 @@ impl LogFile {
 
     /// The cycle records on `/control/cycle`, in file order.
     pub fn cycles(&self) -> Result<Vec<CycleRecord>, ReadError> {
-        self.require(TOPIC_CYCLE)?;
         let mut out = Vec::new();
+        self.for_each_cycle(|c| out.push(c))?;
+        Ok(out)
+    }
+
+    /// Calls `visit` with each cycle record on `/control/cycle`, in file order, holding one
+    /// at a time: a long run's log costs its largest chunk piece in memory, not its length.
+    pub fn for_each_cycle(&self, mut visit: impl FnMut(CycleRecord)) -> Result<(), ReadError> {
+        self.require(TOPIC_CYCLE)?;
         for m in self.messages()? {
             let m = m?;
             if m.channel.topic == TOPIC_CYCLE {
-                out.push(self.decode_cycle(&m)?);
+                visit(self.decode_cycle(&m)?);
             }
         }
-        Ok(out)
+        Ok(())
     }
 
     /// The static calibration samples on `/calib/sample`, in file order.
@@ -392,15 +563,29 @@ impl LogFile {
 
     fn library(&self) -> String {
         // The header is the first record, right after the magic.
-        mcap::read::LinearReader::new(&self.bytes)
-            .ok()
-            .and_then(|mut r| r.next())
-            .and_then(|r| r.ok())
-            .and_then(|r| match r {
-                mcap::records::Record::Header(h) => Some(h.library),
-                _ => None,
-            })
-            .unwrap_or_default()
+        let Ok(mut r) = self.reader() else {
+            return String::new();
+        };
+        let mut reader = mcap::sans_io::LinearReader::new_with_options(
+            LinearReaderOptions::default().with_record_length_limit(MAX_RECORD_LEN),
+        );
+        while let Some(Ok(event)) = reader.next_event() {
+            match event {
+                mcap::sans_io::LinearReadEvent::ReadRequest(need) => {
+                    let Ok(n) = read_retrying(&mut r, reader.insert(need)) else {
+                        return String::new();
+                    };
+                    reader.notify_read(n);
+                }
+                mcap::sans_io::LinearReadEvent::Record { data, opcode } => {
+                    return match mcap::parse_record(opcode, data) {
+                        Ok(mcap::records::Record::Header(h)) => h.library,
+                        _ => String::new(),
+                    };
+                }
+            }
+        }
+        String::new()
     }
 
     /// Contents of the named attachment, if present.
@@ -410,7 +595,12 @@ impl LogFile {
         };
         for index in &summary.attachment_indexes {
             if index.name == name {
-                let a = mcap::read::attachment(&self.bytes, index).map_err(|e| self.corrupt(e))?;
+                let record = self.record_at("attachment", index.offset, index.length)?;
+                let index = mcap::records::AttachmentIndex {
+                    offset: 0,
+                    ..index.clone()
+                };
+                let a = mcap::read::attachment(&record, &index).map_err(|e| self.corrupt(e))?;
                 return Ok(Some(a.data.into_owned()));
             }
         }
@@ -418,31 +608,34 @@ impl LogFile {
     }
 }
 
-/// Checks the CRC of the data section (everything before the DataEnd record), which the
-/// chunk CRCs do not cover: message indexes, attachments and metadata between chunks.
-fn check_data_crc(bytes: &[u8]) -> Result<(), mcap::McapError> {
-    const DATA_END_LEN: usize = 1 + 8 + 4; // opcode, record length, crc
-    let footer = mcap::read::footer(bytes)?;
-    // The DataEnd record sits just before the summary, or before the footer without one.
-    let end = if footer.summary_start != 0 {
-        usize::try_from(footer.summary_start).map_err(|_| mcap::McapError::BadFooter)?
-    } else {
-        bytes.len() - MAGIC.len() - (1 + 8 + 20)
-    };
-    let start = end
-        .checked_sub(DATA_END_LEN)
-        .ok_or(mcap::McapError::BadFooter)?;
-    let record = bytes.get(start..end).ok_or(mcap::McapError::BadFooter)?;
-    if record[0] != 0x0f || record[1..9] != 4u64.to_le_bytes() {
-        return Err(mcap::McapError::BadFooter);
+/// An index entry for a record read out on its own (at offset 0).
+fn at_start(index: &mcap::records::MetadataIndex) -> mcap::records::MetadataIndex {
+    mcap::records::MetadataIndex {
+        offset: 0,
+        ..index.clone()
     }
-    let saved = u32::from_le_bytes([record[9], record[10], record[11], record[12]]);
-    let calculated = crc32fast::hash(&bytes[..start]);
-    // 0 means the writer did not compute one (MCAP spec, DataEnd).
-    if saved != 0 && saved != calculated {
-        return Err(mcap::McapError::BadDataCrc { saved, calculated });
+}
+
+/// One `read`, retried on `Interrupted`.
+fn read_retrying(r: &mut dyn Read, buf: &mut [u8]) -> std::io::Result<usize> {
+    loop {
+        match r.read(buf) {
+            Err(e) if e.kind() == std::io::ErrorKind::Interrupted => continue,
+            other => return other,
+        }
     }
-    Ok(())
+}
+
+/// Reads until `buf` is full or the source ends; returns the bytes read.
+fn read_up_to(r: &mut dyn Read, buf: &mut [u8]) -> std::io::Result<usize> {
+    let mut got = 0;
+    while got < buf.len() {
+        match read_retrying(r, &mut buf[got..])? {
+            0 => break,
+            n => got += n,
+        }
+    }
+    Ok(got)
 }
 
 /// Reads the cycle records of the log at `path`.
