@@ -96,6 +96,11 @@ impl DashboardCommand {
     }
 }
 
+/// The longest dashboard line, command or reply, read (bytes, newline excluded). Real
+/// replies are under 200 bytes (`PolyscopeVersion`, `load <program>`); a peer that sends more
+/// without a newline is refused instead of buffered.
+pub const MAX_LINE_LEN: usize = 4096;
+
 /// `robot_mode` (RTDE) and the dashboard `robotmode` reply (protocols.md §1.6).
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum RobotMode {

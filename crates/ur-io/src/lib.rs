@@ -43,6 +43,7 @@ pub mod script;
 pub use client::{
     BlockingRtdeReader, BlockingRtdeWriter, ClientError, DashboardClient, NetFtClient, NetFtSample,
     RtdeClient, RtdeReader, RtdeWriter, ScriptClient, fetch_counts_http, fetch_counts_tcp,
+    read_line_capped,
 };
 pub use error::DecodeError;
 pub use rtde_vars::{input_type, output_type};

@@ -2,12 +2,12 @@
 
 use std::time::Duration;
 
-use tokio::io::{AsyncBufReadExt, AsyncWriteExt, BufReader};
+use tokio::io::{AsyncWriteExt, BufReader};
 use tokio::net::TcpStream;
 use tokio::net::tcp::{OwnedReadHalf, OwnedWriteHalf};
 
-use super::{ClientError, timed};
-use crate::dashboard::{DashboardCommand, RobotMode, SafetyMode, reply_is_true};
+use super::{ClientError, read_line_capped, timed};
+use crate::dashboard::{DashboardCommand, MAX_LINE_LEN, RobotMode, SafetyMode, reply_is_true};
 
 /// A dashboard connection: one command line, one reply line.
 #[derive(Debug)]
@@ -48,19 +48,15 @@ impl DashboardClient {
     }
 
     async fn read_line(&mut self) -> Result<String, ClientError> {
-        let mut line = String::new();
         let peer = self.peer.clone();
-        let n = timed(
+        let line = timed(
             &peer,
             "dashboard reply",
             self.timeout,
-            self.reader.read_line(&mut line),
+            read_line_capped(&mut self.reader, MAX_LINE_LEN),
         )
         .await?;
-        if n == 0 {
-            return Err(ClientError::Closed { peer });
-        }
-        Ok(line.trim_end_matches(['\r', '\n']).to_string())
+        line.ok_or(ClientError::Closed { peer })
     }
 
     /// Sends one command and returns the reply line (without the newline).

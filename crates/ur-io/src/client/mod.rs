@@ -12,6 +12,8 @@ pub use script::ScriptClient;
 
 use std::time::Duration;
 
+use tokio::io::{AsyncBufRead, AsyncBufReadExt, AsyncReadExt};
+
 use crate::error::DecodeError;
 use crate::netft::{ConfigError, FtStatus};
 use crate::rtde::RecipeError;
@@ -90,6 +92,35 @@ pub enum ClientError {
         /// The status word.
         status: FtStatus,
     },
+}
+
+/// Reads one `\n`-terminated line of at most `max_len` bytes (the newline and a `\r` before
+/// it are stripped; invalid UTF-8 is replaced). `Ok(None)` at a clean end of stream; an
+/// `InvalidData` error when `max_len` bytes arrive without a newline, so a peer that never
+/// ends its line costs `max_len` bytes, not all it sends.
+pub async fn read_line_capped<R: AsyncBufRead + Unpin>(
+    reader: &mut R,
+    max_len: usize,
+) -> std::io::Result<Option<String>> {
+    let mut line = Vec::new();
+    let limit = u64::try_from(max_len).unwrap_or(u64::MAX).saturating_add(1);
+    let n = (&mut *reader)
+        .take(limit)
+        .read_until(b'\n', &mut line)
+        .await?;
+    if n == 0 {
+        return Ok(None);
+    }
+    if line.last() != Some(&b'\n') && line.len() > max_len {
+        return Err(std::io::Error::new(
+            std::io::ErrorKind::InvalidData,
+            format!("line longer than {max_len} bytes without a newline"),
+        ));
+    }
+    while matches!(line.last(), Some(b'\n' | b'\r')) {
+        line.pop();
+    }
+    Ok(Some(String::from_utf8_lossy(&line).into_owned()))
 }
 
 pub(crate) fn ms(d: Duration) -> f64 {
