@@ -59,6 +59,7 @@ pub use controller::{BOOT_TIMESTAMP_S, Controller, Snapshot};
 pub use physics::{ArmPhysics, ArmState, KinematicArm, MotionCommand};
 #[cfg(feature = "sim")]
 pub use sim_arm::SimArm;
+pub use tcp_servers::MAX_SCRIPT_LEN;
 pub use ur_io::rtde::runtime_state;
 
 use std::net::{IpAddr, SocketAddr};
@@ -305,6 +306,110 @@ pub enum EmulatorError {
     /// A bad setting.
     #[error("invalid emulator setting: {0}")]
     Invalid(String),
+    /// A numeric setting outside its documented range.
+    #[error("emulator setting {key} = {value} is outside {range}")]
+    OutOfRange {
+        /// The setting (`netft.rate_hz`, `faults.ft_delay_s`, …).
+        key: &'static str,
+        /// Its value.
+        value: f64,
+        /// The accepted range, as text.
+        range: &'static str,
+    },
+}
+
+/// The latest time a scheduled fault may be set to, s (one week): a larger value is a typo,
+/// and seconds beyond `Duration`'s range would panic where they are turned into one.
+pub const MAX_FAULT_TIME_S: f64 = 7.0 * 24.0 * 3600.0;
+
+/// The largest added F/T datagram delay, s: far beyond any stall limit a client sets.
+pub const MAX_FT_DELAY_S: f64 = 10.0;
+
+impl EmulatorConfig {
+    /// Checks every numeric setting against its range; the error names the key.
+    ///
+    /// | Key | Range |
+    /// |---|---|
+    /// | `netft.rate_hz` | 1..=7000 Hz (the box's internal rate) |
+    /// | `netft.counts_per_force`, `netft.counts_per_torque` | ≥ 1 |
+    /// | `netft.range` | each finite, > 0 |
+    /// | `faults.ft_drop_probability`, `faults.ft_corrupt_probability` | 0..=1 |
+    /// | `faults.ft_delay_s` | 0..=[`MAX_FT_DELAY_S`] |
+    /// | `faults.*_after_s` | 0..=[`MAX_FAULT_TIME_S`] |
+    pub fn validate(&self) -> Result<(), EmulatorError> {
+        let check = |key: &'static str, value: f64, lo: f64, hi: f64, range: &'static str| {
+            if value.is_finite() && (lo..=hi).contains(&value) {
+                Ok(())
+            } else {
+                Err(EmulatorError::OutOfRange { key, value, range })
+            }
+        };
+        let n = &self.netft;
+        check(
+            "netft.rate_hz",
+            f64::from(n.rate_hz),
+            1.0,
+            7000.0,
+            "1..=7000 Hz",
+        )?;
+        check(
+            "netft.counts_per_force",
+            f64::from(n.counts_per_force),
+            1.0,
+            f64::MAX,
+            ">= 1",
+        )?;
+        check(
+            "netft.counts_per_torque",
+            f64::from(n.counts_per_torque),
+            1.0,
+            f64::MAX,
+            ">= 1",
+        )?;
+        for r in n.range {
+            check(
+                "netft.range",
+                r,
+                f64::MIN_POSITIVE,
+                f64::MAX,
+                "finite and > 0",
+            )?;
+        }
+        let f = &self.faults;
+        check(
+            "faults.ft_drop_probability",
+            f.ft_drop_probability,
+            0.0,
+            1.0,
+            "0..=1",
+        )?;
+        check(
+            "faults.ft_corrupt_probability",
+            f.ft_corrupt_probability,
+            0.0,
+            1.0,
+            "0..=1",
+        )?;
+        check(
+            "faults.ft_delay_s",
+            f.ft_delay_s,
+            0.0,
+            MAX_FT_DELAY_S,
+            "0..=10 s",
+        )?;
+        for (key, at) in [
+            ("faults.ft_stall_after_s", f.ft_stall_after_s),
+            ("faults.ft_saturate_after_s", f.ft_saturate_after_s),
+            ("faults.rtde_stall_after_s", f.rtde_stall_after_s),
+            ("faults.rtde_close_after_s", f.rtde_close_after_s),
+            ("faults.protective_stop_after_s", f.protective_stop_after_s),
+        ] {
+            if let Some(at) = at {
+                check(key, at, 0.0, MAX_FAULT_TIME_S, "0..=604800 s (one week)")?;
+            }
+        }
+        Ok(())
+    }
 }
 
 /// State shared by the ticker, the servers and the handle.
@@ -365,12 +470,7 @@ impl Emulator {
         if !config.host.is_loopback() && !config.allow_non_loopback {
             return Err(EmulatorError::NotLoopback { host: config.host });
         }
-        if config.netft.rate_hz == 0 || config.netft.rate_hz > 7000 {
-            return Err(EmulatorError::Invalid(format!(
-                "Net F/T rate {} Hz outside 1..=7000",
-                config.netft.rate_hz
-            )));
-        }
+        config.validate()?;
         let version = config.personality.version();
         let controller = Controller::new(physics, version);
         let period_s = controller.period_s();

@@ -16,9 +16,7 @@ use super::Shared;
 
 pub(crate) async fn serve(listener: TcpListener, shared: Arc<Shared>) {
     loop {
-        let Ok((stream, peer)) = listener.accept().await else {
-            continue;
-        };
+        let (stream, peer) = super::tcp_servers::accept_with_backoff(&listener, "RTDE").await;
         if shared.stop.load(Ordering::Relaxed) {
             return;
         }

@@ -5,12 +5,49 @@ use std::sync::Arc;
 use std::sync::atomic::Ordering;
 use std::time::Duration;
 
-use tokio::io::{AsyncBufReadExt, AsyncReadExt, AsyncWriteExt, BufReader};
+use tokio::io::{AsyncReadExt, AsyncWriteExt, BufReader};
 use tokio::net::{TcpListener, TcpStream};
-use ur_io::dashboard::{DashboardCommand, GREETING};
+use ur_io::dashboard::{DashboardCommand, GREETING, MAX_LINE_LEN};
 use ur_io::netft::{CalInfo, FtStatus, NetFtPage, READCALINFO, TCP_COMMAND_LEN, render_netftapi2};
+use ur_io::read_line_capped;
 
 use super::{Shared, Snapshot};
+
+/// The longest script the script ports hold, bytes: a program (`def` … `end`) or a line
+/// still waiting for its newline. ur_rtde's `rtde_control` script, the longest a client
+/// sends, is tens of kB; a client that sends more is disconnected and its text dropped, so a
+/// stream without `end` or without a newline costs at most this much memory.
+pub const MAX_SCRIPT_LEN: usize = 4 * 1024 * 1024;
+
+/// Shortest and longest wait after a failed `accept()` (EMFILE, ENFILE, ENOMEM, …): retrying
+/// at once would spin a core while the condition lasts.
+const ACCEPT_BACKOFF_MIN: Duration = Duration::from_millis(10);
+const ACCEPT_BACKOFF_MAX: Duration = Duration::from_secs(1);
+
+/// The next connection on `listener`. An `accept()` error is logged and retried after a wait
+/// that doubles from [`ACCEPT_BACKOFF_MIN`] to [`ACCEPT_BACKOFF_MAX`] while errors repeat, so
+/// running out of file descriptors does not turn the accept loop into a busy loop.
+pub(crate) async fn accept_with_backoff(
+    listener: &TcpListener,
+    what: &'static str,
+) -> (TcpStream, std::net::SocketAddr) {
+    let mut wait = ACCEPT_BACKOFF_MIN;
+    loop {
+        match listener.accept().await {
+            Ok(accepted) => return accepted,
+            Err(e) => {
+                tracing::warn!(
+                    server = what,
+                    error = %e,
+                    retry_ms = wait.as_millis() as u64,
+                    "accept failed; backing off"
+                );
+                tokio::time::sleep(wait).await;
+                wait = (wait * 2).min(ACCEPT_BACKOFF_MAX);
+            }
+        }
+    }
+}
 
 /// Bytes of the current e-Series realtime message (4 + 152 doubles, protocols.md §4).
 const REALTIME_LEN: usize = 1220;
@@ -22,9 +59,7 @@ const REALTIME_LEN: usize = 1220;
 /// drop frames for a client that does not read (ur_rtde's script client never reads, §4).
 pub(crate) async fn serve_script(listener: TcpListener, shared: Arc<Shared>, realtime: bool) {
     loop {
-        let Ok((stream, _)) = listener.accept().await else {
-            continue;
-        };
+        let (stream, _) = accept_with_backoff(&listener, "script").await;
         let _ = stream.set_nodelay(true);
         tokio::spawn(script_connection(stream, shared.clone(), realtime));
     }
@@ -60,6 +95,16 @@ async fn script_connection(stream: TcpStream, shared: Arc<Shared>, realtime: boo
                     let line: Vec<u8> = text.drain(..=pos).collect();
                     let line = String::from_utf8_lossy(&line).into_owned();
                     feed_line(&shared, &mut program, &line);
+                }
+                let held = text.len() + program.as_ref().map_or(0, String::len);
+                if held > MAX_SCRIPT_LEN {
+                    tracing::warn!(
+                        held,
+                        limit = MAX_SCRIPT_LEN,
+                        "script client sent more than the limit without ending its program \
+                         or line; disconnecting"
+                    );
+                    return;
                 }
             }
             changed = snapshots.changed() => {
@@ -198,9 +243,7 @@ fn realtime_message(s: &Snapshot) -> Vec<u8> {
 /// Dashboard: greeting, then one reply line per command line (§3).
 pub(crate) async fn serve_dashboard(listener: TcpListener, shared: Arc<Shared>) {
     loop {
-        let Ok((stream, _)) = listener.accept().await else {
-            continue;
-        };
+        let (stream, _) = accept_with_backoff(&listener, "dashboard").await;
         let shared = shared.clone();
         tokio::spawn(async move {
             let (r, mut w) = stream.into_split();
@@ -210,8 +253,9 @@ pub(crate) async fn serve_dashboard(listener: TcpListener, shared: Arc<Shared>) 
             {
                 return;
             }
-            let mut lines = BufReader::new(r).lines();
-            while let Ok(Some(line)) = lines.next_line().await {
+            let mut lines = BufReader::new(r);
+            // A line over the limit ends the connection, like any read error.
+            while let Ok(Some(line)) = read_line_capped(&mut lines, MAX_LINE_LEN).await {
                 let command = DashboardCommand::parse(&line);
                 let quit = matches!(&command, DashboardCommand::Other(l) if l == "quit");
                 let reply = if quit {
@@ -230,9 +274,7 @@ pub(crate) async fn serve_dashboard(listener: TcpListener, shared: Arc<Shared>) 
 /// HTTP: `GET /netftapi2.xml` (any query string) → the configuration page; anything else 404.
 pub(crate) async fn serve_netft_http(listener: TcpListener, shared: Arc<Shared>) {
     loop {
-        let Ok((mut stream, _)) = listener.accept().await else {
-            continue;
-        };
+        let (mut stream, _) = accept_with_backoff(&listener, "Net F/T HTTP").await;
         let shared = shared.clone();
         tokio::spawn(async move {
             let mut req = Vec::new();
@@ -294,9 +336,7 @@ pub(crate) async fn serve_netft_http(listener: TcpListener, shared: Arc<Shared>)
 /// connection (READFT is unverified against any peer).
 pub(crate) async fn serve_netft_tcp(listener: TcpListener, shared: Arc<Shared>) {
     loop {
-        let Ok((mut stream, _)) = listener.accept().await else {
-            continue;
-        };
+        let (mut stream, _) = accept_with_backoff(&listener, "Net F/T TCP").await;
         let shared = shared.clone();
         tokio::spawn(async move {
             let mut cmd = [0u8; TCP_COMMAND_LEN];
