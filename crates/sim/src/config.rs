@@ -357,6 +357,40 @@ impl Rule {
     }
 }
 
+/// Upper bounds of the keys the simulator allocates or loops in proportion to (a count of
+/// 10^9 staves asked for 72 GB and aborted the process): far above any useful value, far
+/// below what exhausts memory or time.
+const MAX_BORE_STAVES: u32 = 4096;
+/// See [`MAX_BORE_STAVES`].
+const MAX_SUBSTEPS: u32 = 1000;
+/// See [`MAX_BORE_STAVES`].
+const MAX_PGS_ITERATIONS: u32 = 1000;
+/// Range of `solver.dt_s`, s: 10 µs .. 100 ms.
+const DT_S_RANGE: (f64, f64) = (1e-5, 0.1);
+/// Largest `robot.delay_s` and `robot.lag_s`, s: the delay is a queue of `delay_s / dt_s`
+/// commands (at most 10^5 at these bounds).
+const MAX_ROBOT_DELAY_S: f64 = 1.0;
+/// See [`MAX_ROBOT_DELAY_S`].
+const MAX_ROBOT_LAG_S: f64 = 10.0;
+
+fn at_most_count(field: &'static str, value: u32, maximum: u32) -> Result<(), SimError> {
+    if value > maximum {
+        return Err(SimError::CountTooLarge {
+            field,
+            value,
+            maximum,
+        });
+    }
+    Ok(())
+}
+
+fn at_most(field: &'static str, value: f64, max: f64, rule: &'static str) -> Result<(), SimError> {
+    if value > max {
+        return Err(SimError::InvalidValue { field, value, rule });
+    }
+    Ok(())
+}
+
 fn check3(field: &'static str, values: &[f64], rule: Rule) -> Result<(), SimError> {
     values.iter().try_for_each(|&v| check(field, v, rule))
 }
@@ -390,6 +424,7 @@ impl SimConfig {
                 minimum: 16,
             });
         }
+        at_most_count("geometry.bore_staves", g.bore_staves, MAX_BORE_STAVES)?;
         if g.chamfer_m >= g.hole_depth_m {
             return Err(SimError::InvalidValue {
                 field: "geometry.chamfer_m",
@@ -425,6 +460,19 @@ impl SimConfig {
             return Err(SimError::InvalidCount {
                 field: "solver.pgs_iterations",
                 value: 0,
+            });
+        }
+        at_most_count("solver.substeps", s.substeps, MAX_SUBSTEPS)?;
+        at_most_count(
+            "solver.pgs_iterations",
+            s.pgs_iterations,
+            MAX_PGS_ITERATIONS,
+        )?;
+        if s.dt_s < DT_S_RANGE.0 || s.dt_s > DT_S_RANGE.1 {
+            return Err(SimError::InvalidValue {
+                field: "solver.dt_s",
+                value: s.dt_s,
+                rule: "within 1e-5 ..= 0.1 s",
             });
         }
 
@@ -487,6 +535,8 @@ impl SimConfig {
         let r = &self.robot;
         check("robot.lag_s", r.lag_s, NonNegative)?;
         check("robot.delay_s", r.delay_s, NonNegative)?;
+        at_most("robot.lag_s", r.lag_s, MAX_ROBOT_LAG_S, "at most 10 s")?;
+        at_most("robot.delay_s", r.delay_s, MAX_ROBOT_DELAY_S, "at most 1 s")?;
         check(
             "robot.max_linear_acceleration_m_per_s2",
             r.max_linear_acceleration_m_per_s2,

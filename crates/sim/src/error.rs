@@ -22,6 +22,17 @@ pub enum SimError {
         /// The value given.
         value: u32,
     },
+    /// A count (staves, substeps, iterations) above its documented maximum: the simulator
+    /// would allocate or loop in proportion to it.
+    #[error("scenario key `{field}` = {value}: must be at most {maximum}")]
+    CountTooLarge {
+        /// The scenario key, `section.key`.
+        field: &'static str,
+        /// The value given.
+        value: u32,
+        /// The largest accepted value.
+        maximum: u32,
+    },
     /// The peg is not smaller than the hole (zero or negative clearance).
     #[error(
         "peg diameter {peg_diameter_m} m does not fit hole diameter {hole_diameter_m} m: \
