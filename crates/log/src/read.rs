@@ -295,7 +295,12 @@ impl LogFile {
 
     /// The whole record an index entry points at, its length checked against the file and
     /// [`MAX_RECORD_LEN`].
-    fn record_at(&self, what: &'static str, offset: u64, length: u64) -> Result<Vec<u8>, ReadError> {
+    fn record_at(
+        &self,
+        what: &'static str,
+        offset: u64,
+        length: u64,
+    ) -> Result<Vec<u8>, ReadError> {
         let bad = || ReadError::BadLength {
             path: self.path.clone(),
             what,
@@ -385,8 +390,8 @@ impl LogFile {
         for index in &summary.metadata_indexes {
             if index.name == METADATA_RUN {
                 let record = self.record_at("metadata", index.offset, index.length)?;
-                let m = mcap::read::metadata(&record, &at_start(index))
-                    .map_err(|e| self.corrupt(e))?;
+                let m =
+                    mcap::read::metadata(&record, &at_start(index)).map_err(|e| self.corrupt(e))?;
                 return Ok(Some(m.metadata));
             }
         }

@@ -116,16 +116,28 @@ fn a_chunk_that_declares_2_pow_40_bytes_is_refused() {
 #[test]
 fn a_chunk_index_past_the_end_of_the_file_is_refused_at_open() {
     let bytes = peghole_log(500);
-    let index = *records(&bytes, OP_CHUNK_INDEX).first().expect("a chunk index");
+    let index = *records(&bytes, OP_CHUNK_INDEX)
+        .first()
+        .expect("a chunk index");
     // Chunk index body: start time, end time, chunk start offset, chunk length.
     let mut b = bytes.clone();
     set_u64(&mut b, index + 9 + 24, TERA);
     let e = open(b).err().expect("refused");
     assert!(
-        matches!(e, ReadError::BadLength { what: "chunk", length: TERA, .. }),
+        matches!(
+            e,
+            ReadError::BadLength {
+                what: "chunk",
+                length: TERA,
+                ..
+            }
+        ),
         "{e:?}"
     );
-    assert!(e.to_string().contains("declares 1099511627776 bytes"), "{e}");
+    assert!(
+        e.to_string().contains("declares 1099511627776 bytes"),
+        "{e}"
+    );
     let mut b = bytes;
     set_u64(&mut b, index + 9 + 16, u64::MAX - 1);
     let e = open(b).err().expect("refused");
@@ -166,7 +178,13 @@ fn bad_crcs_are_reported() {
     b[i + 9] = b'7';
     let e = read_all(b).unwrap_err();
     assert!(
-        matches!(&e, ReadError::Corrupt { source: mcap::McapError::BadChunkCrc { .. }, .. }),
+        matches!(
+            &e,
+            ReadError::Corrupt {
+                source: mcap::McapError::BadChunkCrc { .. },
+                ..
+            }
+        ),
         "{e:?}"
     );
     // The data-section CRC in the DataEnd record.
@@ -175,7 +193,13 @@ fn bad_crcs_are_reported() {
     b[data_end + 9] ^= 0x55;
     let e = read_all(b).unwrap_err();
     assert!(
-        matches!(&e, ReadError::Corrupt { source: mcap::McapError::BadDataCrc { .. }, .. }),
+        matches!(
+            &e,
+            ReadError::Corrupt {
+                source: mcap::McapError::BadDataCrc { .. },
+                ..
+            }
+        ),
         "{e:?}"
     );
 }

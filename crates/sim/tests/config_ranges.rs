@@ -18,10 +18,16 @@ fn refused(edit: impl FnOnce(&mut SimConfig), key: &str) {
 
 #[test]
 fn absurd_counts_and_times_are_refused_by_key() {
-    refused(|c| c.geometry.bore_staves = 1_000_000_000, "geometry.bore_staves");
+    refused(
+        |c| c.geometry.bore_staves = 1_000_000_000,
+        "geometry.bore_staves",
+    );
     refused(|c| c.geometry.bore_staves = 4097, "geometry.bore_staves");
     refused(|c| c.solver.substeps = u32::MAX, "solver.substeps");
-    refused(|c| c.solver.pgs_iterations = 1_000_000, "solver.pgs_iterations");
+    refused(
+        |c| c.solver.pgs_iterations = 1_000_000,
+        "solver.pgs_iterations",
+    );
     refused(|c| c.solver.dt_s = 1e-12, "solver.dt_s");
     refused(|c| c.solver.dt_s = 10.0, "solver.dt_s");
     refused(|c| c.robot.delay_s = 1e300, "robot.delay_s");

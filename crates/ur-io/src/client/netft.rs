@@ -7,8 +7,9 @@ use tokio::net::{TcpStream, UdpSocket};
 
 use super::{ClientError, timed};
 use crate::netft::{
-    ConfigError, MAX_HTTP_REPLY_LEN, CALINFO_REPLY_LEN, CalInfo, CountsPerUnit, FtStatus, RdtCommand, RdtRecord, RdtRequest,
-    SequenceEvent, SequenceTracker, encode_readcalinfo, parse_http_reply,
+    CALINFO_REPLY_LEN, CalInfo, ConfigError, CountsPerUnit, FtStatus, MAX_HTTP_REPLY_LEN,
+    RdtCommand, RdtRecord, RdtRequest, SequenceEvent, SequenceTracker, encode_readcalinfo,
+    parse_http_reply,
 };
 
 /// Malformed datagrams in a row before the stream counts as broken (pynetft uses 10 too).
