@@ -163,9 +163,7 @@ fn out_of_range_settings_are_refused_by_name() {
     for (key, mut config) in cases {
         config.ports = Ports::ephemeral();
         let arm = KinematicArm::new(0.002, KinematicArm::default_pose());
-        let e = Emulator::start(config, Box::new(arm))
-            .err()
-            .expect("refused");
+        let e = Emulator::start(config, Box::new(arm)).expect_err("refused");
         assert!(
             matches!(&e, EmulatorError::OutOfRange { key: k, .. } if *k == key),
             "{key}: {e:?}"
