@@ -43,5 +43,6 @@ mkdir -p "$OUT_DIR"
 # gives the task); say so explicitly where cgroups do not confine it.
 export RAYON_NUM_THREADS=${SLURM_CPUS_PER_TASK:-1}
 
-srun --ntasks=1 "$PEGHOLE" sweep --sim --n "$N" --seed "$SEED" "${SCENARIO_ARGS[@]}" \
+# (`${a[@]+"${a[@]}"}`: an empty array under `set -u` in bash before 4.4.)
+srun --ntasks=1 "$PEGHOLE" sweep --sim --n "$N" --seed "$SEED" ${SCENARIO_ARGS[@]+"${SCENARIO_ARGS[@]}"} \
     --shard auto --out "$OUT_DIR/shard-${SLURM_ARRAY_TASK_ID}.jsonl"
