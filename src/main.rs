@@ -1,8 +1,10 @@
 //! `peghole`: force-feedback peg-in-hole for UR arms with ATI Net F/T sensors.
 //!
 //! A thin `main`: parse flags, run one subcommand (`cli/<subcommand>.rs`), print any error once.
-//! Exit codes: 0 success, 1 any error (a wrong flag included), 2 a task that ran and failed.
+//! Exit codes: 0 success, 1 any error (a wrong flag, a stop signal included), 2 a task that ran
+//! and failed.
 
+use std::io::Write as _;
 use std::process::ExitCode;
 
 use clap::Parser;
@@ -29,8 +31,17 @@ fn main() -> ExitCode {
     match run(cli) {
         Ok(code) => code,
         Err(e) => {
-            eprintln!("error: {e:#}");
+            print_error(&e);
             ExitCode::from(1)
         }
     }
+}
+
+/// The error, once, naming the stop signal if one came (its handler turned it into this error).
+/// Written without `eprintln!`, which panics when stderr is gone (a closed terminal's SIGHUP).
+fn print_error(e: &anyhow::Error) {
+    let signal = cli::signals::received()
+        .map(|name| format!(" ({name} received)"))
+        .unwrap_or_default();
+    let _ = writeln!(std::io::stderr(), "error: {e:#}{signal}");
 }

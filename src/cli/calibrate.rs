@@ -325,12 +325,12 @@ fn run_robot(args: &Args, robot: &str, ft: &str) -> anyhow::Result<ExitCode> {
         }
         None => None,
     };
-    let interrupt = crate::cli::insert::ctrl_c_flag();
+    let stop = crate::cli::signals::StopSignals::install()?;
     let result = sources::calibrate_on_robot(
         &config,
         &drive,
         logger.as_ref().map(Logger::handle),
-        &interrupt,
+        stop.flag(),
     );
     // Finish the log whatever happened: every sample and cycle recorded so far is kept.
     let log_note = match logger {

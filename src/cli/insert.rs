@@ -7,8 +7,7 @@
 
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
-use std::sync::Arc;
-use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::atomic::AtomicBool;
 
 use anyhow::{Context, bail};
 use ft_calib::{Calibration, FitOptions};
@@ -125,15 +124,15 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
         lossless: robot.is_none(),
     };
 
-    let interrupt = ctrl_c_flag();
+    let stop = crate::cli::signals::StopSignals::install()?;
     let result = match &robot {
-        Some(config) => run_robot(config, &scenario, calibration.get(), &sink, &interrupt),
+        Some(config) => run_robot(config, &scenario, calibration.get(), &sink, stop.flag()),
         None => run_sim_insertion(
             &scenario,
             args.seed,
             calibration.get(),
             &sink,
-            Some(&interrupt),
+            Some(stop.flag()),
         )
         .map(|run| (run.report, Some(run.diagnostics)))
         .map_err(anyhow::Error::new),
@@ -407,28 +406,6 @@ pub(crate) fn run_meta(
             0
         },
     })
-}
-
-/// A flag set by Ctrl-C, so the loop stops the arm and the log is finished properly.
-pub(crate) fn ctrl_c_flag() -> Arc<AtomicBool> {
-    let flag = Arc::new(AtomicBool::new(false));
-    let setter = Arc::clone(&flag);
-    // A tiny runtime on its own thread waits for SIGINT; if it cannot start, Ctrl-C simply
-    // keeps its default (terminate) behaviour.
-    let _ = std::thread::Builder::new()
-        .name("peghole-ctrl-c".to_owned())
-        .spawn(move || {
-            let Ok(rt) = tokio::runtime::Builder::new_current_thread()
-                .enable_all()
-                .build()
-            else {
-                return;
-            };
-            if rt.block_on(tokio::signal::ctrl_c()).is_ok() {
-                setter.store(true, Ordering::Relaxed);
-            }
-        });
-    flag
 }
 
 /// The `--json` output.

@@ -14,6 +14,7 @@ mod font;
 pub mod insert;
 pub mod log;
 pub mod plot;
+pub mod signals;
 pub mod stability;
 pub mod sweep;
 
