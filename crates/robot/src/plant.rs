@@ -312,6 +312,9 @@ pub struct RobotPlant {
     stopped: Arc<AtomicBool>,
     version: ControllerVersion,
     stats: LoopStats,
+    /// `(robot_mode, safety_mode)` of the previous state package: a change is a `tracing`
+    /// event (two integer compares a cycle; the event itself only on a change).
+    modes: Option<(i32, i32)>,
 }
 
 impl std::fmt::Debug for RobotPlant {
@@ -606,6 +609,7 @@ impl RobotPlant {
             stopped,
             version,
             stats: LoopStats::default(),
+            modes: None,
         })
     }
 
@@ -683,6 +687,39 @@ impl RobotPlant {
         }
     }
 
+    /// Reports a change of the robot or safety mode (and the modes of the first package) as a
+    /// `tracing` event: a warning when the safety mode leaves normal (a protective or emergency
+    /// stop, a violation: the loop then faults on this very package), information otherwise.
+    fn note_mode_change(&mut self, state: &RobotState) {
+        let now = (state.robot_mode, state.safety_mode);
+        let before = self.modes.replace(now);
+        if before == Some(now) {
+            return;
+        }
+        let robot = |code: i32| RobotMode::from_code(code).map_or("unknown", |m| m.name());
+        let safety = |code: i32| SafetyMode::from_code(code).map_or("unknown", |m| m.name());
+        let peer = &self.config.robot_host;
+        let Some(before) = before else {
+            tracing::info!(
+                %peer,
+                robot_mode = %robot(now.0),
+                safety_mode = %safety(now.1),
+                "robot state at the start of the loop"
+            );
+            return;
+        };
+        if before.1 != now.1 {
+            if now.1 == SafetyMode::Normal.code() {
+                tracing::info!(%peer, from = %safety(before.1), to = %safety(now.1), code = now.1, "safety mode changed");
+            } else {
+                tracing::warn!(%peer, from = %safety(before.1), to = %safety(now.1), code = now.1, "safety mode changed");
+            }
+        }
+        if before.0 != now.0 {
+            tracing::info!(%peer, from = %robot(before.0), to = %robot(now.0), code = now.0, "robot mode changed");
+        }
+    }
+
     fn disconnected(&self, e: ClientError) -> PlantError {
         PlantError::Disconnected {
             peer: self.config.robot_host.clone(),
@@ -733,6 +770,7 @@ impl Plant for RobotPlant {
         self.last_arrival = Some(state.arrival);
         self.unanswered = Some(state.arrival);
 
+        self.note_mode_change(&state);
         if state.safety_mode != SafetyMode::Normal.code() {
             let name = SafetyMode::from_code(state.safety_mode).map_or("unknown", |m| m.name());
             return Err(PlantError::Fault {
