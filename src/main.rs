@@ -1,6 +1,7 @@
 //! `peghole`: force-feedback peg-in-hole for UR arms with ATI Net F/T sensors.
 //!
-//! A thin `main`: parse flags, run one subcommand (`cli/<subcommand>.rs`), print any error once.
+//! A thin `main`: parse flags, install the diagnostics (`cli/diagnostics.rs`), run one
+//! subcommand (`cli/<subcommand>.rs`), print any error once.
 //! Exit codes: 0 success, 1 any error (a wrong flag, a stop signal included), 2 a task that ran
 //! and failed.
 
@@ -28,6 +29,10 @@ fn main() -> ExitCode {
             };
         }
     };
+    if let Err(e) = cli::diagnostics::init(cli.verbose, cli.quiet) {
+        print_error(&e);
+        return ExitCode::from(1);
+    }
     match run(cli) {
         Ok(code) => code,
         Err(e) => {

@@ -326,6 +326,8 @@ fn run_robot(args: &Args, robot: &str, ft: &str) -> anyhow::Result<ExitCode> {
         None => None,
     };
     let stop = crate::cli::signals::StopSignals::install()?;
+    let _events_to_log =
+        crate::cli::diagnostics::attach_run_log(logger.as_ref().map(Logger::handle));
     let result = sources::calibrate_on_robot(
         &config,
         &drive,

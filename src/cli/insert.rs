@@ -125,6 +125,7 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
     };
 
     let stop = crate::cli::signals::StopSignals::install()?;
+    let _events_to_log = crate::cli::diagnostics::attach_run_log(sink.handle.clone());
     let result = match &robot {
         Some(config) => run_robot(config, &scenario, calibration.get(), &sink, stop.flag()),
         None => run_sim_insertion(

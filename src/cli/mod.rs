@@ -9,6 +9,7 @@ use clap::{Parser, Subcommand};
 
 pub mod calibrate;
 pub mod calibrate_sources;
+pub mod diagnostics;
 pub mod emulate;
 mod font;
 pub mod insert;
@@ -24,6 +25,13 @@ pub mod sweep;
 pub struct Cli {
     #[command(subcommand)]
     pub command: Command,
+    /// More diagnostics on stderr: -v information (RTDE text messages, robot and safety mode
+    /// changes), -vv debug, -vvv trace. RUST_LOG, when set, decides instead.
+    #[arg(short, long, action = clap::ArgAction::Count, global = true, conflicts_with = "quiet")]
+    pub verbose: u8,
+    /// Fewer diagnostics on stderr: -q errors only, -qq none. The command's report still prints.
+    #[arg(short, long, action = clap::ArgAction::Count, global = true)]
+    pub quiet: u8,
 }
 
 #[derive(Debug, Subcommand)]
