@@ -188,6 +188,12 @@ fn shard_files_hold_a_header_and_their_own_indices() {
     }
 }
 
+/// How a test changes a header's sweep identity.
+type Edit = fn(&mut serde_json::Value);
+
+/// An environment for `--shard auto` and what its error must say.
+type EnvCase = (Vec<(&'static str, String)>, &'static [&'static str]);
+
 /// A copy of shard `k` (1-based) with its header changed by `edit`.
 fn edited_shard(
     f: &Fixture,
@@ -208,7 +214,7 @@ fn edited_shard(
 #[test]
 fn merge_refuses_shards_of_another_sweep_and_names_what_differs() {
     let f = fixture();
-    let cases: [(&str, fn(&mut serde_json::Value), &str); 4] = [
+    let cases: [(&str, Edit, &str); 4] = [
         ("other-n.jsonl", |s| s["n"] = 13.into(), "--n 12 vs 13"),
         (
             "other-seed.jsonl",
@@ -352,7 +358,7 @@ fn shard_auto_without_or_with_a_broken_environment_names_the_variable() {
             ("SLURM_ARRAY_TASK_STEP", step.to_owned()),
         ]
     };
-    let cases: Vec<(Vec<(&str, String)>, &[&str])> = vec![
+    let cases: Vec<EnvCase> = vec![
         (vec![], &["SLURM_ARRAY_TASK_ID", "JOB_COMPLETION_INDEX"]),
         (
             vec![("JOB_COMPLETION_INDEX", "1".to_owned())],
