@@ -72,7 +72,10 @@ fn fixture() -> &'static Fixture {
                     .expect("shard starts")
             })
             .collect();
-        let full = run(peghole().args(["sweep", "--sim", "--n", N, "--json"]));
+        // The unsharded sweep writes its runs too (`--out` without `--shard`: one shard of one).
+        let full = run(peghole()
+            .args(["sweep", "--sim", "--n", N, "--json", "--out"])
+            .arg(dir.path().join("whole.jsonl")));
         assert!(full.status.success(), "{}", stderr(&full));
         let full_table = run(peghole().args(["sweep", "--sim", "--n", N]));
         assert!(full_table.status.success(), "{}", stderr(&full_table));
@@ -152,6 +155,16 @@ fn four_shard_processes_merge_into_the_unsharded_sweep_bit_for_bit() {
     }
     assert_eq!(full["n"], 12);
     assert_eq!(full["runs"].as_array().map(Vec::len), Some(12));
+
+    // The unsharded sweep's own file merges to the same numbers.
+    let whole = f.dir.path().join("whole.jsonl");
+    let alone = merge(&[whole.as_path()], true);
+    assert!(alone.status.success(), "{}", stderr(&alone));
+    let alone: serde_json::Value = serde_json::from_slice(&alone.stdout).expect("merge JSON");
+    assert_eq!(
+        serde_json::to_string(&without_timing(&alone)).expect("json"),
+        serde_json::to_string(&full).expect("json")
+    );
 
     // The table too: every line after the first (which names threads and wall time).
     let table = merge(&files, false);
@@ -254,6 +267,13 @@ fn merge_refuses_shards_of_another_sweep_and_names_what_differs() {
         assert!(err.contains(name), "the message names the file: {err}");
         assert!(out.stdout.is_empty(), "no summary on a refused merge");
     }
+    // A header that names an empty sweep is refused, not summarised (there is nothing to sum).
+    let empty = edited_shard(f, 1, "no-runs.jsonl", |s| s["n"] = 0.into());
+    let out = merge(&[empty.as_path()], false);
+    let err = stderr(&out);
+    assert_eq!(out.status.code(), Some(1), "{err}");
+    assert!(err.contains("no-runs.jsonl:1"), "{err}");
+    assert!(err.contains("--n 0"), "{err}");
 }
 
 #[test]

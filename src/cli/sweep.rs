@@ -439,7 +439,11 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
     let identity = SweepIdentity {
         format: LINE_FORMAT,
         peghole_version: env!("CARGO_PKG_VERSION").to_owned(),
-        executable: executable_fingerprint()?,
+        // Read only when it goes into a file: hashing the executable costs tens of ms.
+        executable: match &args.out {
+            Some(_) => executable_fingerprint()?,
+            None => String::new(),
+        },
         n: args.n,
         seed: args.seed,
         lateral_max_mm: args.lateral_max_mm,
@@ -712,6 +716,9 @@ fn merge(args: &MergeArgs) -> anyhow::Result<ExitCode> {
                     let Header { sweep, shard: s } = *header;
                     if Shard::new(s.number, s.count).is_err() {
                         bail!("{here}: the header names shard {s}, which does not exist");
+                    }
+                    if sweep.n == 0 {
+                        bail!("{here}: the header names a sweep of --n 0 runs");
                     }
                     match &identity {
                         None => identity = Some((sweep, here.clone())),
