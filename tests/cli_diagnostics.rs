@@ -10,7 +10,10 @@ use std::time::Duration;
 mod signal_rig;
 
 use peghole::scenario::Scenario;
-use signal_rig::{Run, log_info_ok, log_lines, start_emulator, write_sim_calibration};
+use signal_rig::{
+    Run, insert_command, log_info_ok, log_lines, start_emulator, write_scenario,
+    write_sim_calibration,
+};
 
 fn peghole() -> Command {
     let mut c = Command::new(env!("CARGO_BIN_EXE_peghole"));
@@ -19,30 +22,17 @@ fn peghole() -> Command {
 }
 
 /// `insert --robot` against an emulator on `host` that raises a protective stop 0.5 s into the
-/// program, with `extra` flags before the subcommand; returns stderr and the log's `/log` lines.
+/// program, with `extra` flags appended; returns stderr and the log's `/log` lines.
 fn protective_stop_run(host: &str, extra: &[&str]) -> (String, Vec<String>) {
     let dir = tempfile::tempdir().expect("tempdir");
     let scenario = Scenario::default();
+    let scenario_path = write_scenario(&scenario, dir.path());
     let calibration = write_sim_calibration(&scenario, dir.path());
     let _emulator = start_emulator(host, 60.0, ["--protective-stop-after-s", "0.5"]);
     let log = dir.path().join("stop.mcap");
-    let mut command = peghole();
-    command
-        .args(extra)
-        .args([
-            "insert",
-            "--robot",
-            host,
-            "--ft",
-            host,
-            "--netft-tcp-port",
-            "49151",
-        ])
-        .args(signal_rig::LOADED_MACHINE_LIMITS)
-        .arg("--calibration")
-        .arg(&calibration)
-        .arg("--log")
-        .arg(&log);
+    // `-v`, `-q` are global flags: after the subcommand's as well as before.
+    let mut command = insert_command(host, &calibration, &scenario_path, &log);
+    command.args(extra).env_remove("RUST_LOG");
     let (status, stderr) = Run::spawn(command).wait(Duration::from_secs(60));
     // A fault: an error (exit 1), not a task that ran and failed.
     assert_eq!(status.code(), Some(1), "stderr: {stderr}");

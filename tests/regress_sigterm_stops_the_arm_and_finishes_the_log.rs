@@ -8,76 +8,14 @@ use std::time::Duration;
 
 mod signal_rig;
 
-use signal_rig::{
-    ArmWatcher, Run, insert_command, log_info_ok, log_lines, send_signal, slow_insertion,
-    start_emulator, tip_depth_m, wait_for_depth, write_scenario, write_sim_calibration,
-};
+use signal_rig::{ArmWatcher, Run, log_info_ok, send_signal, start_emulator};
 
 /// Its own loopback address: the peers' fixed ports must not collide with other tests.
 const HOST: &str = "127.0.0.83";
 
 #[test]
 fn sigterm_mid_insertion_stops_the_arm_exits_1_and_finishes_the_log() {
-    let dir = tempfile::tempdir().expect("tempdir");
-    let scenario = slow_insertion();
-    let scenario_path = write_scenario(&scenario, dir.path());
-    let calibration = write_sim_calibration(&scenario, dir.path());
-    let _emulator = start_emulator(
-        HOST,
-        120.0,
-        [
-            std::ffi::OsStr::new("--scenario"),
-            scenario_path.as_os_str(),
-        ],
-    );
-    let watcher = ArmWatcher::start(HOST);
-    let log = dir.path().join("sigterm.mcap");
-    let mut run = Run::spawn(insert_command(HOST, &calibration, &scenario_path, &log));
-
-    // Mid-insertion, read from the controller: the tip 6 mm inside the bore (past the 0.5 mm
-    // chamfer and the 2 mm the wrist gives under F_d), well short of the 25 mm target.
-    let target = scenario.task.target_depth_m;
-    let depth = wait_for_depth(
-        &watcher,
-        &mut run,
-        &scenario,
-        0.006,
-        target - 0.005,
-        Duration::from_secs(90),
-    );
-    send_signal(run.pid(), "TERM");
-    let (status, stderr) = run.wait(Duration::from_secs(30));
-    assert_eq!(status.code(), Some(1), "stderr: {stderr}");
-    assert!(stderr.contains("interrupted"), "stderr: {stderr}");
-    assert!(stderr.contains("SIGTERM received"), "stderr: {stderr}");
-    assert!(!stderr.contains("panicked"), "stderr: {stderr}");
-
-    // The arm stands still, where the signal found it: inside the bore, short of the target.
-    let stopped_at = watcher.wait_until_still(Duration::from_secs(10));
-    let stopped_depth = tip_depth_m(&scenario, &stopped_at);
-    assert!(
-        stopped_depth >= depth - 1e-3 && stopped_depth < target,
-        "signalled at {depth} m, stopped at {stopped_depth} m"
-    );
-
-    // The log is complete (what `peghole log info` checks) and says why it stopped.
-    log_info_ok(&log);
-    let info = peghole_log::read::info(&log).expect("the log reads");
-    assert!(info.is_complete(), "problems: {:?}", info.problems());
-    let lines = log_lines(&log);
-    assert!(
-        lines
-            .iter()
-            .any(|l| l.contains("run stopped: interrupted by the user")),
-        "/log: {lines:#?}"
-    );
-    let cycles = peghole_log::read::cycles(&log).expect("cycles");
-    let last = cycles.last().expect("cycles were logged");
-    assert!(
-        last.depth_m > 0.005,
-        "the log ends mid-insertion: depth {} m",
-        last.depth_m
-    );
+    signal_rig::signal_mid_insertion_stops_the_arm_and_finishes_the_log(HOST, "TERM", "SIGTERM");
 }
 
 /// Another loopback address for the calibration run.

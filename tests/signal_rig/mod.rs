@@ -321,3 +321,79 @@ pub fn log_info_ok(path: &Path) -> String {
     );
     text
 }
+
+/// The whole check of a stop signal mid-insertion: `peghole insert --robot` on a slow insertion
+/// over the emulator on `host`; once the controller reports the tip 6 mm inside the bore (past
+/// the 0.5 mm chamfer and the 2 mm the wrist gives under F_d, well short of the 25 mm target),
+/// `kill -<signal>`; then exit 1 naming the interruption and `signal_name`, the arm standing
+/// still where the signal found it, `peghole log info` OK, `/log` saying why the run stopped,
+/// and the logged cycles ending inside the bore.
+pub fn signal_mid_insertion_stops_the_arm_and_finishes_the_log(
+    host: &str,
+    signal: &str,
+    signal_name: &str,
+) {
+    let dir = tempfile::tempdir().expect("tempdir");
+    let scenario = slow_insertion();
+    let scenario_path = write_scenario(&scenario, dir.path());
+    let calibration = write_sim_calibration(&scenario, dir.path());
+    let _emulator = start_emulator(
+        host,
+        120.0,
+        [
+            std::ffi::OsStr::new("--scenario"),
+            scenario_path.as_os_str(),
+        ],
+    );
+    let watcher = ArmWatcher::start(host);
+    let log = dir.path().join("interrupted.mcap");
+    let mut run = Run::spawn(insert_command(host, &calibration, &scenario_path, &log));
+
+    let target = scenario.task.target_depth_m;
+    let depth = wait_for_depth(
+        &watcher,
+        &mut run,
+        &scenario,
+        0.006,
+        target - 0.005,
+        Duration::from_secs(90),
+    );
+    send_signal(run.pid(), signal);
+    let (status, stderr) = run.wait(Duration::from_secs(30));
+    assert_eq!(status.code(), Some(1), "stderr: {stderr}");
+    assert!(stderr.contains("interrupted"), "stderr: {stderr}");
+    assert!(
+        stderr.contains(&format!("{signal_name} received")),
+        "stderr: {stderr}"
+    );
+    assert!(!stderr.contains("panicked"), "stderr: {stderr}");
+
+    // The arm stands still where the signal found it: inside the bore, short of the target.
+    let stopped_at = watcher.wait_until_still(Duration::from_secs(10));
+    let stopped_depth = tip_depth_m(&scenario, &stopped_at);
+    assert!(
+        stopped_depth >= depth - 1e-3 && stopped_depth < target,
+        "signalled at {depth} m, stopped at {stopped_depth} m"
+    );
+
+    // The log is complete (what `peghole log info` checks) and says why it stopped.
+    log_info_ok(&log);
+    let info = peghole_log::read::info(&log).expect("the log reads");
+    assert!(info.is_complete(), "problems: {:?}", info.problems());
+    let lines = log_lines(&log);
+    assert!(
+        lines
+            .iter()
+            .any(|l| l.contains("run stopped: interrupted by the user")),
+        "/log: {lines:#?}"
+    );
+    let cycles = peghole_log::read::cycles(&log).expect("cycles");
+    // Over a second at 500 Hz, contiguous (checked by is_complete), ending in the bore.
+    assert!(cycles.len() > 500, "only {} cycles logged", cycles.len());
+    let last = cycles.last().expect("cycles were logged");
+    assert!(
+        last.depth_m > 0.005,
+        "the log ends at depth {} m",
+        last.depth_m
+    );
+}
