@@ -49,6 +49,10 @@ pub fn init(verbose: u8, quiet: u8) -> anyhow::Result<()> {
     let stderr = tracing_subscriber::fmt::layer()
         .with_writer(std::io::stderr)
         .with_ansi(std::io::stderr().is_terminal())
+        // When stderr is gone (the terminal closed: SIGHUP), the layer would report the failed
+        // write with `eprintln!`, which panics, on whichever thread emitted the event — the
+        // control thread included. Lose the line instead; the run log still gets it.
+        .log_internal_errors(false)
         .with_filter(parse()?);
     let run_log = RunLogLayer.with_filter(parse()?.or(LevelFilter::INFO));
     Registry::default()
