@@ -1,8 +1,11 @@
 //! `peghole`: force-feedback peg-in-hole for UR arms with ATI Net F/T sensors.
 //!
-//! A thin `main`: parse flags, run one subcommand (`cli/<subcommand>.rs`), print any error once.
-//! Exit codes: 0 success, 1 any error (a wrong flag included), 2 a task that ran and failed.
+//! A thin `main`: parse flags, install the diagnostics (`cli/diagnostics.rs`), run one
+//! subcommand (`cli/<subcommand>.rs`), print any error once.
+//! Exit codes: 0 success, 1 any error (a wrong flag, a stop signal included), 2 a task that ran
+//! and failed.
 
+use std::io::Write as _;
 use std::process::ExitCode;
 
 use clap::Parser;
@@ -26,11 +29,24 @@ fn main() -> ExitCode {
             };
         }
     };
+    if let Err(e) = cli::diagnostics::init(cli.verbose, cli.quiet) {
+        print_error(&e);
+        return ExitCode::from(1);
+    }
     match run(cli) {
         Ok(code) => code,
         Err(e) => {
-            eprintln!("error: {e:#}");
+            print_error(&e);
             ExitCode::from(1)
         }
     }
+}
+
+/// The error, once, naming the stop signal if one came (its handler turned it into this error).
+/// Written without `eprintln!`, which panics when stderr is gone (a closed terminal's SIGHUP).
+fn print_error(e: &anyhow::Error) {
+    let signal = cli::signals::received()
+        .map(|name| format!(" ({name} received)"))
+        .unwrap_or_default();
+    let _ = writeln!(std::io::stderr(), "error: {e:#}{signal}");
 }
