@@ -259,9 +259,13 @@ struct RunResult {
     tilt_deg: f64,
     friction: f64,
     success: bool,
+    /// inserted, hole_not_found, jammed, wedged, over_force_abort, fault.
+    outcome: String,
     failure: Option<String>,
     max_force_n: f64,
     final_depth_m: f64,
+    /// Time the run spent searching for the hole, s of plant time.
+    search_time_s: f64,
     sim_time_s: f64,
     /// The only field that depends on the machine: not part of the summary.
     wall_time_s: f64,
@@ -287,7 +291,7 @@ struct SweepIdentity {
     scenario_toml: String,
 }
 
-const LINE_FORMAT: u32 = 1;
+const LINE_FORMAT: u32 = 2;
 
 impl SweepIdentity {
     /// What differs between two sweeps, by field, for the error message.
@@ -375,6 +379,32 @@ struct ForceStats {
     max_n: f64,
 }
 
+/// How long the runs that searched for the hole searched, s of plant time.
+#[derive(Debug, Clone, Serialize)]
+struct SearchStats {
+    /// Runs that searched.
+    runs: usize,
+    /// Of those, the ones that ended inserted.
+    inserted: usize,
+    mean_s: f64,
+    max_s: f64,
+}
+
+fn search_stats(runs: &[RunResult]) -> SearchStats {
+    let searched: Vec<&RunResult> = runs.iter().filter(|r| r.search_time_s > 0.0).collect();
+    let total: f64 = searched.iter().map(|r| r.search_time_s).sum();
+    SearchStats {
+        runs: searched.len(),
+        inserted: searched.iter().filter(|r| r.success).count(),
+        mean_s: if searched.is_empty() {
+            0.0
+        } else {
+            total / searched.len() as f64
+        },
+        max_s: searched.iter().map(|r| r.search_time_s).fold(0.0, f64::max),
+    }
+}
+
 /// The `--json` output. Everything but `wall_time_s`, `threads`, `merged_files` and the runs'
 /// `wall_time_s` is a function of the runs' results in index order: identical between a sweep
 /// and the merge of its shards.
@@ -385,6 +415,8 @@ struct Output {
     successes: usize,
     success_rate: f64,
     peak_force: ForceStats,
+    /// Search time over the runs that searched for the hole.
+    search: SearchStats,
     bands: Vec<Band>,
     /// Wall time of the sweep; `null` for a merge (the shards ran elsewhere).
     wall_time_s: Option<f64>,
@@ -499,9 +531,11 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
                 tilt_deg: tilt.to_degrees(),
                 friction,
                 success: r.success,
+                outcome: r.outcome.name().to_owned(),
                 failure: r.failure.as_ref().map(ToString::to_string),
                 max_force_n: r.max_force_n,
                 final_depth_m: r.final_depth_m,
+                search_time_s: r.search_time_s,
                 sim_time_s: r.plant_time_s,
                 wall_time_s: r.wall_time_s,
             };
@@ -562,6 +596,7 @@ fn summarize(
         successes,
         success_rate: successes as f64 / runs.len() as f64,
         peak_force: force_stats(&runs),
+        search: search_stats(&runs),
         bands: bands(&runs, &base),
         wall_time_s,
         threads: wall_time_s.map(|_| rayon::current_num_threads()),
@@ -949,6 +984,13 @@ fn print_table(o: &Output) {
         "peak force   mean {:.1} N, p50 {:.1} N, p95 {:.1} N, max {:.1} N",
         f.mean_n, f.p50_n, f.p95_n, f.max_n
     );
+    let s = &o.search;
+    if s.runs > 0 {
+        println!(
+            "search       {} runs searched ({} inserted): mean {:.1} s, max {:.1} s",
+            s.runs, s.inserted, s.mean_s, s.max_s
+        );
+    }
     println!(
         "{:<10} {:<38} {:>5} {:>8}",
         "variable", "band", "runs", "success"

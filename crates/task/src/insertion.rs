@@ -903,6 +903,7 @@ impl<C: ContactController> Task<C> {
         // The wrist relaxes to the lighter search force: the surface is the highest the tip
         // has been since.
         search.surface_depth_m = search.surface_depth_m.min(depth_m);
+        self.reference_depth_m = search.surface_depth_m;
         if depth_m - search.surface_depth_m > self.config.search_drop_m {
             // Dropped in: back to the paper's phases at full force, depth counted from the
             // surface.
