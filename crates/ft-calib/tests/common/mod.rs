@@ -5,6 +5,8 @@
 use ft_calib::{Calibration, CalibrationParts, ModelKind, Sample, Wrench};
 use nalgebra::{Unit, UnitQuaternion, Vector3};
 
+pub mod datasets;
+
 /// SplitMix64 with Box–Muller normals: reproducible noise from a proptest-drawn seed.
 pub struct Rng(pub u64);
 
