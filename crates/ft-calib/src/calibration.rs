@@ -218,6 +218,23 @@ impl Calibration {
         )
     }
 
+    /// [`Calibration::compensate`] with the flange orientation given as `R_WB = R_BWᵀ` (the
+    /// fit's prepared samples hold the matrix, so its passes skip the quaternion rotation).
+    /// Returns the force and torque residuals.
+    pub(crate) fn compensate_in_wrist(
+        &self,
+        force: &Vector3<f64>,
+        torque: &Vector3<f64>,
+        wrist_from_base: &Matrix3<f64>,
+    ) -> (Vector3<f64>, Vector3<f64>) {
+        let gravity = self.sensor_from_wrist_matrix * (wrist_from_base * self.gravity_in_base_n);
+        let bias = &self.parts.bias_in_sensor;
+        (
+            force - bias.force - gravity,
+            torque - bias.torque - self.parts.centroid_in_sensor_m.cross(&gravity),
+        )
+    }
+
     /// Re-tare: a calibration with the same gravity model (`G`, `p`, `R_SW`, `d_B`) and biases
     /// re-estimated from one static reading of the free tool, so that the compensated output at
     /// that orientation is exactly zero.

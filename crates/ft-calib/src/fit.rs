@@ -145,7 +145,6 @@ pub struct CalibrationReport {
 /// A sample prepared for the solvers.
 #[derive(Debug, Clone, Copy)]
 pub(crate) struct Obs {
-    pub rotation: UnitQuaternion<f64>,
     /// `R_WB = R_BWᵀ`.
     pub wrist_from_base: Matrix3<f64>,
     pub force: Vector3<f64>,
@@ -156,7 +155,6 @@ impl Obs {
     /// A sample at `wrist_from_base` with zero readings (for conditioning studies).
     pub(crate) fn nominal(wrist_from_base: Matrix3<f64>) -> Obs {
         Obs {
-            rotation: UnitQuaternion::from_matrix(&wrist_from_base.transpose()),
             wrist_from_base,
             force: Vector3::zeros(),
             torque: Vector3::zeros(),
@@ -363,7 +361,6 @@ fn prepare(samples: &[Sample]) -> Result<Vec<Obs>, CalibError> {
             check_wrench_finite(i, &s.wrench_raw_in_sensor)?;
             let rotation = s.base_from_flange_rotation;
             Ok(Obs {
-                rotation,
                 wrist_from_base: rotation.to_rotation_matrix().into_inner().transpose(),
                 force: s.wrench_raw_in_sensor.force,
                 torque: s.wrench_raw_in_sensor.torque,
@@ -379,17 +376,17 @@ pub(crate) fn gravity_spread_deg(
     idx: &[usize],
     gravity_dir_in_base: &nalgebra::Unit<Vector3<f64>>,
 ) -> f64 {
-    let dirs: Vec<Vector3<f64>> = idx
-        .iter()
-        .map(|&i| obs[i].wrist_from_base * gravity_dir_in_base.into_inner())
-        .collect();
-    let sum: Vector3<f64> = dirs.iter().sum();
+    let d = gravity_dir_in_base.into_inner();
+    let sum: Vector3<f64> = idx.iter().map(|&i| obs[i].wrist_from_base * d).sum();
     let Some(mean) = sum.try_normalize(1e-9 * idx.len().max(1) as f64) else {
         return 180.0;
     };
-    dirs.iter()
-        .map(|d| d.dot(&mean).clamp(-1.0, 1.0).acos())
-        .fold(0.0, f64::max)
+    // The largest angle is the smallest cosine: one acos, not one per sample.
+    idx.iter()
+        .map(|&i| (obs[i].wrist_from_base * d).dot(&mean))
+        .fold(1.0_f64, f64::min)
+        .clamp(-1.0, 1.0)
+        .acos()
         .to_degrees()
 }
 
@@ -409,20 +406,18 @@ fn fit_model(
     }
 }
 
-/// Force and torque residual of every sample under `c`.
-fn residuals(obs: &[Obs], c: &Calibration) -> Vec<Wrench> {
-    obs.iter()
-        .map(|o| c.compensate(&Wrench::new(o.force, o.torque), &o.rotation))
-        .collect()
+/// Squared norms of the force and torque residual of sample `o` under `c`.
+fn residual2(o: &Obs, c: &Calibration) -> (f64, f64) {
+    let (f, t) = c.compensate_in_wrist(&o.force, &o.torque, &o.wrist_from_base);
+    (f.norm_squared(), t.norm_squared())
 }
 
 fn residual_rms(obs: &[Obs], idx: &[usize], c: &Calibration) -> (f64, f64) {
     let (mut f2, mut t2) = (0.0, 0.0);
     for &i in idx {
-        let o = &obs[i];
-        let r = c.compensate(&Wrench::new(o.force, o.torque), &o.rotation);
-        f2 += r.force.norm_squared();
-        t2 += r.torque.norm_squared();
+        let (f, t) = residual2(&obs[i], c);
+        f2 += f;
+        t2 += t;
     }
     let n = idx.len().max(1) as f64;
     ((f2 / n).sqrt(), (t2 / n).sqrt())
@@ -477,21 +472,14 @@ fn robust_inliers(
     let mut last = None;
     for _ in 0..ROBUST_MAX_ROUNDS {
         let (fit, state) = fit_model(obs, &inliers, kind, warm)?;
-        let r = residuals(obs, &fit.calibration);
-        let m = inliers.len() as f64;
-        let dof_f = (3.0 * m - fit.force_params as f64).max(1.0);
-        let dof_t = (3.0 * m - 6.0).max(1.0);
-        let var_f = inliers
-            .iter()
-            .map(|&i| r[i].force.norm_squared())
-            .sum::<f64>()
-            / dof_f;
-        let var_t = inliers
-            .iter()
-            .map(|&i| r[i].torque.norm_squared())
-            .sum::<f64>()
-            / dof_t;
-        let next = classify(&r, var_f.max(floors.0), var_t.max(floors.1), cut);
+        let (var_f, var_t) = inlier_variances(obs, &inliers, &fit);
+        let next = classify(
+            obs,
+            &fit.calibration,
+            var_f.max(floors.0),
+            var_t.max(floors.1),
+            cut,
+        );
         warm = state;
         let settled = next == inliers;
         last = Some((fit, state));
@@ -511,27 +499,39 @@ fn robust_inliers(
     Ok((inliers, result))
 }
 
-/// Whether the fit `f` on `inliers` reclassifies to the same set (the robust loop's fixed point).
-fn is_settled(obs: &[Obs], inliers: &[usize], f: &ModelFit, cut: f64, floors: (f64, f64)) -> bool {
-    let r = residuals(obs, &f.calibration);
+/// The force and torque residual variances of the fit `f` on its `inliers` (per component,
+/// on the residual degrees of freedom).
+fn inlier_variances(obs: &[Obs], inliers: &[usize], f: &ModelFit) -> (f64, f64) {
+    let (rss_f, rss_t) = inliers.iter().fold((0.0, 0.0), |(sf, st), &i| {
+        let (rf, rt) = residual2(&obs[i], &f.calibration);
+        (sf + rf, st + rt)
+    });
     let m = inliers.len() as f64;
-    let var_f = inliers
-        .iter()
-        .map(|&i| r[i].force.norm_squared())
-        .sum::<f64>()
-        / (3.0 * m - f.force_params as f64).max(1.0);
-    let var_t = inliers
-        .iter()
-        .map(|&i| r[i].torque.norm_squared())
-        .sum::<f64>()
-        / (3.0 * m - 6.0).max(1.0);
-    classify(&r, var_f.max(floors.0), var_t.max(floors.1), cut) == inliers
+    (
+        rss_f / (3.0 * m - f.force_params as f64).max(1.0),
+        rss_t / (3.0 * m - 6.0).max(1.0),
+    )
 }
 
-/// Indices whose standardised residual `|r_F|²/σ_F² + |r_T|²/σ_T²` is within `cut`.
-fn classify(r: &[Wrench], var_f: f64, var_t: f64, cut: f64) -> Vec<usize> {
-    (0..r.len())
-        .filter(|&i| r[i].force.norm_squared() / var_f + r[i].torque.norm_squared() / var_t <= cut)
+/// Whether the fit `f` on `inliers` reclassifies to the same set (the robust loop's fixed point).
+fn is_settled(obs: &[Obs], inliers: &[usize], f: &ModelFit, cut: f64, floors: (f64, f64)) -> bool {
+    let (var_f, var_t) = inlier_variances(obs, inliers, f);
+    classify(
+        obs,
+        &f.calibration,
+        var_f.max(floors.0),
+        var_t.max(floors.1),
+        cut,
+    ) == inliers
+}
+
+/// Indices whose standardised residual `|r_F|²/σ_F² + |r_T|²/σ_T²` under `c` is within `cut`.
+fn classify(obs: &[Obs], c: &Calibration, var_f: f64, var_t: f64, cut: f64) -> Vec<usize> {
+    (0..obs.len())
+        .filter(|&i| {
+            let (rf, rt) = residual2(&obs[i], c);
+            rf / var_f + rt / var_t <= cut
+        })
         .collect()
 }
 
@@ -548,30 +548,42 @@ fn variance_floors(obs: &[Obs]) -> (f64, f64) {
     (floor(f2), floor(t2))
 }
 
+/// Samples the least-median-of-squares start scores its candidate subsets on. The start only
+/// needs the median scale to a few per cent (its relative standard error at m samples is
+/// about 1.25/√m: 3 % here) to seed the χ² reclassification, which then runs on every sample;
+/// scoring 32 candidates on all of a 10⁶-row recording would cost more than the fit.
+const ROBUST_START_SUBSAMPLE: usize = 2048;
+
 /// The least-median-of-squares start (see [`robust_inliers`]); `None` if no subset is solvable.
+/// On more than [`ROBUST_START_SUBSAMPLE`] samples the subsets are drawn from, and scored on,
+/// an evenly strided subsample (spread over the whole recording, so a burst of contacts in one
+/// stretch is represented as often as it occurs); the inliers are then classified among all.
 fn robust_start(obs: &[Obs]) -> Option<Vec<usize>> {
     let n = obs.len();
     if n < 6 {
         return None;
     }
+    let m = n.min(ROBUST_START_SUBSAMPLE);
+    let subsample: Vec<usize> = (0..m).map(|k| k * n / m).collect();
     let mut rng = SplitMix64(0x5EED_F7CA_11B0_0001);
-    let mut scratch = vec![0.0; n];
+    let mut scratch = vec![0.0; m];
     let mut best: Option<(f64, nalgebra::DVector<f64>)> = None;
     for _ in 0..ROBUST_START_TRIALS {
-        let a = rng.below(n);
-        let mut b = rng.below(n);
+        let a = rng.below(m);
+        let mut b = rng.below(m);
         while b == a {
-            b = rng.below(n);
+            b = rng.below(m);
         }
-        let mut c = rng.below(n);
+        let mut c = rng.below(m);
         while c == a || c == b {
-            c = rng.below(n);
+            c = rng.below(m);
         }
-        let Ok((s, _)) = paper::linear_force(obs, &[a, b, c]) else {
+        let Ok((s, _)) = paper::linear_force(obs, &[subsample[a], subsample[b], subsample[c]])
+        else {
             continue;
         };
-        for (r, o) in scratch.iter_mut().zip(obs) {
-            *r = paper::linear_force_residual2(o, &s.x);
+        for (r, &i) in scratch.iter_mut().zip(&subsample) {
+            *r = paper::linear_force_residual2(&obs[i], &s.x);
         }
         let med = stats::median_in_place(&mut scratch);
         if best.as_ref().is_none_or(|(m, _)| med < *m) {
@@ -624,17 +636,8 @@ fn choose_model(
             ));
         }
     };
-    let rss_force = |c: &Calibration| -> f64 {
-        inliers
-            .iter()
-            .map(|&i| {
-                let o = &obs[i];
-                c.compensate(&Wrench::new(o.force, o.torque), &o.rotation)
-                    .force
-                    .norm_squared()
-            })
-            .sum()
-    };
+    let rss_force =
+        |c: &Calibration| -> f64 { inliers.iter().map(|&i| residual2(&obs[i], c).0).sum() };
     let rss_p = rss_force(&paper_fit.calibration);
     let rss_f = rss_force(&full_fit.calibration);
     let nu = (3 * inliers.len()) as f64 - full::PARAMS as f64;

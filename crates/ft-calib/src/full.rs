@@ -70,22 +70,63 @@ impl ForceState {
         }
     }
 
-    /// The 3×9 Jacobian of the modelled force of sample `o`.
-    fn jacobian(&self, o: &Obs, b1: &Vector3<f64>, b2: &Vector3<f64>) -> SMatrix<f64, 3, PARAMS> {
-        let s = self.gravity_dir_in_sensor(o);
+    /// `JᵀJ` and `Jᵀr` of the force model over the samples `idx`, at this state. The first
+    /// three columns of every sample's Jacobian are the identity (`∂F/∂F0`), so only the
+    /// other six are multiplied out per sample; the identity blocks are a count and column
+    /// sums.
+    fn normal_equations(
+        &self,
+        obs: &[Obs],
+        idx: &[usize],
+        b1: &Vector3<f64>,
+        b2: &Vector3<f64>,
+    ) -> (SMatrix<f64, PARAMS, PARAMS>, SVector<f64, PARAMS>) {
+        let mut jtj6 = SMatrix::<f64, 6, 6>::zeros();
+        let mut jtr6 = SVector::<f64, 6>::zeros();
+        let mut sum_j6 = SMatrix::<f64, 3, 6>::zeros();
+        let mut sum_r = Vector3::zeros();
+        for &i in idx {
+            let o = &obs[i];
+            let (j6, r) = self.jacobian6(o, b1, b2);
+            jtj6 += j6.tr_mul(&j6);
+            jtr6 += j6.tr_mul(&r);
+            sum_j6 += j6;
+            sum_r += r;
+        }
+        let mut jtj = SMatrix::<f64, PARAMS, PARAMS>::zeros();
+        jtj.fixed_view_mut::<3, 3>(0, 0)
+            .copy_from(&(Matrix3::identity() * idx.len() as f64));
+        jtj.fixed_view_mut::<3, 6>(0, 3).copy_from(&sum_j6);
+        jtj.fixed_view_mut::<6, 3>(3, 0)
+            .copy_from(&sum_j6.transpose());
+        jtj.fixed_view_mut::<6, 6>(3, 3).copy_from(&jtj6);
+        let mut jtr = SVector::<f64, PARAMS>::zeros();
+        jtr.fixed_rows_mut::<3>(0).copy_from(&sum_r);
+        jtr.fixed_rows_mut::<6>(3).copy_from(&jtr6);
+        (jtj, jtr)
+    }
+
+    /// Columns 3–8 of the 3×9 Jacobian of sample `o` (columns 0–2 are the identity) and the
+    /// sample's force residual.
+    fn jacobian6(
+        &self,
+        o: &Obs,
+        b1: &Vector3<f64>,
+        b2: &Vector3<f64>,
+    ) -> (SMatrix<f64, 3, 6>, Vector3<f64>) {
         let to_sensor = self.sensor_from_wrist.matrix() * o.wrist_from_base;
-        let mut j = SMatrix::<f64, 3, PARAMS>::zeros();
-        j.fixed_view_mut::<3, 3>(0, 0)
-            .copy_from(&Matrix3::identity());
-        j.fixed_view_mut::<3, 1>(0, 3).copy_from(&s);
+        let s = to_sensor * self.gravity_dir_in_base.into_inner();
+        let g = self.gravity_n;
+        let mut j = SMatrix::<f64, 3, 6>::zeros();
+        j.fixed_view_mut::<3, 1>(0, 0).copy_from(&s);
         // d(exp([ω]×) G s)/dω = −G [s]×.
-        j.fixed_view_mut::<3, 3>(0, 4)
-            .copy_from(&(-self.gravity_n * s.cross_matrix()));
-        j.fixed_view_mut::<3, 1>(0, 7)
-            .copy_from(&(self.gravity_n * to_sensor * b1));
-        j.fixed_view_mut::<3, 1>(0, 8)
-            .copy_from(&(self.gravity_n * to_sensor * b2));
-        j
+        j.fixed_view_mut::<3, 3>(0, 1)
+            .copy_from(&(-g * s.cross_matrix()));
+        j.fixed_view_mut::<3, 1>(0, 4)
+            .copy_from(&(g * (to_sensor * b1)));
+        j.fixed_view_mut::<3, 1>(0, 5)
+            .copy_from(&(g * (to_sensor * b2)));
+        (j, o.force - self.bias_force - g * s)
     }
 }
 
@@ -106,15 +147,7 @@ pub(crate) fn refine(obs: &[Obs], idx: &[usize], start: ForceState) -> ForceStat
     let mut lambda = 1e-6;
     for _ in 0..MAX_ITERATIONS {
         let (b1, b2) = tangent_basis(&state.gravity_dir_in_base);
-        let mut jtj = SMatrix::<f64, PARAMS, PARAMS>::zeros();
-        let mut jtr = SVector::<f64, PARAMS>::zeros();
-        for &i in idx {
-            let o = &obs[i];
-            let j = state.jacobian(o, &b1, &b2);
-            let r = o.force - state.bias_force - state.gravity_n * state.gravity_dir_in_sensor(o);
-            jtj += j.transpose() * j;
-            jtr += j.transpose() * r;
-        }
+        let (jtj, jtr) = state.normal_equations(obs, idx, &b1, &b2);
         let mut improved = false;
         for _ in 0..20 {
             let mut damped = jtj;
@@ -152,21 +185,22 @@ fn linear_start(obs: &[Obs], idx: &[usize]) -> Option<ForceState> {
     if idx.len() < 10 {
         return None;
     }
-    let mut a = Vec::with_capacity(idx.len() * 10);
-    for &i in idx {
-        let r = &obs[i].wrist_from_base;
-        for b in 0..3 {
-            for c in 0..3 {
-                a.push(r[(b, c)]);
-            }
-        }
-        a.push(1.0);
-    }
+    // One regressor (vec(R_WB), row-major, and an intercept) for the three force axes.
+    let rows = || {
+        idx.iter().map(|&i| {
+            let r = &obs[i].wrist_from_base;
+            let f = obs[i].force;
+            let x: [f64; 9] = std::array::from_fn(|k| r[(k / 3, k % 3)]);
+            (0, x, [f.x, f.y, f.z])
+        })
+    };
+    let layout = lstsq::Layout {
+        slopes: std::array::from_fn(|k| k),
+        intercepts: [9],
+    };
+    let solutions = lstsq::solve_grouped(rows, &layout).ok()?;
     let mut y = SMatrix::<f64, 9, 3>::zeros(); // Y[(3a + b), c] = R_SW[a, b] g_B[c]
     let mut bias_force = Vector3::zeros();
-    let rhs: [Vec<f64>; 3] =
-        std::array::from_fn(|axis| idx.iter().map(|&i| obs[i].force[axis]).collect());
-    let solutions = lstsq::solve_many(&a, &[&rhs[0], &rhs[1], &rhs[2]], 10).ok()?;
     for (axis, s) in solutions.iter().enumerate() {
         for b in 0..3 {
             for c in 0..3 {
@@ -232,20 +266,20 @@ pub(crate) fn fit(
 
     // Covariance and condition number from the stacked Jacobian at the solution (faer QR).
     let (b1, b2) = tangent_basis(&state.gravity_dir_in_base);
-    let mut a = Vec::with_capacity(idx.len() * 3 * PARAMS);
-    let mut b = Vec::with_capacity(idx.len() * 3);
-    for &i in idx {
-        let o = &obs[i];
-        let j = state.jacobian(o, &b1, &b2);
-        let r = o.force - state.bias_force - state.gravity_n * state.gravity_dir_in_sensor(o);
-        for row in 0..3 {
-            a.extend(j.row(row).iter());
-            b.push(r[row]);
-        }
-    }
-    let lin = lstsq::solve(&a, &b, PARAMS)
+    let rows = || {
+        idx.iter().flat_map(|&i| {
+            let (j6, r) = state.jacobian6(&obs[i], &b1, &b2);
+            let row = |a: usize| -> [f64; 6] { std::array::from_fn(|k| j6[(a, k)]) };
+            lstsq::per_axis([row(0), row(1), row(2)], [r.x, r.y, r.z])
+        })
+    };
+    let layout = lstsq::Layout {
+        slopes: [3, 4, 5, 6, 7, 8],
+        intercepts: [0, 1, 2],
+    };
+    let lin = lstsq::solve_grouped_one(rows, &layout)
         .map_err(|e| degenerate(e.condition_number, spread_deg, MODEL))?;
-    let sigma2 = lin.rss / (b.len() - PARAMS).max(1) as f64;
+    let sigma2 = lin.rss / (3 * idx.len() - PARAMS).max(1) as f64;
     let cov = &lin.inverse_normal * sigma2;
 
     let torque = paper::fit_torque(obs, idx, MODEL, spread_deg)?;
@@ -311,24 +345,35 @@ pub(crate) fn nominal_condition_number(wrist_from_base: &[Matrix3<f64>]) -> f64 
         gravity_dir_in_base: -Vector3::z_axis(),
     };
     let (b1, b2) = tangent_basis(&state.gravity_dir_in_base);
-    let mut a = Vec::new();
-    let mut t = Vec::new();
-    for r in wrist_from_base {
-        let o = Obs::nominal(*r);
-        let j = state.jacobian(&o, &b1, &b2);
-        let s = state.gravity_dir_in_sensor(&o);
-        for row in 0..3 {
-            a.extend(j.row(row).iter());
-        }
-        // Torque regressor of eq. (5) with g_S in place of F.
-        t.extend_from_slice(&[0.0, s.z, -s.y, 1.0, 0.0, 0.0]);
-        t.extend_from_slice(&[-s.z, 0.0, s.x, 0.0, 1.0, 0.0]);
-        t.extend_from_slice(&[s.y, -s.x, 0.0, 0.0, 0.0, 1.0]);
-    }
-    let zeros = vec![0.0; 3 * wrist_from_base.len()];
-    let kf = lstsq::solve(&a, &zeros, PARAMS)
+    let obs: Vec<Obs> = wrist_from_base.iter().map(|r| Obs::nominal(*r)).collect();
+    let force_rows = || {
+        obs.iter().flat_map(|o| {
+            let (j6, _) = state.jacobian6(o, &b1, &b2);
+            let row = |a: usize| -> [f64; 6] { std::array::from_fn(|k| j6[(a, k)]) };
+            lstsq::per_axis([row(0), row(1), row(2)], [0.0; 3])
+        })
+    };
+    let force_layout = lstsq::Layout {
+        slopes: [3, 4, 5, 6, 7, 8],
+        intercepts: [0, 1, 2],
+    };
+    // Torque regressor of eq. (5) with g_S in place of F.
+    let torque_rows = || {
+        obs.iter().flat_map(|o| {
+            let s = state.gravity_dir_in_sensor(o);
+            lstsq::per_axis(
+                [[0.0, s.z, -s.y], [-s.z, 0.0, s.x], [s.y, -s.x, 0.0]],
+                [0.0; 3],
+            )
+        })
+    };
+    let torque_layout = lstsq::Layout {
+        slopes: [0, 1, 2],
+        intercepts: [3, 4, 5],
+    };
+    let kf = lstsq::solve_grouped_one(force_rows, &force_layout)
         .map_or_else(|e| e.condition_number, |s| s.condition_number);
-    let kt =
-        lstsq::solve(&t, &zeros, 6).map_or_else(|e| e.condition_number, |s| s.condition_number);
+    let kt = lstsq::solve_grouped_one(torque_rows, &torque_layout)
+        .map_or_else(|e| e.condition_number, |s| s.condition_number);
     kf.max(kt)
 }

@@ -29,20 +29,24 @@ pub(crate) fn fit_torque(
     model: &'static str,
     spread_deg: f64,
 ) -> Result<TorqueFit, CalibError> {
-    let mut a = Vec::with_capacity(idx.len() * 18);
-    let mut b = Vec::with_capacity(idx.len() * 3);
-    for &i in idx {
-        let f = obs[i].force;
-        let m = &obs[i].torque;
-        // eq. (5), paper.
-        a.extend_from_slice(&[0.0, f.z, -f.y, 1.0, 0.0, 0.0]);
-        a.extend_from_slice(&[-f.z, 0.0, f.x, 0.0, 1.0, 0.0]);
-        a.extend_from_slice(&[f.y, -f.x, 0.0, 0.0, 0.0, 1.0]);
-        b.extend_from_slice(&[m.x, m.y, m.z]);
-    }
-    let s =
-        lstsq::solve(&a, &b, 6).map_err(|e| degenerate(e.condition_number, spread_deg, model))?;
-    let sigma2 = s.rss / (b.len() - 6).max(1) as f64;
+    // eq. (5), paper: per axis, M_a = ([F]×ᵀ p)_a + k_a; k is the per-axis intercept.
+    let rows = || {
+        idx.iter().flat_map(|&i| {
+            let f = obs[i].force;
+            let m = obs[i].torque;
+            lstsq::per_axis(
+                [[0.0, f.z, -f.y], [-f.z, 0.0, f.x], [f.y, -f.x, 0.0]],
+                [m.x, m.y, m.z],
+            )
+        })
+    };
+    let layout = lstsq::Layout {
+        slopes: [0, 1, 2],
+        intercepts: [3, 4, 5],
+    };
+    let s = lstsq::solve_grouped_one(rows, &layout)
+        .map_err(|e| degenerate(e.condition_number, spread_deg, model))?;
+    let sigma2 = s.rss / (3 * idx.len() - 6).max(1) as f64;
     Ok(TorqueFit {
         centroid: Vector3::new(s.x[0], s.x[1], s.x[2]),
         k: Vector3::new(s.x[3], s.x[4], s.x[5]),
@@ -89,19 +93,20 @@ pub(crate) fn fit(obs: &[Obs], idx: &[usize], spread_deg: f64) -> Result<ModelFi
     // constraint (G cosθ, G sinθ) = G (cosθ, sinθ), so one G describes every axis.
     let (s, c) = theta.sin_cos();
     let sensor_from_wrist = Matrix3::new(c, s, 0.0, -s, c, 0.0, 0.0, 0.0, 1.0); // eq. (9)
-    let mut a = Vec::with_capacity(n_eq * 4);
-    let mut b = Vec::with_capacity(n_eq);
-    for &i in idx {
-        let dir = -(sensor_from_wrist * base_z_in_wrist(&obs[i]));
-        for row in 0..3 {
-            let mut e = [0.0; 3];
-            e[row] = 1.0;
-            a.extend_from_slice(&[dir[row], e[0], e[1], e[2]]);
-            b.push(obs[i].force[row]);
-        }
-    }
-    let constrained =
-        lstsq::solve(&a, &b, 4).map_err(|e| degenerate(e.condition_number, spread_deg, MODEL))?;
+    // x = [G], intercepts F0 per axis.
+    let rows = || {
+        idx.iter().flat_map(|&i| {
+            let dir = -(sensor_from_wrist * base_z_in_wrist(&obs[i]));
+            let f = obs[i].force;
+            lstsq::per_axis([[dir.x], [dir.y], [dir.z]], [f.x, f.y, f.z])
+        })
+    };
+    let layout = lstsq::Layout {
+        slopes: [0],
+        intercepts: [1, 2, 3],
+    };
+    let constrained = lstsq::solve_grouped_one(rows, &layout)
+        .map_err(|e| degenerate(e.condition_number, spread_deg, MODEL))?;
     let cov_g = &constrained.inverse_normal * (constrained.rss / (n_eq - 5).max(1) as f64);
     let gravity_n = constrained.x[0];
     let bias_force = Vector3::new(constrained.x[1], constrained.x[2], constrained.x[3]);
@@ -163,18 +168,22 @@ pub(crate) fn torque_bias(
 /// The unconstrained linear force problem of eq. (16); returns the solution and its
 /// condition number (or the condition number of the singular regressor).
 pub(crate) fn linear_force(obs: &[Obs], idx: &[usize]) -> Result<(lstsq::LsSolution, f64), f64> {
-    let mut a = Vec::with_capacity(idx.len() * 18);
-    let mut b = Vec::with_capacity(idx.len() * 3);
-    for &i in idx {
-        let r = base_z_in_wrist(&obs[i]);
-        let f = &obs[i].force;
-        // eq. (15), paper; corrected rows, see ERRATA.
-        a.extend_from_slice(&[-r.x, -r.y, 0.0, 1.0, 0.0, 0.0]);
-        a.extend_from_slice(&[-r.y, r.x, 0.0, 0.0, 1.0, 0.0]);
-        a.extend_from_slice(&[0.0, 0.0, -r.z, 0.0, 0.0, 1.0]);
-        b.extend_from_slice(&[f.x, f.y, f.z]);
-    }
-    let s = lstsq::solve(&a, &b, 6).map_err(|e| e.condition_number)?;
+    // eq. (15), paper; corrected rows, see ERRATA. Slopes (G cosθ, G sinθ, G), intercepts F0.
+    let rows = || {
+        idx.iter().flat_map(|&i| {
+            let r = base_z_in_wrist(&obs[i]);
+            let f = obs[i].force;
+            lstsq::per_axis(
+                [[-r.x, -r.y, 0.0], [-r.y, r.x, 0.0], [0.0, 0.0, -r.z]],
+                [f.x, f.y, f.z],
+            )
+        })
+    };
+    let layout = lstsq::Layout {
+        slopes: [0, 1, 2],
+        intercepts: [3, 4, 5],
+    };
+    let s = lstsq::solve_grouped_one(rows, &layout).map_err(|e| e.condition_number)?;
     let k = s.condition_number;
     Ok((s, k))
 }

@@ -76,8 +76,9 @@ pub fn all() -> Vec<(&'static str, Vec<Sample>)> {
             let tilt_axis = rng.uniform() * std::f64::consts::TAU;
             let tilt = 12f64.to_radians() * rng.uniform().sqrt();
             let yaw = (rng.uniform() - 0.5) * std::f64::consts::PI;
-            UnitQuaternion::from_scaled_axis(Vector3::new(tilt_axis.cos(), tilt_axis.sin(), 0.0) * tilt)
-                * UnitQuaternion::from_axis_angle(&Vector3::x_axis(), std::f64::consts::PI)
+            UnitQuaternion::from_scaled_axis(
+                Vector3::new(tilt_axis.cos(), tilt_axis.sin(), 0.0) * tilt,
+            ) * UnitQuaternion::from_axis_angle(&Vector3::x_axis(), std::f64::consts::PI)
                 * UnitQuaternion::from_axis_angle(&Vector3::z_axis(), yaw)
         })
         .collect();
