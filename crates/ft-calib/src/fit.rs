@@ -198,7 +198,69 @@ pub(crate) fn sym_cov<const D: usize>(c: &nalgebra::SMatrix<f64, D, D>) -> [f64;
 /// Errors: [`CalibError::NonFinite`] for a NaN/∞ in any sample, [`CalibError::TooFewSamples`],
 /// [`CalibError::DegeneratePoses`] when the orientations do not determine the parameters.
 pub fn fit(samples: &[Sample], options: &FitOptions) -> Result<CalibrationReport, CalibError> {
-    let obs = prepare(samples)?;
+    let mut set = SampleSet::with_capacity(samples.len());
+    for s in samples {
+        set.push(s)?;
+    }
+    fit_set(&set, options)
+}
+
+/// Static samples checked and prepared for [`fit_set`], added one at a time: a reader that
+/// streams its input keeps this one copy of the samples (120 bytes each: the flange
+/// orientation as the matrix `R_WB`, the raw wrench) and no other.
+#[derive(Debug, Clone, Default)]
+pub struct SampleSet {
+    obs: Vec<Obs>,
+}
+
+impl SampleSet {
+    /// An empty set with room for `capacity` samples.
+    pub fn with_capacity(capacity: usize) -> Self {
+        Self {
+            obs: Vec::with_capacity(capacity),
+        }
+    }
+
+    /// Adds a sample (its index is the number of samples added before it).
+    ///
+    /// Errors: [`CalibError::NonFinite`] for a NaN/∞ in the sample; the set is unchanged.
+    pub fn push(&mut self, sample: &Sample) -> Result<(), CalibError> {
+        let index = self.obs.len();
+        check_rotation_finite(index, &sample.base_from_flange_rotation)?;
+        check_wrench_finite(index, &sample.wrench_raw_in_sensor)?;
+        self.obs.push(Obs {
+            wrist_from_base: sample
+                .base_from_flange_rotation
+                .to_rotation_matrix()
+                .into_inner()
+                .transpose(),
+            force: sample.wrench_raw_in_sensor.force,
+            torque: sample.wrench_raw_in_sensor.torque,
+        });
+        Ok(())
+    }
+
+    /// Samples in the set.
+    pub fn len(&self) -> usize {
+        self.obs.len()
+    }
+
+    /// Whether the set is empty.
+    pub fn is_empty(&self) -> bool {
+        self.obs.is_empty()
+    }
+
+    /// Releases spare capacity (after the last [`SampleSet::push`]).
+    pub fn shrink_to_fit(&mut self) {
+        self.obs.shrink_to_fit();
+    }
+}
+
+/// [`fit`] on a [`SampleSet`]; outliers are reported by the order the samples were pushed in.
+///
+/// Errors: as [`fit`], except that non-finite samples were refused by [`SampleSet::push`].
+pub fn fit_set(samples: &SampleSet, options: &FitOptions) -> Result<CalibrationReport, CalibError> {
+    let obs = &samples.obs[..];
     let all: Vec<usize> = (0..obs.len()).collect();
     let spread_all = gravity_spread_deg(&obs, &all, &-Vector3::z_axis());
     let needed = match options.model {
@@ -350,23 +412,6 @@ fn with_limits(e: CalibError, options: &FitOptions) -> CalibError {
         },
         other => other,
     }
-}
-
-fn prepare(samples: &[Sample]) -> Result<Vec<Obs>, CalibError> {
-    samples
-        .iter()
-        .enumerate()
-        .map(|(i, s)| {
-            check_rotation_finite(i, &s.base_from_flange_rotation)?;
-            check_wrench_finite(i, &s.wrench_raw_in_sensor)?;
-            let rotation = s.base_from_flange_rotation;
-            Ok(Obs {
-                wrist_from_base: rotation.to_rotation_matrix().into_inner().transpose(),
-                force: s.wrench_raw_in_sensor.force,
-                torque: s.wrench_raw_in_sensor.torque,
-            })
-        })
-        .collect()
 }
 
 /// Largest angle between a sample's gravity direction in the flange frame and their mean, deg

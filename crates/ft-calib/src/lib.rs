@@ -82,7 +82,7 @@ pub use calibration::{Calibration, CalibrationParts, ModelKind, STANDARD_GRAVITY
 pub use error::CalibError;
 pub use fit::{
     CalibrationReport, CrossValidation, FitOptions, Model, POOR_CONDITION_NUMBER,
-    PaperGravityEstimates, Sample, StdErrors, cross_validate, fit,
+    PaperGravityEstimates, Sample, SampleSet, StdErrors, cross_validate, fit, fit_set,
 };
 pub use peghole_spatial::Wrench;
 pub use plan::{PLAN_MAX_TILT_RAD, PLAN_MAX_YAW_RAD, PLAN_MIN_POSES, PosePlan, plan_poses};
