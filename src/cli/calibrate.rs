@@ -11,7 +11,7 @@ use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 
 use anyhow::{Context, bail};
-use ft_calib::{Calibration, CalibrationReport, FitOptions, Model, Sample, Wrench};
+use ft_calib::{Calibration, CalibrationReport, FitOptions, Model, Sample, SampleSet, Wrench};
 use nalgebra::{UnitQuaternion, Vector3};
 use peghole_log::Logger;
 
@@ -233,13 +233,16 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
         print_plan(n, args.json)?;
         return Ok(ExitCode::SUCCESS);
     }
-    let samples = match args.source()? {
-        Source::SamplesCsv(path) => read_samples_csv(&path)?,
-        Source::Log(path) => sources::samples_from_log(&path)?,
+    let report = match args.source()? {
+        Source::SamplesCsv(path) => {
+            let samples = read_samples_csv(&path)?;
+            ft_calib::fit_set(&samples, &args.fit_options())
+        }
+        Source::Log(path) => ft_calib::fit(&sources::samples_from_log(&path)?, &args.fit_options()),
         Source::Sim => return run_sim(&args),
         Source::Robot { robot, ft } => return run_robot(&args, &robot, &ft),
-    };
-    let report = ft_calib::fit(&samples, &args.fit_options()).context("calibration failed")?;
+    }
+    .context("calibration failed")?;
     report_and_write(&report, &args, None)?;
     Ok(ExitCode::SUCCESS)
 }
@@ -580,18 +583,34 @@ const COLUMNS: [&str; 9] = [
     "tcp_rx", "tcp_ry", "tcp_rz", "fx", "fy", "fz", "tx", "ty", "tz",
 ];
 
-/// Reads a samples CSV. Errors name the data row (0-based, as outliers are reported), the
-/// file line, the column and the value.
-pub fn read_samples_csv(path: &Path) -> anyhow::Result<Vec<Sample>> {
+/// Reads a samples CSV, streaming: each row goes straight into the fit's [`SampleSet`] (120
+/// bytes a row), so nothing else grows with the file. Errors name the data row (0-based, as
+/// outliers are reported), the file line, the column and the value.
+///
+/// The header is parsed by the `csv` crate (quoted names allowed). The data rows are numbers
+/// only, so they are split here: a line at a time out of a 1 MiB buffer, fields at commas,
+/// each trimmed of whitespace and of one pair of enclosing quotes; a row whose field count
+/// differs from the header's is an error; blank lines are skipped. The `csv` crate's general
+/// record machinery (quoting state machine, per-field trimming and UTF-8 checks) was two
+/// thirds of `calibrate --model paper --no-robust` on a 100 000-row file (issue 14).
+pub fn read_samples_csv(path: &Path) -> anyhow::Result<SampleSet> {
+    use std::io::BufRead as _;
     let file = std::fs::File::open(path)
         .with_context(|| format!("cannot read samples file {}", path.display()))?;
-    let mut reader = csv::ReaderBuilder::new()
+    let mut input = std::io::BufReader::with_capacity(1 << 20, file);
+    let mut line_bytes = Vec::new();
+    input
+        .read_until(b'\n', &mut line_bytes)
+        .with_context(|| format!("cannot read samples file {}", path.display()))?;
+    let headers = csv::ReaderBuilder::new()
+        .has_headers(false)
         .trim(csv::Trim::All)
-        .from_reader(std::io::BufReader::with_capacity(1 << 16, file));
-    let headers = reader
-        .byte_headers()
+        .from_reader(line_bytes.as_slice())
+        .byte_records()
+        .next()
+        .transpose()
         .with_context(|| format!("cannot read the header row of {}", path.display()))?
-        .clone();
+        .unwrap_or_default();
     let mut index = [0usize; 9];
     for (slot, name) in index.iter_mut().zip(COLUMNS) {
         *slot = headers
@@ -609,20 +628,39 @@ pub fn read_samples_csv(path: &Path) -> anyhow::Result<Vec<Sample>> {
                 )
             })?;
     }
-    let mut samples = Vec::new();
-    let mut record = csv::ByteRecord::new();
+    // Column of the file → slot in `v` (or none: a column the fit does not read).
+    let mut slot_of_column = vec![None; headers.len()];
+    for (slot, &col) in index.iter().enumerate() {
+        slot_of_column[col] = Some(slot);
+    }
+    let mut samples = SampleSet::default();
     let mut row = 0usize;
+    let mut line = 1usize;
     loop {
-        let more = reader
-            .read_byte_record(&mut record)
-            .with_context(|| format!("{}: data row {row}: malformed CSV", path.display()))?;
-        if !more {
+        line_bytes.clear();
+        let read = input
+            .read_until(b'\n', &mut line_bytes)
+            .with_context(|| format!("{}: data row {row}: cannot read", path.display()))?;
+        if read == 0 {
             break;
         }
-        let line = record.position().map_or(0, |p| p.line());
+        line += 1;
+        let text = line_bytes.trim_ascii();
+        if text.is_empty() {
+            continue;
+        }
         let mut v = [0.0_f64; 9];
-        for ((value, &col), name) in v.iter_mut().zip(&index).zip(COLUMNS) {
-            let field = record.get(col).unwrap_or_default();
+        let mut fields = 0usize;
+        for (col, field) in text.split(|&b| b == b',').enumerate() {
+            fields += 1;
+            let Some(&Some(slot)) = slot_of_column.get(col) else {
+                continue;
+            };
+            let mut field = field.trim_ascii();
+            if let [b'"', inner @ .., b'"'] = field {
+                field = inner.trim_ascii();
+            }
+            let name = COLUMNS[slot];
             let text = std::str::from_utf8(field).unwrap_or("<not UTF-8>");
             let parsed: f64 = text.parse().map_err(|_| {
                 anyhow::anyhow!(
@@ -636,14 +674,24 @@ pub fn read_samples_csv(path: &Path) -> anyhow::Result<Vec<Sample>> {
                     path.display()
                 );
             }
-            *value = parsed;
+            v[slot] = parsed;
         }
-        samples.push(Sample {
-            base_from_flange_rotation: UnitQuaternion::from_scaled_axis(Vector3::new(
-                v[0], v[1], v[2],
-            )),
-            wrench_raw_in_sensor: Wrench::from_array([v[3], v[4], v[5], v[6], v[7], v[8]]),
-        });
+        if fields != headers.len() {
+            bail!(
+                "{}: data row {row} (line {line}): malformed CSV: {fields} fields, the header \
+                 has {}",
+                path.display(),
+                headers.len()
+            );
+        }
+        samples
+            .push(&Sample {
+                base_from_flange_rotation: UnitQuaternion::from_scaled_axis(Vector3::new(
+                    v[0], v[1], v[2],
+                )),
+                wrench_raw_in_sensor: Wrench::from_array([v[3], v[4], v[5], v[6], v[7], v[8]]),
+            })
+            .with_context(|| format!("{}: data row {row} (line {line})", path.display()))?;
         row += 1;
     }
     Ok(samples)
