@@ -70,40 +70,90 @@ impl ForceState {
         }
     }
 
-    /// `JᵀJ` and `Jᵀr` of the force model over the samples `idx`, at this state. The first
-    /// three columns of every sample's Jacobian are the identity (`∂F/∂F0`), so only the
-    /// other six are multiplied out per sample; the identity blocks are a count and column
-    /// sums.
-    fn normal_equations(
+    /// `JᵀJ` of the force model over a sample set at this state, from the set's orientation
+    /// moments, without a pass over the samples. The columns of a sample's Jacobian are
+    /// `I` (∂/∂F0), `s = R_SW w` (∂/∂G), `−G [s]×` (∂/∂ω), `G R_SW q₁`, `G R_SW q₂` (∂/∂δ) with
+    /// `(w, q₁, q₂) = R_WB (d_B, b₁, b₂)` an orthonormal frame, `q₂ = w × q₁`; so their dot
+    /// products are constants (`|s|² = 1`, `s ⊥ [s]× e_k`, `s ⊥ q₁, q₂`), linear in `R_WB`
+    /// (`(G q₁)·(−G [s]× e_k) = G² (R_SW q₂)_k`, `(G q₂)·(−G [s]× e_k) = −G² (R_SW q₁)_k`) or
+    /// quadratic in it (`G² Σ (I − s sᵀ)`), and `Σ R_WB` and `Σ R_WB ⊗ R_WB` give them all.
+    /// Mathematically the per-sample sum `Σ JᵢᵀJᵢ`; it differs from it by rounding only.
+    fn normal_matrix(
         &self,
-        obs: &[Obs],
-        idx: &[usize],
+        m: &OrientationMoments,
         b1: &Vector3<f64>,
         b2: &Vector3<f64>,
-    ) -> (SMatrix<f64, PARAMS, PARAMS>, SVector<f64, PARAMS>) {
-        let mut jtj6 = SMatrix::<f64, 6, 6>::zeros();
-        let mut jtr6 = SVector::<f64, 6>::zeros();
-        let mut sum_j6 = SMatrix::<f64, 3, 6>::zeros();
-        let mut sum_r = Vector3::zeros();
-        for &i in idx {
-            let o = &obs[i];
-            let (j6, r) = self.jacobian6(o, b1, b2);
-            jtj6 += j6.tr_mul(&j6);
-            jtr6 += j6.tr_mul(&r);
-            sum_j6 += j6;
-            sum_r += r;
-        }
+    ) -> SMatrix<f64, PARAMS, PARAMS> {
+        let a = self.sensor_from_wrist.matrix();
+        let d = self.gravity_dir_in_base.into_inner();
+        let g = self.gravity_n;
+        let n = m.count;
+        let sum_s = a * (m.sum * d);
+        let sum_q1 = a * (m.sum * b1);
+        let sum_q2 = a * (m.sum * b2);
+        // Σ w wᵀ = Σ R d dᵀ Rᵀ, from the fourth-order moments.
+        let sum_wwt = Matrix3::from_fn(|r, c| {
+            let mut acc = 0.0;
+            for i in 0..3 {
+                for j in 0..3 {
+                    acc += d[i] * d[j] * m.kron[(3 * r + i, 3 * c + j)];
+                }
+            }
+            acc
+        });
         let mut jtj = SMatrix::<f64, PARAMS, PARAMS>::zeros();
         jtj.fixed_view_mut::<3, 3>(0, 0)
-            .copy_from(&(Matrix3::identity() * idx.len() as f64));
-        jtj.fixed_view_mut::<3, 6>(0, 3).copy_from(&sum_j6);
-        jtj.fixed_view_mut::<6, 3>(3, 0)
-            .copy_from(&sum_j6.transpose());
-        jtj.fixed_view_mut::<6, 6>(3, 3).copy_from(&jtj6);
+            .copy_from(&(Matrix3::identity() * n));
+        jtj.fixed_view_mut::<3, 1>(0, 3).copy_from(&sum_s);
+        jtj.fixed_view_mut::<3, 3>(0, 4)
+            .copy_from(&(-g * sum_s.cross_matrix()));
+        jtj.fixed_view_mut::<3, 1>(0, 7).copy_from(&(g * sum_q1));
+        jtj.fixed_view_mut::<3, 1>(0, 8).copy_from(&(g * sum_q2));
+        jtj[(3, 3)] = n;
+        jtj.fixed_view_mut::<3, 3>(4, 4)
+            .copy_from(&(g * g * (Matrix3::identity() * n - a * sum_wwt * a.transpose())));
+        jtj.fixed_view_mut::<3, 1>(4, 7)
+            .copy_from(&(g * g * sum_q2));
+        jtj.fixed_view_mut::<3, 1>(4, 8)
+            .copy_from(&(-g * g * sum_q1));
+        jtj[(7, 7)] = n * g * g;
+        jtj[(8, 8)] = n * g * g;
+        for r in 0..PARAMS {
+            for c in 0..r {
+                jtj[(r, c)] = jtj[(c, r)];
+            }
+        }
+        jtj
+    }
+
+    /// `Jᵀr` and the cost `Σ |r|²` over the samples `idx` at this state, in one pass (the
+    /// Jacobian's columns as in [`ForceState::normal_matrix`]: `Jᵀr` needs only `Σ r`,
+    /// `Σ s·r`, `Σ r × s` and `Σ R_WBᵀ R_SWᵀ r`).
+    fn gradient_and_cost(&self, obs: &[Obs], idx: &[usize]) -> (SVector<f64, PARAMS>, f64) {
+        let a = self.sensor_from_wrist.matrix();
+        let d = self.gravity_dir_in_base.into_inner();
+        let g = self.gravity_n;
+        let (mut sum_r, mut sum_sr, mut sum_rxs, mut sum_back) =
+            (Vector3::zeros(), 0.0, Vector3::zeros(), Vector3::zeros());
+        let mut cost = 0.0;
+        for &i in idx {
+            let o = &obs[i];
+            let s = a * (o.wrist_from_base * d);
+            let r = o.force - self.bias_force - g * s;
+            sum_r += r;
+            sum_sr += s.dot(&r);
+            sum_rxs += r.cross(&s);
+            sum_back += o.wrist_from_base.tr_mul(&a.tr_mul(&r));
+            cost += r.norm_squared();
+        }
+        let (b1, b2) = tangent_basis(&self.gravity_dir_in_base);
         let mut jtr = SVector::<f64, PARAMS>::zeros();
         jtr.fixed_rows_mut::<3>(0).copy_from(&sum_r);
-        jtr.fixed_rows_mut::<6>(3).copy_from(&jtr6);
-        (jtj, jtr)
+        jtr[3] = sum_sr;
+        jtr.fixed_rows_mut::<3>(4).copy_from(&(-g * sum_rxs));
+        jtr[7] = g * b1.dot(&sum_back);
+        jtr[8] = g * b2.dot(&sum_back);
+        (jtr, cost)
     }
 
     /// Columns 3–8 of the 3×9 Jacobian of sample `o` (columns 0–2 are the identity) and the
@@ -130,6 +180,43 @@ impl ForceState {
     }
 }
 
+/// Moments of the flange orientations `R_WB` of a sample set: what `JᵀJ` of the force model
+/// needs at any state ([`ForceState::normal_matrix`]), gathered in one pass.
+struct OrientationMoments {
+    count: f64,
+    /// `Σ R_WB`.
+    sum: Matrix3<f64>,
+    /// `Σ vec(R_WB) vec(R_WB)ᵀ`, row-major `vec`: entry `(3a + c, 3b + e)` is `Σ R[a,c] R[b,e]`.
+    kron: SMatrix<f64, 9, 9>,
+}
+
+impl OrientationMoments {
+    fn new(obs: &[Obs], idx: &[usize]) -> Self {
+        let mut sum = Matrix3::zeros();
+        let mut kron = SMatrix::<f64, 9, 9>::zeros();
+        for &i in idx {
+            let r = &obs[i].wrist_from_base;
+            sum += r;
+            let v: [f64; 9] = std::array::from_fn(|k| r[(k / 3, k % 3)]);
+            for p in 0..9 {
+                for q in p..9 {
+                    kron[(p, q)] += v[p] * v[q];
+                }
+            }
+        }
+        for p in 0..9 {
+            for q in 0..p {
+                kron[(p, q)] = kron[(q, p)];
+            }
+        }
+        Self {
+            count: idx.len() as f64,
+            sum,
+            kron,
+        }
+    }
+}
+
 /// An orthonormal basis of the plane perpendicular to `d`, chosen deterministically.
 fn tangent_basis(d: &Unit<Vector3<f64>>) -> (Vector3<f64>, Vector3<f64>) {
     let a = d.iamin();
@@ -142,12 +229,13 @@ fn tangent_basis(d: &Unit<Vector3<f64>>) -> (Vector3<f64>, Vector3<f64>) {
 
 /// Levenberg–Marquardt on the force model, from `start`.
 pub(crate) fn refine(obs: &[Obs], idx: &[usize], start: ForceState) -> ForceState {
+    let moments = OrientationMoments::new(obs, idx);
     let mut state = start;
-    let mut cost = state.cost(obs, idx);
+    let (mut jtr, mut cost) = state.gradient_and_cost(obs, idx);
     let mut lambda = 1e-6;
     for _ in 0..MAX_ITERATIONS {
         let (b1, b2) = tangent_basis(&state.gravity_dir_in_base);
-        let (jtj, jtr) = state.normal_equations(obs, idx, &b1, &b2);
+        let jtj = state.normal_matrix(&moments, &b1, &b2);
         let mut improved = false;
         for _ in 0..20 {
             let mut damped = jtj;
@@ -160,12 +248,14 @@ pub(crate) fn refine(obs: &[Obs], idx: &[usize], start: ForceState) -> ForceStat
             };
             let delta = chol.solve(&jtr);
             let trial = state.step(&delta);
-            let trial_cost = trial.cost(obs, idx);
+            // The trial's gradient comes with its cost: an accepted step needs no other pass.
+            let (trial_jtr, trial_cost) = trial.gradient_and_cost(obs, idx);
             if trial_cost <= cost {
                 let converged = cost - trial_cost <= 1e-14 * cost.max(f64::MIN_POSITIVE)
                     || delta.norm() < 1e-13;
                 state = trial;
                 cost = trial_cost;
+                jtr = trial_jtr;
                 lambda = (lambda / 3.0).max(1e-12);
                 improved = !converged;
                 break;
@@ -376,4 +466,65 @@ pub(crate) fn nominal_condition_number(wrist_from_base: &[Matrix3<f64>]) -> f64 
     let kt = lstsq::solve_grouped_one(torque_rows, &torque_layout)
         .map_or_else(|e| e.condition_number, |s| s.condition_number);
     kf.max(kt)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// `JᵀJ` from the moments and `Jᵀr` from the one-pass sums equal the per-sample sums of
+    /// the explicit Jacobian (`jacobian6` plus the identity columns).
+    #[test]
+    fn normal_equations_from_moments_equal_the_per_sample_sums() {
+        let mut seed = 7u64;
+        let mut uniform = || {
+            seed = seed.wrapping_add(0x9E37_79B9_7F4A_7C15);
+            let mut z = seed;
+            z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+            z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+            z ^= z >> 31;
+            (z >> 11) as f64 / (1u64 << 52) as f64 - 1.0
+        };
+        let obs: Vec<Obs> = (0..50)
+            .map(|_| {
+                let r = Rotation3::new(Vector3::new(uniform(), uniform(), uniform()) * 2.0);
+                Obs {
+                    wrist_from_base: r.matrix().transpose(),
+                    force: Vector3::new(uniform(), uniform(), uniform()) * 20.0,
+                    torque: Vector3::zeros(),
+                }
+            })
+            .collect();
+        let idx: Vec<usize> = (0..obs.len()).collect();
+        let state = ForceState {
+            bias_force: Vector3::new(1.0, -2.0, 0.5),
+            gravity_n: 13.0,
+            sensor_from_wrist: Rotation3::new(Vector3::new(0.1, -0.2, 0.7)),
+            gravity_dir_in_base: Unit::new_normalize(Vector3::new(0.05, -0.03, -1.0)),
+        };
+        let (b1, b2) = tangent_basis(&state.gravity_dir_in_base);
+        let mut jtj = SMatrix::<f64, PARAMS, PARAMS>::zeros();
+        let mut jtr = SVector::<f64, PARAMS>::zeros();
+        for o in &obs {
+            let (j6, r) = state.jacobian6(o, &b1, &b2);
+            let mut j = SMatrix::<f64, 3, PARAMS>::zeros();
+            j.fixed_view_mut::<3, 3>(0, 0)
+                .copy_from(&Matrix3::identity());
+            j.fixed_view_mut::<3, 6>(0, 3).copy_from(&j6);
+            jtj += j.transpose() * j;
+            jtr += j.transpose() * r;
+        }
+        let moments = OrientationMoments::new(&obs, &idx);
+        let from_moments = state.normal_matrix(&moments, &b1, &b2);
+        let (gradient, cost) = state.gradient_and_cost(&obs, &idx);
+        assert!(
+            (from_moments - jtj).amax() <= 1e-12 * jtj.amax(),
+            "JᵀJ:\n{from_moments}\nvs\n{jtj}"
+        );
+        assert!(
+            (gradient - jtr).amax() <= 1e-12 * jtr.amax(),
+            "Jᵀr: {gradient} vs {jtr}"
+        );
+        assert!((cost - state.cost(&obs, &idx)).abs() <= 1e-12 * cost);
+    }
 }

@@ -12,7 +12,8 @@
 //! Levenberg–Marquardt stops where the cost changes by less than 1e-14 of itself, which
 //! leaves a parameter within `√(1e-14 · 3n) · σ_x` of the minimum (σ_x its standard error,
 //! n the samples used); two runs that round differently may stop at different such points,
-//! so the full model's parameters get that much more.
+//! so the full model's parameters (and the gravity spread, measured about the full model's
+//! gravity direction when it classified the outliers) get that much more.
 
 #[path = "common/mod.rs"]
 mod common;
@@ -42,8 +43,11 @@ impl Check<'_> {
             self.case,
             self.kappa
         );
-        if tol > 0.0 {
-            self.worst = self.worst.max(diff / tol);
+        if tol > 0.0 && diff / tol > self.worst {
+            self.worst = diff / tol;
+            if std::env::var_os("EQUIV_DEBUG").is_some() {
+                eprintln!("{}: {field}: {diff:.3e} of {tol:.3e}", self.case);
+            }
         }
     }
 }
@@ -171,12 +175,25 @@ fn fit_equals_the_stacked_qr_reference() {
                 // An RMS at the minimum moves by second order in the parameters.
                 check.num(key, x, y, scale, check.lm_scale * y);
             }
+            // The spread is measured about the classifying model's gravity direction, the full
+            // model's for `full` and `auto`: that direction carries the LM allowance, in its
+            // standard error σ_F / (G √n).
+            let classified_full = !options_name.starts_with("paper");
+            let dir_se_deg = (old["residual_rms_force_n"].as_f64().expect("rms")
+                / old["gravity_n"].as_f64().expect("G")
+                / n.sqrt())
+            .to_degrees();
+            let lm_dir = if classified_full {
+                (1e-14 * 3.0 * n).sqrt() * dir_se_deg
+            } else {
+                0.0
+            };
             check.num(
                 "gravity_spread_deg",
                 new["gravity_spread_deg"].as_f64().expect("spread"),
                 old["gravity_spread_deg"].as_f64().expect("spread"),
                 180.0,
-                0.0,
+                lm_dir,
             );
             if let Some(g) = old.get("paper_gravity") {
                 for key in ["from_z_column_n", "from_xy_columns_n", "constrained_n"] {
