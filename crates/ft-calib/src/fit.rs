@@ -514,60 +514,66 @@ fn robust_inliers(
     let cut = stats::chi2_6_upper_quantile(options.outlier_family_alpha / n as f64);
     let floors = variance_floors(obs);
     let mut warm = None;
-    let mut last = None;
     for _ in 0..ROBUST_MAX_ROUNDS {
-        let (fit, state) = fit_model(obs, &inliers, kind, warm)?;
-        let (var_f, var_t) = inlier_variances(obs, &inliers, &fit);
+        let (calibration, force_params, state) = classification_fit(obs, &inliers, kind, warm)?;
+        let (var_f, var_t) = inlier_variances(obs, &inliers, &calibration, force_params);
         let next = classify(
             obs,
-            &fit.calibration,
+            &calibration,
             var_f.max(floors.0),
             var_t.max(floors.1),
             cut,
         );
         warm = state;
-        let settled = next == inliers;
-        last = Some((fit, state));
-        if settled {
-            break;
-        }
-        if next.len() < paper::MIN_SAMPLES {
+        if next == inliers || next.len() < paper::MIN_SAMPLES {
             break;
         }
         inliers = next;
     }
-    // `last` holds the fit on `inliers` only if the loop ended settled; refit to be sure.
-    let result = match last {
-        Some(f) if is_settled(obs, &inliers, &f.0, cut, floors) => f,
-        _ => fit_model(obs, &inliers, kind, warm)?,
-    };
+    // The report's fit (standard errors, condition number) on the final inliers, from the
+    // last round's solution.
+    let result = fit_model(obs, &inliers, kind, warm)?;
     Ok((inliers, result))
 }
 
-/// The force and torque residual variances of the fit `f` on its `inliers` (per component,
-/// on the residual degrees of freedom).
-fn inlier_variances(obs: &[Obs], inliers: &[usize], f: &ModelFit) -> (f64, f64) {
+/// A reclassification round's fit: the calibration, its number of force parameters and, for
+/// the full model, its force state (the next round's warm start). No covariance: only the
+/// fit on the final inliers reports one.
+fn classification_fit(
+    obs: &[Obs],
+    idx: &[usize],
+    kind: ModelKind,
+    warm: Option<full::ForceState>,
+) -> Result<(Calibration, usize, Option<full::ForceState>), CalibError> {
+    match kind {
+        ModelKind::Paper => {
+            let spread = gravity_spread_deg(obs, idx, &-Vector3::z_axis());
+            paper::fit(obs, idx, spread).map(|f| (f.calibration, f.force_params, None))
+        }
+        ModelKind::Full => {
+            let spread = gravity_spread_deg(obs, idx, &-Vector3::z_axis());
+            full::fit_calibration(obs, idx, spread, warm).map(|(c, s)| (c, full::PARAMS, Some(s)))
+        }
+    }
+}
+
+/// The force and torque residual variances of the calibration `c` fitted on `inliers` with
+/// `force_params` force parameters (per component, on the residual degrees of freedom).
+fn inlier_variances(
+    obs: &[Obs],
+    inliers: &[usize],
+    c: &Calibration,
+    force_params: usize,
+) -> (f64, f64) {
     let (rss_f, rss_t) = inliers.iter().fold((0.0, 0.0), |(sf, st), &i| {
-        let (rf, rt) = residual2(&obs[i], &f.calibration);
+        let (rf, rt) = residual2(&obs[i], c);
         (sf + rf, st + rt)
     });
     let m = inliers.len() as f64;
     (
-        rss_f / (3.0 * m - f.force_params as f64).max(1.0),
+        rss_f / (3.0 * m - force_params as f64).max(1.0),
         rss_t / (3.0 * m - 6.0).max(1.0),
     )
-}
-
-/// Whether the fit `f` on `inliers` reclassifies to the same set (the robust loop's fixed point).
-fn is_settled(obs: &[Obs], inliers: &[usize], f: &ModelFit, cut: f64, floors: (f64, f64)) -> bool {
-    let (var_f, var_t) = inlier_variances(obs, inliers, f);
-    classify(
-        obs,
-        &f.calibration,
-        var_f.max(floors.0),
-        var_t.max(floors.1),
-        cut,
-    ) == inliers
 }
 
 /// Indices whose standardised residual `|r_F|²/σ_F² + |r_T|²/σ_T²` under `c` is within `cut`.

@@ -237,7 +237,7 @@ pub(crate) fn refine(obs: &[Obs], idx: &[usize], start: ForceState) -> ForceStat
         let (b1, b2) = tangent_basis(&state.gravity_dir_in_base);
         let jtj = state.normal_matrix(&moments, &b1, &b2);
         let mut improved = false;
-        for _ in 0..20 {
+        for attempt in 0..20 {
             let mut damped = jtj;
             for k in 0..PARAMS {
                 damped[(k, k)] += lambda * jtj[(k, k)].max(1e-12);
@@ -247,6 +247,16 @@ pub(crate) fn refine(obs: &[Obs], idx: &[usize], start: ForceState) -> ForceStat
                 continue;
             };
             let delta = chol.solve(&jtr);
+            // Converged when the step's predicted decrease, 2δᵀJᵀr − δᵀJᵀJδ, is below the
+            // stopping tolerance: at the minimum a trial's cost differs from the current one
+            // by summation rounding only (about 1e-13 of it on 10⁶ samples), which would
+            // reject it as often as accept it and spend the damping loop's 20 passes each
+            // time. Checked on the first, least damped, trial only, where δ is the
+            // Gauss–Newton step rather than a step shrunk by damping.
+            let predicted = 2.0 * delta.dot(&jtr) - (delta.transpose() * jtj * delta)[0];
+            if attempt == 0 && predicted <= 1e-14 * cost.max(f64::MIN_POSITIVE) {
+                break;
+            }
             let trial = state.step(&delta);
             // The trial's gradient comes with its cost: an accepted step needs no other pass.
             let (trial_jtr, trial_cost) = trial.gradient_and_cost(obs, idx);
@@ -325,6 +335,42 @@ pub(crate) fn fit(
     spread_deg: f64,
     warm: Option<ForceState>,
 ) -> Result<(ModelFit, ForceState), CalibError> {
+    let state = solve_force(obs, idx, spread_deg, warm)?;
+    covariance_and_report(obs, idx, spread_deg, state)
+}
+
+/// The calibration alone, without standard errors or condition number: what a robust
+/// reclassification round needs (the fit on the final inliers is [`fit`]).
+pub(crate) fn fit_calibration(
+    obs: &[Obs],
+    idx: &[usize],
+    spread_deg: f64,
+    warm: Option<ForceState>,
+) -> Result<(Calibration, ForceState), CalibError> {
+    let state = solve_force(obs, idx, spread_deg, warm)?;
+    let torque = paper::fit_torque(obs, idx, MODEL, spread_deg)?;
+    let calibration = Calibration::new(CalibrationParts {
+        model: ModelKind::Full,
+        bias_in_sensor: Wrench::new(
+            state.bias_force,
+            torque.k + torque.centroid.cross(&state.bias_force),
+        ),
+        gravity_n: state.gravity_n,
+        centroid_in_sensor_m: torque.centroid,
+        sensor_from_wrist: UnitQuaternion::from_rotation_matrix(&state.sensor_from_wrist),
+        gravity_dir_in_base: state.gravity_dir_in_base,
+    })?;
+    Ok((calibration, state))
+}
+
+/// The force model's least-squares state on `idx`: refined from `warm`, or from the better of
+/// the paper's solution and the linear start.
+fn solve_force(
+    obs: &[Obs],
+    idx: &[usize],
+    spread_deg: f64,
+    warm: Option<ForceState>,
+) -> Result<ForceState, CalibError> {
     if idx.len() < MIN_SAMPLES {
         return Err(CalibError::TooFewSamples {
             got: idx.len(),
@@ -353,8 +399,17 @@ pub(crate) fn fit(
                 .ok_or_else(|| degenerate(f64::INFINITY, spread_deg, MODEL))?
         }
     };
+    Ok(state)
+}
 
-    // Covariance and condition number from the stacked Jacobian at the solution (faer QR).
+/// Covariance, condition number and the calibration at the solution `state`.
+fn covariance_and_report(
+    obs: &[Obs],
+    idx: &[usize],
+    spread_deg: f64,
+    state: ForceState,
+) -> Result<(ModelFit, ForceState), CalibError> {
+    // Covariance and condition number from the Jacobian at the solution.
     let (b1, b2) = tangent_basis(&state.gravity_dir_in_base);
     let rows = || {
         idx.iter().flat_map(|&i| {

@@ -119,12 +119,15 @@ fn fit_equals_the_stacked_qr_reference() {
                 worst: 0.0,
             };
             check.num("condition_number", kappa, kappa, kappa, 0.0);
+            // The full model's κ is that of its Jacobian at the solution, a smooth function of
+            // the fitted angles: the LM allowance of the angles (rad), relative.
+            let angle_se = amax(&as_vec(&old["std_err"]["rotation_sensor_from_wrist"]));
             check.num(
                 "condition_number",
                 new["condition_number"].as_f64().expect("κ"),
                 kappa,
                 kappa,
-                0.0,
+                kappa * check.lm_scale * angle_se,
             );
             // Parameters: magnitude of the field (forces against the data's), plus the LM
             // allowance in standard errors for the full model.
