@@ -31,6 +31,9 @@
 //! number (warning above 100, [`CalibError::DegeneratePoses`] above 1000 or when the gravity
 //! directions span less than 5°).
 //!
+//! A reader that streams its samples pushes them into a [`SampleSet`] (120 bytes a sample, the
+//! one copy the fit needs) and calls [`fit_set`]; [`fit`] takes a slice.
+//!
 //! Compensation of a raw reading is [`Calibration::compensate`]; [`Calibration::retare`]
 //! re-estimates only the biases from one static reading. The crate does no I/O and reads no
 //! clock.
