@@ -262,7 +262,7 @@ impl SampleSet {
 pub fn fit_set(samples: &SampleSet, options: &FitOptions) -> Result<CalibrationReport, CalibError> {
     let obs = &samples.obs[..];
     let all: Vec<usize> = (0..obs.len()).collect();
-    let spread_all = gravity_spread_deg(&obs, &all, &-Vector3::z_axis());
+    let spread_all = gravity_spread_deg(obs, &all, &-Vector3::z_axis());
     let needed = match options.model {
         Model::Paper | Model::Auto => paper::MIN_SAMPLES,
         Model::Full => full::MIN_SAMPLES,
@@ -292,20 +292,20 @@ pub fn fit_set(samples: &SampleSet, options: &FitOptions) -> Result<CalibrationR
         Model::Full | Model::Auto => ModelKind::Full,
     };
     let (inliers, classified) = if options.robust {
-        match robust_inliers(&obs, classify_with, options) {
+        match robust_inliers(obs, classify_with, options) {
             Ok(r) => r,
             // A full model that cannot be identified from these poses still leaves Auto the
             // paper's model, so classify with that.
             Err(CalibError::DegeneratePoses { .. }) if options.model == Model::Auto => {
-                robust_inliers(&obs, ModelKind::Paper, options)?
+                robust_inliers(obs, ModelKind::Paper, options)?
             }
             Err(e) => return Err(with_limits(e, options)),
         }
     } else {
-        let f = fit_model(&obs, &all, classify_with, None);
+        let f = fit_model(obs, &all, classify_with, None);
         match f {
             Err(CalibError::DegeneratePoses { .. }) if options.model == Model::Auto => {
-                let p = fit_model(&obs, &all, ModelKind::Paper, None)
+                let p = fit_model(obs, &all, ModelKind::Paper, None)
                     .map_err(|e| with_limits(e, options))?;
                 (all.clone(), p)
             }
@@ -324,20 +324,20 @@ pub fn fit_set(samples: &SampleSet, options: &FitOptions) -> Result<CalibrationR
             100.0 * options.max_outlier_fraction
         ));
         let kind = classified.0.calibration.model();
-        let refit = fit_model(&obs, &all, kind, None).map_err(|e| with_limits(e, options))?;
+        let refit = fit_model(obs, &all, kind, None).map_err(|e| with_limits(e, options))?;
         (all.clone(), refit)
     } else {
         (inliers, classified)
     };
     let spread = gravity_spread_deg(
-        &obs,
+        obs,
         &inliers,
         classified.0.calibration.gravity_dir_in_base(),
     );
 
     let (chosen, reason) = match options.model {
         Model::Paper | Model::Full => (classified.0, "requested".to_string()),
-        Model::Auto => choose_model(&obs, &inliers, classified.0, spread, options)?,
+        Model::Auto => choose_model(obs, &inliers, classified.0, spread, options)?,
     };
 
     if chosen.condition_number > options.max_condition_number {
@@ -351,7 +351,7 @@ pub fn fit_set(samples: &SampleSet, options: &FitOptions) -> Result<CalibrationR
         ));
     }
 
-    let (rms_force, rms_torque) = residual_rms(&obs, &inliers, &chosen.calibration);
+    let (rms_force, rms_torque) = residual_rms(obs, &inliers, &chosen.calibration);
     let outliers: Vec<usize> = {
         let mut is_in = vec![false; obs.len()];
         inliers.iter().for_each(|&i| is_in[i] = true);
