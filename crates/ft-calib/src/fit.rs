@@ -145,7 +145,6 @@ pub struct CalibrationReport {
 /// A sample prepared for the solvers.
 #[derive(Debug, Clone, Copy)]
 pub(crate) struct Obs {
-    pub rotation: UnitQuaternion<f64>,
     /// `R_WB = R_BWᵀ`.
     pub wrist_from_base: Matrix3<f64>,
     pub force: Vector3<f64>,
@@ -156,7 +155,6 @@ impl Obs {
     /// A sample at `wrist_from_base` with zero readings (for conditioning studies).
     pub(crate) fn nominal(wrist_from_base: Matrix3<f64>) -> Obs {
         Obs {
-            rotation: UnitQuaternion::from_matrix(&wrist_from_base.transpose()),
             wrist_from_base,
             force: Vector3::zeros(),
             torque: Vector3::zeros(),
@@ -200,9 +198,71 @@ pub(crate) fn sym_cov<const D: usize>(c: &nalgebra::SMatrix<f64, D, D>) -> [f64;
 /// Errors: [`CalibError::NonFinite`] for a NaN/∞ in any sample, [`CalibError::TooFewSamples`],
 /// [`CalibError::DegeneratePoses`] when the orientations do not determine the parameters.
 pub fn fit(samples: &[Sample], options: &FitOptions) -> Result<CalibrationReport, CalibError> {
-    let obs = prepare(samples)?;
+    let mut set = SampleSet::with_capacity(samples.len());
+    for s in samples {
+        set.push(s)?;
+    }
+    fit_set(&set, options)
+}
+
+/// Static samples checked and prepared for [`fit_set`], added one at a time: a reader that
+/// streams its input keeps this one copy of the samples (120 bytes each: the flange
+/// orientation as the matrix `R_WB`, the raw wrench) and no other.
+#[derive(Debug, Clone, Default)]
+pub struct SampleSet {
+    obs: Vec<Obs>,
+}
+
+impl SampleSet {
+    /// An empty set with room for `capacity` samples.
+    pub fn with_capacity(capacity: usize) -> Self {
+        Self {
+            obs: Vec::with_capacity(capacity),
+        }
+    }
+
+    /// Adds a sample (its index is the number of samples added before it).
+    ///
+    /// Errors: [`CalibError::NonFinite`] for a NaN/∞ in the sample; the set is unchanged.
+    pub fn push(&mut self, sample: &Sample) -> Result<(), CalibError> {
+        let index = self.obs.len();
+        check_rotation_finite(index, &sample.base_from_flange_rotation)?;
+        check_wrench_finite(index, &sample.wrench_raw_in_sensor)?;
+        self.obs.push(Obs {
+            wrist_from_base: sample
+                .base_from_flange_rotation
+                .to_rotation_matrix()
+                .into_inner()
+                .transpose(),
+            force: sample.wrench_raw_in_sensor.force,
+            torque: sample.wrench_raw_in_sensor.torque,
+        });
+        Ok(())
+    }
+
+    /// Samples in the set.
+    pub fn len(&self) -> usize {
+        self.obs.len()
+    }
+
+    /// Whether the set is empty.
+    pub fn is_empty(&self) -> bool {
+        self.obs.is_empty()
+    }
+
+    /// Releases spare capacity (after the last [`SampleSet::push`]).
+    pub fn shrink_to_fit(&mut self) {
+        self.obs.shrink_to_fit();
+    }
+}
+
+/// [`fit`] on a [`SampleSet`]; outliers are reported by the order the samples were pushed in.
+///
+/// Errors: as [`fit`], except that non-finite samples were refused by [`SampleSet::push`].
+pub fn fit_set(samples: &SampleSet, options: &FitOptions) -> Result<CalibrationReport, CalibError> {
+    let obs = &samples.obs[..];
     let all: Vec<usize> = (0..obs.len()).collect();
-    let spread_all = gravity_spread_deg(&obs, &all, &-Vector3::z_axis());
+    let spread_all = gravity_spread_deg(obs, &all, &-Vector3::z_axis());
     let needed = match options.model {
         Model::Paper | Model::Auto => paper::MIN_SAMPLES,
         Model::Full => full::MIN_SAMPLES,
@@ -232,20 +292,20 @@ pub fn fit(samples: &[Sample], options: &FitOptions) -> Result<CalibrationReport
         Model::Full | Model::Auto => ModelKind::Full,
     };
     let (inliers, classified) = if options.robust {
-        match robust_inliers(&obs, classify_with, options) {
+        match robust_inliers(obs, classify_with, options) {
             Ok(r) => r,
             // A full model that cannot be identified from these poses still leaves Auto the
             // paper's model, so classify with that.
             Err(CalibError::DegeneratePoses { .. }) if options.model == Model::Auto => {
-                robust_inliers(&obs, ModelKind::Paper, options)?
+                robust_inliers(obs, ModelKind::Paper, options)?
             }
             Err(e) => return Err(with_limits(e, options)),
         }
     } else {
-        let f = fit_model(&obs, &all, classify_with, None);
+        let f = fit_model(obs, &all, classify_with, None);
         match f {
             Err(CalibError::DegeneratePoses { .. }) if options.model == Model::Auto => {
-                let p = fit_model(&obs, &all, ModelKind::Paper, None)
+                let p = fit_model(obs, &all, ModelKind::Paper, None)
                     .map_err(|e| with_limits(e, options))?;
                 (all.clone(), p)
             }
@@ -264,20 +324,20 @@ pub fn fit(samples: &[Sample], options: &FitOptions) -> Result<CalibrationReport
             100.0 * options.max_outlier_fraction
         ));
         let kind = classified.0.calibration.model();
-        let refit = fit_model(&obs, &all, kind, None).map_err(|e| with_limits(e, options))?;
+        let refit = fit_model(obs, &all, kind, None).map_err(|e| with_limits(e, options))?;
         (all.clone(), refit)
     } else {
         (inliers, classified)
     };
     let spread = gravity_spread_deg(
-        &obs,
+        obs,
         &inliers,
         classified.0.calibration.gravity_dir_in_base(),
     );
 
     let (chosen, reason) = match options.model {
         Model::Paper | Model::Full => (classified.0, "requested".to_string()),
-        Model::Auto => choose_model(&obs, &inliers, classified.0, spread, options)?,
+        Model::Auto => choose_model(obs, &inliers, classified.0, spread, options)?,
     };
 
     if chosen.condition_number > options.max_condition_number {
@@ -291,7 +351,7 @@ pub fn fit(samples: &[Sample], options: &FitOptions) -> Result<CalibrationReport
         ));
     }
 
-    let (rms_force, rms_torque) = residual_rms(&obs, &inliers, &chosen.calibration);
+    let (rms_force, rms_torque) = residual_rms(obs, &inliers, &chosen.calibration);
     let outliers: Vec<usize> = {
         let mut is_in = vec![false; obs.len()];
         inliers.iter().for_each(|&i| is_in[i] = true);
@@ -354,24 +414,6 @@ fn with_limits(e: CalibError, options: &FitOptions) -> CalibError {
     }
 }
 
-fn prepare(samples: &[Sample]) -> Result<Vec<Obs>, CalibError> {
-    samples
-        .iter()
-        .enumerate()
-        .map(|(i, s)| {
-            check_rotation_finite(i, &s.base_from_flange_rotation)?;
-            check_wrench_finite(i, &s.wrench_raw_in_sensor)?;
-            let rotation = s.base_from_flange_rotation;
-            Ok(Obs {
-                rotation,
-                wrist_from_base: rotation.to_rotation_matrix().into_inner().transpose(),
-                force: s.wrench_raw_in_sensor.force,
-                torque: s.wrench_raw_in_sensor.torque,
-            })
-        })
-        .collect()
-}
-
 /// Largest angle between a sample's gravity direction in the flange frame and their mean, deg
 /// (180 when the directions cancel out, i.e. cover the sphere).
 pub(crate) fn gravity_spread_deg(
@@ -379,17 +421,17 @@ pub(crate) fn gravity_spread_deg(
     idx: &[usize],
     gravity_dir_in_base: &nalgebra::Unit<Vector3<f64>>,
 ) -> f64 {
-    let dirs: Vec<Vector3<f64>> = idx
-        .iter()
-        .map(|&i| obs[i].wrist_from_base * gravity_dir_in_base.into_inner())
-        .collect();
-    let sum: Vector3<f64> = dirs.iter().sum();
+    let d = gravity_dir_in_base.into_inner();
+    let sum: Vector3<f64> = idx.iter().map(|&i| obs[i].wrist_from_base * d).sum();
     let Some(mean) = sum.try_normalize(1e-9 * idx.len().max(1) as f64) else {
         return 180.0;
     };
-    dirs.iter()
-        .map(|d| d.dot(&mean).clamp(-1.0, 1.0).acos())
-        .fold(0.0, f64::max)
+    // The largest angle is the smallest cosine: one acos, not one per sample.
+    idx.iter()
+        .map(|&i| (obs[i].wrist_from_base * d).dot(&mean))
+        .fold(1.0_f64, f64::min)
+        .clamp(-1.0, 1.0)
+        .acos()
         .to_degrees()
 }
 
@@ -409,20 +451,18 @@ fn fit_model(
     }
 }
 
-/// Force and torque residual of every sample under `c`.
-fn residuals(obs: &[Obs], c: &Calibration) -> Vec<Wrench> {
-    obs.iter()
-        .map(|o| c.compensate(&Wrench::new(o.force, o.torque), &o.rotation))
-        .collect()
+/// Squared norms of the force and torque residual of sample `o` under `c`.
+fn residual2(o: &Obs, c: &Calibration) -> (f64, f64) {
+    let (f, t) = c.compensate_in_wrist(&o.force, &o.torque, &o.wrist_from_base);
+    (f.norm_squared(), t.norm_squared())
 }
 
 fn residual_rms(obs: &[Obs], idx: &[usize], c: &Calibration) -> (f64, f64) {
     let (mut f2, mut t2) = (0.0, 0.0);
     for &i in idx {
-        let o = &obs[i];
-        let r = c.compensate(&Wrench::new(o.force, o.torque), &o.rotation);
-        f2 += r.force.norm_squared();
-        t2 += r.torque.norm_squared();
+        let (f, t) = residual2(&obs[i], c);
+        f2 += f;
+        t2 += t;
     }
     let n = idx.len().max(1) as f64;
     ((f2 / n).sqrt(), (t2 / n).sqrt())
@@ -474,64 +514,75 @@ fn robust_inliers(
     let cut = stats::chi2_6_upper_quantile(options.outlier_family_alpha / n as f64);
     let floors = variance_floors(obs);
     let mut warm = None;
-    let mut last = None;
     for _ in 0..ROBUST_MAX_ROUNDS {
-        let (fit, state) = fit_model(obs, &inliers, kind, warm)?;
-        let r = residuals(obs, &fit.calibration);
-        let m = inliers.len() as f64;
-        let dof_f = (3.0 * m - fit.force_params as f64).max(1.0);
-        let dof_t = (3.0 * m - 6.0).max(1.0);
-        let var_f = inliers
-            .iter()
-            .map(|&i| r[i].force.norm_squared())
-            .sum::<f64>()
-            / dof_f;
-        let var_t = inliers
-            .iter()
-            .map(|&i| r[i].torque.norm_squared())
-            .sum::<f64>()
-            / dof_t;
-        let next = classify(&r, var_f.max(floors.0), var_t.max(floors.1), cut);
+        let (calibration, force_params, state) = classification_fit(obs, &inliers, kind, warm)?;
+        let (var_f, var_t) = inlier_variances(obs, &inliers, &calibration, force_params);
+        let next = classify(
+            obs,
+            &calibration,
+            var_f.max(floors.0),
+            var_t.max(floors.1),
+            cut,
+        );
         warm = state;
-        let settled = next == inliers;
-        last = Some((fit, state));
-        if settled {
-            break;
-        }
-        if next.len() < paper::MIN_SAMPLES {
+        if next == inliers || next.len() < paper::MIN_SAMPLES {
             break;
         }
         inliers = next;
     }
-    // `last` holds the fit on `inliers` only if the loop ended settled; refit to be sure.
-    let result = match last {
-        Some(f) if is_settled(obs, &inliers, &f.0, cut, floors) => f,
-        _ => fit_model(obs, &inliers, kind, warm)?,
-    };
+    // The report's fit (standard errors, condition number) on the final inliers, from the
+    // last round's solution.
+    let result = fit_model(obs, &inliers, kind, warm)?;
     Ok((inliers, result))
 }
 
-/// Whether the fit `f` on `inliers` reclassifies to the same set (the robust loop's fixed point).
-fn is_settled(obs: &[Obs], inliers: &[usize], f: &ModelFit, cut: f64, floors: (f64, f64)) -> bool {
-    let r = residuals(obs, &f.calibration);
-    let m = inliers.len() as f64;
-    let var_f = inliers
-        .iter()
-        .map(|&i| r[i].force.norm_squared())
-        .sum::<f64>()
-        / (3.0 * m - f.force_params as f64).max(1.0);
-    let var_t = inliers
-        .iter()
-        .map(|&i| r[i].torque.norm_squared())
-        .sum::<f64>()
-        / (3.0 * m - 6.0).max(1.0);
-    classify(&r, var_f.max(floors.0), var_t.max(floors.1), cut) == inliers
+/// A reclassification round's fit: the calibration, its number of force parameters and, for
+/// the full model, its force state (the next round's warm start). No covariance: only the
+/// fit on the final inliers reports one.
+fn classification_fit(
+    obs: &[Obs],
+    idx: &[usize],
+    kind: ModelKind,
+    warm: Option<full::ForceState>,
+) -> Result<(Calibration, usize, Option<full::ForceState>), CalibError> {
+    match kind {
+        ModelKind::Paper => {
+            let spread = gravity_spread_deg(obs, idx, &-Vector3::z_axis());
+            paper::fit(obs, idx, spread).map(|f| (f.calibration, f.force_params, None))
+        }
+        ModelKind::Full => {
+            let spread = gravity_spread_deg(obs, idx, &-Vector3::z_axis());
+            full::fit_calibration(obs, idx, spread, warm).map(|(c, s)| (c, full::PARAMS, Some(s)))
+        }
+    }
 }
 
-/// Indices whose standardised residual `|r_F|²/σ_F² + |r_T|²/σ_T²` is within `cut`.
-fn classify(r: &[Wrench], var_f: f64, var_t: f64, cut: f64) -> Vec<usize> {
-    (0..r.len())
-        .filter(|&i| r[i].force.norm_squared() / var_f + r[i].torque.norm_squared() / var_t <= cut)
+/// The force and torque residual variances of the calibration `c` fitted on `inliers` with
+/// `force_params` force parameters (per component, on the residual degrees of freedom).
+fn inlier_variances(
+    obs: &[Obs],
+    inliers: &[usize],
+    c: &Calibration,
+    force_params: usize,
+) -> (f64, f64) {
+    let (rss_f, rss_t) = inliers.iter().fold((0.0, 0.0), |(sf, st), &i| {
+        let (rf, rt) = residual2(&obs[i], c);
+        (sf + rf, st + rt)
+    });
+    let m = inliers.len() as f64;
+    (
+        rss_f / (3.0 * m - force_params as f64).max(1.0),
+        rss_t / (3.0 * m - 6.0).max(1.0),
+    )
+}
+
+/// Indices whose standardised residual `|r_F|²/σ_F² + |r_T|²/σ_T²` under `c` is within `cut`.
+fn classify(obs: &[Obs], c: &Calibration, var_f: f64, var_t: f64, cut: f64) -> Vec<usize> {
+    (0..obs.len())
+        .filter(|&i| {
+            let (rf, rt) = residual2(&obs[i], c);
+            rf / var_f + rt / var_t <= cut
+        })
         .collect()
 }
 
@@ -548,30 +599,42 @@ fn variance_floors(obs: &[Obs]) -> (f64, f64) {
     (floor(f2), floor(t2))
 }
 
+/// Samples the least-median-of-squares start scores its candidate subsets on. The start only
+/// needs the median scale to a few per cent (its relative standard error at m samples is
+/// about 1.25/√m: 3 % here) to seed the χ² reclassification, which then runs on every sample;
+/// scoring 32 candidates on all of a 10⁶-row recording would cost more than the fit.
+const ROBUST_START_SUBSAMPLE: usize = 2048;
+
 /// The least-median-of-squares start (see [`robust_inliers`]); `None` if no subset is solvable.
+/// On more than [`ROBUST_START_SUBSAMPLE`] samples the subsets are drawn from, and scored on,
+/// an evenly strided subsample (spread over the whole recording, so a burst of contacts in one
+/// stretch is represented as often as it occurs); the inliers are then classified among all.
 fn robust_start(obs: &[Obs]) -> Option<Vec<usize>> {
     let n = obs.len();
     if n < 6 {
         return None;
     }
+    let m = n.min(ROBUST_START_SUBSAMPLE);
+    let subsample: Vec<usize> = (0..m).map(|k| k * n / m).collect();
     let mut rng = SplitMix64(0x5EED_F7CA_11B0_0001);
-    let mut scratch = vec![0.0; n];
+    let mut scratch = vec![0.0; m];
     let mut best: Option<(f64, nalgebra::DVector<f64>)> = None;
     for _ in 0..ROBUST_START_TRIALS {
-        let a = rng.below(n);
-        let mut b = rng.below(n);
+        let a = rng.below(m);
+        let mut b = rng.below(m);
         while b == a {
-            b = rng.below(n);
+            b = rng.below(m);
         }
-        let mut c = rng.below(n);
+        let mut c = rng.below(m);
         while c == a || c == b {
-            c = rng.below(n);
+            c = rng.below(m);
         }
-        let Ok((s, _)) = paper::linear_force(obs, &[a, b, c]) else {
+        let Ok((s, _)) = paper::linear_force(obs, &[subsample[a], subsample[b], subsample[c]])
+        else {
             continue;
         };
-        for (r, o) in scratch.iter_mut().zip(obs) {
-            *r = paper::linear_force_residual2(o, &s.x);
+        for (r, &i) in scratch.iter_mut().zip(&subsample) {
+            *r = paper::linear_force_residual2(&obs[i], &s.x);
         }
         let med = stats::median_in_place(&mut scratch);
         if best.as_ref().is_none_or(|(m, _)| med < *m) {
@@ -624,17 +687,8 @@ fn choose_model(
             ));
         }
     };
-    let rss_force = |c: &Calibration| -> f64 {
-        inliers
-            .iter()
-            .map(|&i| {
-                let o = &obs[i];
-                c.compensate(&Wrench::new(o.force, o.torque), &o.rotation)
-                    .force
-                    .norm_squared()
-            })
-            .sum()
-    };
+    let rss_force =
+        |c: &Calibration| -> f64 { inliers.iter().map(|&i| residual2(&obs[i], c).0).sum() };
     let rss_p = rss_force(&paper_fit.calibration);
     let rss_f = rss_force(&full_fit.calibration);
     let nu = (3 * inliers.len()) as f64 - full::PARAMS as f64;

@@ -31,6 +31,9 @@
 //! number (warning above 100, [`CalibError::DegeneratePoses`] above 1000 or when the gravity
 //! directions span less than 5°).
 //!
+//! A reader that streams its samples pushes them into a [`SampleSet`] (120 bytes a sample, the
+//! one copy the fit needs) and calls [`fit_set`]; [`fit`] takes a slice.
+//!
 //! Compensation of a raw reading is [`Calibration::compensate`]; [`Calibration::retare`]
 //! re-estimates only the biases from one static reading. The crate does no I/O and reads no
 //! clock.
@@ -82,7 +85,7 @@ pub use calibration::{Calibration, CalibrationParts, ModelKind, STANDARD_GRAVITY
 pub use error::CalibError;
 pub use fit::{
     CalibrationReport, CrossValidation, FitOptions, Model, POOR_CONDITION_NUMBER,
-    PaperGravityEstimates, Sample, StdErrors, cross_validate, fit,
+    PaperGravityEstimates, Sample, SampleSet, StdErrors, cross_validate, fit, fit_set,
 };
 pub use peghole_spatial::Wrench;
 pub use plan::{PLAN_MAX_TILT_RAD, PLAN_MAX_YAW_RAD, PLAN_MIN_POSES, PosePlan, plan_poses};
