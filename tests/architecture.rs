@@ -71,7 +71,7 @@ fn the_task_crate_has_no_cli_runtime_or_physics() {
 fn the_pure_crates_depend_only_on_the_shared_types() {
     assert_none_of("admittance", &["faer", "ft-calib", "tokio"]);
     assert_none_of("sim", &["admittance", "ft-calib", "ur-io", "tokio"]);
-    assert_none_of("ft-calib", &["admittance", "tokio", "rayon"]);
+    assert_none_of("ft-calib", &["admittance", "tokio", "rayon", "faer"]);
     assert_none_of("peghole-spatial", &["faer", "ft-calib", "admittance"]);
 }
 

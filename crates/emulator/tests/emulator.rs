@@ -16,16 +16,7 @@ const T: Duration = Duration::from_secs(2);
 const G: f64 = 9.806_65;
 
 fn ephemeral() -> Ports {
-    Ports {
-        rtde: 0,
-        primary: 0,
-        secondary: 0,
-        realtime: 0,
-        dashboard: 0,
-        netft_rdt: 0,
-        netft_http: 0,
-        netft_tcp: 0,
-    }
+    Ports::ephemeral()
 }
 
 fn start(personality: Personality, faults: FaultPlan) -> Emulator {

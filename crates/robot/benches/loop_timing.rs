@@ -28,16 +28,7 @@ fn main() {
         .ok()
         .and_then(|s| s.parse().ok())
         .unwrap_or(5.0);
-    let ports = Ports {
-        rtde: 0,
-        primary: 0,
-        secondary: 0,
-        realtime: 0,
-        dashboard: 0,
-        netft_rdt: 0,
-        netft_http: 0,
-        netft_tcp: 0,
-    };
+    let ports = Ports::ephemeral();
     let config = EmulatorConfig {
         host: "127.0.0.31".parse().expect("literal address"),
         ports,

@@ -14,16 +14,7 @@ use peghole_spatial::Twist;
 const G: f64 = 9.806_65;
 
 fn start(faults: FaultPlan) -> Emulator {
-    let ports = Ports {
-        rtde: 0,
-        primary: 0,
-        secondary: 0,
-        realtime: 0,
-        dashboard: 0,
-        netft_rdt: 0,
-        netft_http: 0,
-        netft_tcp: 0,
-    };
+    let ports = Ports::ephemeral();
     let config = EmulatorConfig {
         ports,
         faults,
