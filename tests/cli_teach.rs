@@ -154,12 +154,12 @@ fn teach_calibrate_and_insert_into_a_tilted_hole_over_the_emulator() {
 fn teach_from_a_pendant_pose_writes_the_tip_frame_as_the_hole() {
     let dir = tempfile::tempdir().expect("tempdir");
     let cell = dir.path().join("cell.toml");
-    // The flange 0.2 m above a point, pointing straight down (rx = π).
+    // The flange 0.3 m up, pointing (nearly: rx = 3.1 rad) down.
     let out = peghole()
         .args([
             "teach",
             "--from-pose",
-            "p[0.45, -0.1, 0.3, 3.14159265358979, 0, 0]",
+            "p[0.45, -0.1, 0.3, 3.1, 0, 0]",
             "-o",
         ])
         .arg(&cell)
@@ -174,12 +174,13 @@ fn teach_from_a_pendant_pose_writes_the_tip_frame_as_the_hole() {
     let tip = Scenario::default().cell.flange_from_tip();
     let flange = Isometry3::from_parts(
         Translation3::new(0.45, -0.1, 0.3),
-        UnitQuaternion::from_scaled_axis(Vector3::new(3.14159265358979, 0.0, 0.0)),
+        UnitQuaternion::from_scaled_axis(Vector3::new(3.1, 0.0, 0.0)),
     );
     let (dp, da) = error_to(&taught.base_from_hole(), &(flange * tip));
     assert!(dp < 1e-12 && da < 1e-12, "{dp} {da}");
-    // The default tool's tip is 0.2 m out: the entry is 0.1 m above the base plane.
-    assert!((taught.hole_in_base.translation_m[2] - 0.1).abs() < 1e-9);
+    // The default tool's tip is 0.2 m out along the flange z, which points down at 3.1 rad.
+    let expected_z = 0.3 + 0.2 * 3.1_f64.cos();
+    assert!((taught.hole_in_base.translation_m[2] - expected_z).abs() < 1e-9);
 
     // Refused: no source, a bad pose, a robot that is not there.
     for (args, needle) in [

@@ -315,13 +315,10 @@ mod tests {
     #[test]
     fn pendant_poses_parse_and_bad_ones_are_named() {
         assert_eq!(
-            parse_pose("p[0.1, -0.2, 0.3, 3.14, 0, 0]").expect("parses"),
-            [0.1, -0.2, 0.3, 3.14, 0.0, 0.0]
+            parse_pose("p[0.1, -0.2, 0.3, 3.0, 0, 0]").expect("parses"),
+            [0.1, -0.2, 0.3, 3.0, 0.0, 0.0]
         );
-        assert_eq!(
-            parse_pose("0.1,-0.2,0.3,3.14,0,0").expect("parses")[1],
-            -0.2
-        );
+        assert_eq!(parse_pose("0.1,-0.2,0.3,3.0,0,0").expect("parses")[1], -0.2);
         for (text, needle) in [
             ("0.1,0.2", "6 numbers"),
             ("0.1,0.2,0.3,a,0,0", "`a` is not a number"),

@@ -56,7 +56,8 @@ mod plant;
 mod run;
 
 pub use insertion::{
-    ContactController, Failure, Phase, Task, TaskConfig, TaskConfigError, TaskGeometry, TaskOutput,
+    ContactController, Failure, Outcome, Phase, Task, TaskConfig, TaskConfigError, TaskGeometry,
+    TaskOutput,
 };
 pub use plant::{BoxError, Observation, Plant, PlantError};
 pub use run::{

@@ -86,9 +86,9 @@ pub struct PhaseSpan {
 /// What a run measured.
 #[derive(Debug, Clone, PartialEq)]
 pub struct RunReport {
-    /// The task reached the target depth after a contact ([`Outcome::Inserted`]).
+    /// The task reached the target depth after a contact ([`Outcome::Inserted`](crate::Outcome::Inserted)).
     pub success: bool,
-    /// What happened to the part; [`Outcome::Fault`] for a run the plant stopped.
+    /// What happened to the part; [`Outcome::Fault`](crate::Outcome::Fault) for a run the plant stopped.
     pub outcome: Outcome,
     /// Why the task failed, if it did.
     pub failure: Option<Failure>,
@@ -114,7 +114,7 @@ pub struct RunReport {
     /// Largest contact-wrench torque magnitude at the tip (filtered), N·m.
     pub max_torque_at_tip_nm: f64,
     /// The insertion depth on the last cycle, m: below where the tip met the surface
-    /// ([`TaskOutput::inserted_m`]), never the wrist's compression on a surface.
+    /// ([`TaskOutput::inserted_m`](crate::TaskOutput::inserted_m)), never the wrist's compression on a surface.
     pub final_depth_m: f64,
     /// The tip depth below the taught entry on the last cycle, m (from the flange pose).
     pub final_tip_depth_m: f64,
