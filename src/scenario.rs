@@ -284,8 +284,20 @@ impl Scenario {
             message: e.to_string(),
         })?;
         scenario.validate()?;
-        scenario.sim.hole_in_base = scenario.cell.base_from_hole();
+        scenario.sync_sim_hole();
         Ok(scenario)
+    }
+
+    /// Replaces `[cell]` (a taught cell) and re-checks the whole scenario with it.
+    pub fn set_cell(&mut self, cell: CellConfig) -> Result<(), ScenarioError> {
+        self.cell = cell;
+        self.sync_sim_hole();
+        self.validate()
+    }
+
+    /// `[sim]`'s hole is always `[cell]`'s: the one place they are tied.
+    fn sync_sim_hole(&mut self) {
+        self.sim.hole_in_base = self.cell.base_from_hole();
     }
 
     /// The simulated cell as a run builds it: `[sim]` with its hole placed where `[cell]`

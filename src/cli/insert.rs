@@ -88,10 +88,8 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
     }
     match &args.cell {
         Some(path) => {
-            scenario.cell = Scenario::load_cell(path)?;
-            scenario.sim.hole_in_base = scenario.cell.base_from_hole();
             scenario
-                .validate()
+                .set_cell(Scenario::load_cell(path)?)
                 .with_context(|| format!("the scenario with the cell of {}", path.display()))?;
         }
         None if args.robot.is_some() => bail!(

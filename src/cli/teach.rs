@@ -168,15 +168,9 @@ fn check_limits(args: &Args) -> anyhow::Result<()> {
     Ok(())
 }
 
-/// The tool part of a `[cell]` (tip and sensor origin) from a scenario or a cell file.
+/// The tool part of a `[cell]` (tip and sensor origin) from a scenario or a cell file; keys it
+/// leaves out are the built-in tool's (a `[cell]`-only file reads as a scenario).
 fn tool_cell(path: &Path) -> anyhow::Result<CellConfig> {
-    let text =
-        std::fs::read_to_string(path).with_context(|| format!("reading {}", path.display()))?;
-    let table: toml::Table =
-        toml::from_str(&text).with_context(|| format!("invalid TOML in {}", path.display()))?;
-    if table.contains_key("cell") && table.len() == 1 {
-        return Ok(Scenario::load_cell(path)?);
-    }
     Ok(Scenario::load(path)?.cell)
 }
 

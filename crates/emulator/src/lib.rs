@@ -303,9 +303,6 @@ pub enum EmulatorError {
         #[source]
         source: std::io::Error,
     },
-    /// A bad setting.
-    #[error("invalid emulator setting: {0}")]
-    Invalid(String),
     /// A numeric setting outside its documented range.
     #[error("emulator setting {key} = {value} is outside {range}")]
     OutOfRange {

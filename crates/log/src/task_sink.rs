@@ -18,24 +18,6 @@ pub struct LogSink {
     pub lossless: bool,
 }
 
-impl LogSink {
-    /// A sink into `handle` that drops records when the queue is full (the robot's setting).
-    pub fn realtime(handle: LogHandle) -> Self {
-        Self {
-            handle: Some(handle),
-            lossless: false,
-        }
-    }
-
-    /// A sink into `handle` that waits for room in the queue (simulated runs).
-    pub fn lossless(handle: LogHandle) -> Self {
-        Self {
-            handle: Some(handle),
-            lossless: true,
-        }
-    }
-}
-
 impl std::fmt::Debug for LogSink {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         f.debug_struct("LogSink")

@@ -113,10 +113,9 @@ pub struct TaskConfig {
     /// 0.1 mm fit with no chamfer.
     pub search_pitch_m: f64,
     /// Speed of the tip along the search spiral, m/s. 13 mm/s covers the 3 mm disc at 0.1 mm
-    /// pitch (283 mm of path) in 22 s. Chosen by sweeps in simulation (no chamfer, lateral
-    /// error ≤ 2.5 mm, tilt ≤ 3°, μ 0.2–0.5; two sets of 100 runs): 7 mm/s found the hole in
-    /// 82 %, 10 mm/s in 94 % and 92 %, 13 mm/s in 95 % and 95 %, 16 mm/s in 92 % — slower lets
-    /// a compliant tip hook its edge on the rim, faster skips the drop.
+    /// pitch (283 mm of path) in 22 s. Slower lets a compliant tip hook its edge on the rim,
+    /// faster skips the drop; the value was chosen by simulated sweeps (README, "Measured
+    /// performance": measured figures, not a test's).
     pub search_speed_m_per_s: f64,
     /// The search gives up after this long, s.
     pub search_timeout_s: f64,
@@ -124,8 +123,8 @@ pub struct TaskConfig {
     /// to it; full `F_d` again once the tip drops in). 3 N, the contact threshold: a third of
     /// the insertion force cuts the friction that drags a compliant tip behind the spiral and
     /// the force that hooks the peg's edge on the rim, and still seats the peg once it is over
-    /// the hole. In simulation (no chamfer, 1 / 2 / 2.5 mm off) the search found the hole at
-    /// 3 N in all three cases; at the full 10 N it missed the 2 and 2.5 mm ones.
+    /// the hole (`tests/cli_insert.rs` inserts from 1, 2 and 2.5 mm off a hole with no
+    /// chamfer at the defaults).
     pub search_force_n: f64,
     /// The search has found the hole when the tip sinks this far below the surface it slides
     /// on, m. 0.3 mm: well above the changes of the wrist's compression as friction varies, and
@@ -785,12 +784,7 @@ impl<C: ContactController> Task<C> {
         obs: &Observation,
         wrench_ext_in_sensor: &Wrench,
     ) -> TaskOutput {
-        if self.contact_filtered.force.norm() > self.config.contact_force_n {
-            self.contact_cycles += 1;
-        } else {
-            self.contact_cycles = 0;
-        }
-        if self.contact_cycles >= self.config.contact_confirm_cycles {
+        if self.contact_confirmed() {
             let tolerance_m = self.config.entry_tolerance_m;
             if depth_m < -tolerance_m {
                 return self.fail(
@@ -848,14 +842,37 @@ impl<C: ContactController> Task<C> {
         Twist::new(linear, angular)
     }
 
-    /// The wall check: the tip moves sideways (taught hole x) until the wall pushes back.
-    fn verify(&mut self, depth_m: f64, obs: &Observation) -> TaskOutput {
+    /// Counts the cycles in a row with the filtered contact force above `contact_force_n`;
+    /// true once there are `contact_confirm_cycles` of them.
+    fn contact_confirmed(&mut self) -> bool {
         if self.contact_filtered.force.norm() > self.config.contact_force_n {
             self.contact_cycles += 1;
         } else {
             self.contact_cycles = 0;
         }
-        if self.contact_cycles >= self.config.contact_confirm_cycles {
+        self.contact_cycles >= self.config.contact_confirm_cycles
+    }
+
+    /// One cycle of the admittance controller; a latched fault is the task's failure.
+    fn step_controller(
+        &mut self,
+        obs: &Observation,
+        wrench_ext_in_sensor: &Wrench,
+    ) -> Result<ControlOutput, Failure> {
+        let control = self.controller.step(&ControlInput {
+            base_from_flange: obs.base_from_flange,
+            wrench_ext_in_sensor: *wrench_ext_in_sensor,
+        });
+        self.wrench_ext_at_control = control.wrench_ext_at_control;
+        match &control.fault {
+            Some(fault) => Err(controller_abort(fault)),
+            None => Ok(control),
+        }
+    }
+
+    /// The wall check: the tip moves sideways (taught hole x) until the wall pushes back.
+    fn verify(&mut self, depth_m: f64, obs: &Observation) -> TaskOutput {
+        if self.contact_confirmed() {
             self.touched = true;
             self.phase = Phase::Done;
             return self.output(Twist::zero(), depth_m);
@@ -887,14 +904,10 @@ impl<C: ContactController> Task<C> {
         /// Pull of the tip onto the spiral, 1/s: corrects the flange's tracking error within a
         /// few tens of ms without fighting the wrist's compliance.
         const TRACK_GAIN_PER_S: f64 = 20.0;
-        let control = self.controller.step(&ControlInput {
-            base_from_flange: obs.base_from_flange,
-            wrench_ext_in_sensor: *wrench_ext_in_sensor,
-        });
-        self.wrench_ext_at_control = control.wrench_ext_at_control;
-        if let Some(fault) = control.fault {
-            return self.fail(controller_abort(&fault), depth_m);
-        }
+        let control = match self.step_controller(obs, wrench_ext_in_sensor) {
+            Ok(control) => control,
+            Err(failure) => return self.fail(failure, depth_m),
+        };
         let mut search = self
             .search
             .expect("invariant: the search phase starts with its state");
@@ -1017,14 +1030,10 @@ impl<C: ContactController> Task<C> {
         {
             self.ramp_setpoint(&full, now_s);
         }
-        let control = self.controller.step(&ControlInput {
-            base_from_flange: obs.base_from_flange,
-            wrench_ext_in_sensor: *wrench_ext_in_sensor,
-        });
-        self.wrench_ext_at_control = control.wrench_ext_at_control;
-        if let Some(fault) = control.fault {
-            return self.fail(controller_abort(&fault), depth_m);
-        }
+        let control = match self.step_controller(obs, wrench_ext_in_sensor) {
+            Ok(control) => control,
+            Err(failure) => return self.fail(failure, depth_m),
+        };
         let twist = control.twist_cmd_in_base;
 
         if depth_m > self.progress_depth_m + self.config.jam_min_progress_m {
