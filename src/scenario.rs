@@ -324,11 +324,20 @@ impl Scenario {
         Ok(())
     }
 
-    /// The controller configuration for a run: the scenario's, with the sensor rotation taken
-    /// from the calibration's identified `R_SW` (the translation is the scenario's).
+    /// The controller configuration for a run: the scenario's, with the sensor frame from
+    /// `[cell]`'s origin and the calibration's identified `R_SW`, and the compliance point at
+    /// `[cell]`'s peg tip unless `[controller].flange_from_control` was moved off the built-in
+    /// tip (a robot run must not keep the built-in tool's tip when the cell has another).
     pub fn controller_config(&self, calibration: &Calibration) -> AdmittanceConfig {
+        let flange_from_control =
+            if self.controller.flange_from_control == default_controller().flange_from_control {
+                self.cell.flange_from_tip()
+            } else {
+                self.controller.flange_from_control
+            };
         AdmittanceConfig {
             flange_from_sensor: self.flange_from_sensor(calibration),
+            flange_from_control,
             ..self.controller.clone()
         }
     }
@@ -428,6 +437,22 @@ mod tests {
         assert_eq!(s.controller.flange_from_control, s.sim.flange_from_tip());
         let clearance = s.sim.geometry.hole_diameter_m - s.sim.geometry.peg_diameter_m;
         assert!((clearance - 1e-4).abs() < 1e-12);
+    }
+
+    #[test]
+    fn the_compliance_point_follows_the_cells_tip_unless_moved() {
+        let calibration = Calibration::paper(ft_calib::Wrench::zero(), 10.0, Vector3::zeros(), 0.0)
+            .expect("valid");
+        let mut s = Scenario::default();
+        s.cell.tip_in_flange.translation_m = [0.0, 0.0, 0.31];
+        let c = s.controller_config(&calibration);
+        assert_eq!(c.flange_from_control, s.cell.flange_from_tip());
+        s.controller.flange_from_control = Isometry3::translation(0.0, 0.0, 0.15);
+        let c = s.controller_config(&calibration);
+        assert_eq!(
+            c.flange_from_control,
+            Isometry3::translation(0.0, 0.0, 0.15)
+        );
     }
 
     #[test]
