@@ -98,6 +98,15 @@ pub enum ReadError {
         /// The file's length, bytes.
         file_len: u64,
     },
+    /// A record's string, byte array or map declares more bytes than the record holds
+    /// (checked before the record is parsed, so a crafted length is never allocated).
+    #[error("{}: {problem}", path.display())]
+    BadField {
+        /// The file.
+        path: PathBuf,
+        /// The record and field, and the lengths.
+        problem: crate::fields::FieldError,
+    },
     /// A channel the operation needs is not in the file.
     #[error("{} has no channel {topic} (channels: {present})", path.display())]
     MissingChannel {

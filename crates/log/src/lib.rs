@@ -64,6 +64,7 @@
 
 mod cdr;
 mod error;
+pub mod fields;
 mod json;
 mod logger;
 mod record;

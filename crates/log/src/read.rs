@@ -7,7 +7,9 @@
 //! once), not by the file's size. Every length the file declares — a chunk, a record, an index
 //! entry — is checked against the file's length and that cap before anything is allocated. A
 //! file that is not MCAP, truncated, damaged, or lacks a channel gives a [`ReadError`] naming
-//! the problem; nothing here panics on file content.
+//! the problem; nothing here panics on file content. Every record is also walked field by
+//! field before `mcap` parses it ([`crate::fields`]): a string or map that declares more bytes
+//! than its record holds is refused, not reserved.
 //!
 //! [`LogFile::for_each_cycle`] visits the cycle records one at a time, for callers that must
 //! not hold a long run in memory; [`LogFile::cycles`] collects them.
@@ -26,12 +28,18 @@ use std::io::{BufReader, Cursor, Read, Seek, SeekFrom};
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
 
-use mcap::sans_io::{LinearReaderOptions, SummaryReadEvent, SummaryReader, SummaryReaderOptions};
+use mcap::read::ChannelAccumulator;
+use mcap::records::{Record, op};
+use mcap::sans_io::{
+    LinearReadEvent, LinearReader, LinearReaderOptions, SummaryReadEvent, SummaryReader,
+    SummaryReaderOptions,
+};
 use mcap::{MAGIC, Message, Summary};
 use serde::Serialize;
 
 use crate::cdr::decode_wrench_stamped;
 use crate::error::ReadError;
+use crate::fields::{FieldError, check_framed_record, check_record};
 use crate::json::{CalibSampleJson, CycleIn};
 use crate::record::{CalibSample, CycleRecord};
 use crate::writer::{METADATA_RUN, TOPIC_CALIB, TOPIC_CYCLE};
@@ -343,8 +351,10 @@ impl LogFile {
         }
     }
 
-    /// Drives mcap's sans-I/O summary reader: the footer, then the summary section.
+    /// Drives mcap's sans-I/O summary reader: the footer, then the summary section, whose
+    /// records' fields are checked first ([`Self::check_summary_fields`]).
     fn read_summary(&self, r: &mut dyn ReadSeek) -> Result<Option<Summary>, ReadError> {
+        self.check_summary_fields(r)?;
         let mut reader = SummaryReader::new_with_options(
             SummaryReaderOptions::default()
                 .with_file_size(self.len)
@@ -363,6 +373,43 @@ impl LogFile {
             }
         }
         Ok(reader.finish())
+    }
+
+    /// Walks the summary section's records (footer → summary start → each record up to the
+    /// footer) and checks their fields ([`crate::fields`]) before mcap's summary reader parses
+    /// them. A footer, offset or record length that does not fit is left for the summary
+    /// reader to report: the walk stops there.
+    fn check_summary_fields(&self, r: &mut dyn ReadSeek) -> Result<(), ReadError> {
+        let footer_at = self.len - FOOTER_AND_MAGIC_LEN;
+        let mut footer = [0u8; (FOOTER_AND_MAGIC_LEN - MAGIC.len() as u64) as usize];
+        r.seek(SeekFrom::Start(footer_at))
+            .and_then(|_| r.read_exact(&mut footer))
+            .map_err(|e| self.io(e))?;
+        if footer[0] != op::FOOTER {
+            return Ok(());
+        }
+        let mut at = u64::from_le_bytes(footer[9..17].try_into().expect("8 bytes"));
+        if at == 0 || at < MAGIC.len() as u64 || at > footer_at {
+            return Ok(());
+        }
+        r.seek(SeekFrom::Start(at)).map_err(|e| self.io(e))?;
+        let mut body = Vec::new();
+        while footer_at - at >= OPCODE_AND_LEN {
+            let mut head = [0u8; OPCODE_AND_LEN as usize];
+            r.read_exact(&mut head).map_err(|e| self.io(e))?;
+            let body_len = u64::from_le_bytes(head[1..].try_into().expect("8 length bytes"));
+            let Some(n) = usize::try_from(body_len)
+                .ok()
+                .filter(|n| *n <= MAX_RECORD_LEN && body_len <= footer_at - at - OPCODE_AND_LEN)
+            else {
+                return Ok(());
+            };
+            body.resize(n, 0);
+            r.read_exact(&mut body).map_err(|e| self.io(e))?;
+            check_record(head[0], &body).map_err(|e| self.bad_field(e))?;
+            at += OPCODE_AND_LEN + body_len;
+        }
+        Ok(())
     }
 
     /// Every chunk, metadata and attachment the summary points at lies inside the file.
@@ -434,6 +481,13 @@ impl LogFile {
         &self.path
     }
 
+    fn bad_field(&self, problem: FieldError) -> ReadError {
+        ReadError::BadField {
+            path: self.path.clone(),
+            problem,
+        }
+    }
+
     fn corrupt(&self, source: mcap::McapError) -> ReadError {
         ReadError::Corrupt {
             path: self.path.clone(),
@@ -444,12 +498,19 @@ impl LogFile {
     /// Every message in file order, streamed: each chunk's CRC is checked before any of its
     /// messages is yielded (so a damaged chunk is reported as damaged, not as a message that
     /// does not decode), the data-section CRC at its end; chunks and records are capped at
-    /// [`MAX_RECORD_LEN`].
+    /// [`MAX_RECORD_LEN`]; every record's fields are checked before it is parsed.
     fn messages(
         &self,
     ) -> Result<impl Iterator<Item = Result<Message<'static>, ReadError>> + '_, ReadError> {
-        let stream = mcap::io::MessageReader::new_with_options(self.data()?, self.stream_options());
-        Ok(stream.map(|m| m.map_err(|e| self.corrupt(e))))
+        Ok(Messages {
+            log: self,
+            source: self.data()?,
+            reader: LinearReader::new_with_options(self.stream_options().with_emit_chunks(false)),
+            channels: ChannelAccumulator::default(),
+            skip_end_magic: self.truncation.is_some(),
+            past_data_end: false,
+            done: false,
+        })
     }
 
     /// What a pass reads: the whole file, or a truncated file's complete prefix.
@@ -532,6 +593,7 @@ impl LogFile {
         for index in &summary.metadata_indexes {
             if index.name == METADATA_RUN {
                 let record = self.record_at("metadata", index.offset, index.length)?;
+                check_framed_record(&record).map_err(|e| self.bad_field(e))?;
                 let m =
                     mcap::read::metadata(&record, &at_start(index)).map_err(|e| self.corrupt(e))?;
                 return Ok(Some(m.metadata));
@@ -725,6 +787,9 @@ impl LogFile {
                     reader.notify_read(n);
                 }
                 mcap::sans_io::LinearReadEvent::Record { data, opcode } => {
+                    if check_record(opcode, data).is_err() {
+                        return String::new();
+                    }
                     return match mcap::parse_record(opcode, data) {
                         Ok(mcap::records::Record::Header(h)) => h.library,
                         _ => String::new(),
@@ -742,7 +807,8 @@ impl LogFile {
                 if a_name == name {
                     let record = self.record_at("attachment", *offset, *length)?;
                     let body = &record[OPCODE_AND_LEN as usize..];
-                    return match mcap::parse_record(mcap::records::op::ATTACHMENT, body) {
+                    check_record(op::ATTACHMENT, body).map_err(|e| self.bad_field(e))?;
+                    return match mcap::parse_record(op::ATTACHMENT, body) {
                         Ok(mcap::records::Record::Attachment { data, crc, .. }) => {
                             let calculated = crc32fast::hash(&body[..body.len() - 4]);
                             if crc != 0 && crc != calculated {
@@ -771,11 +837,108 @@ impl LogFile {
                     offset: 0,
                     ..index.clone()
                 };
+                check_framed_record(&record).map_err(|e| self.bad_field(e))?;
                 let a = mcap::read::attachment(&record, &index).map_err(|e| self.corrupt(e))?;
                 return Ok(Some(a.data.into_owned()));
             }
         }
         Ok(None)
+    }
+}
+
+/// The messages of one pass over [`LogFile::data`], in file order: mcap's sans-I/O linear
+/// reader, each record's fields checked ([`crate::fields`]) before mcap parses it, schemas and
+/// channels linked the way `mcap::io::MessageReader` links them (which parses first). Nothing
+/// is yielded after the first error.
+struct Messages<'a> {
+    log: &'a LogFile,
+    source: Box<dyn Read + 'a>,
+    reader: LinearReader,
+    channels: ChannelAccumulator<'static>,
+    /// A truncated file's prefix ends at its data end record, if it reaches one.
+    skip_end_magic: bool,
+    /// After the data end record come the summary's copies of schemas and channels: parsed
+    /// (so checked) but not linked again.
+    past_data_end: bool,
+    done: bool,
+}
+
+impl Iterator for Messages<'_> {
+    type Item = Result<Message<'static>, ReadError>;
+
+    fn next(&mut self) -> Option<Self::Item> {
+        if self.done {
+            return None;
+        }
+        let item = self.next_message();
+        if !matches!(item, Some(Ok(_))) {
+            self.done = true;
+        }
+        item
+    }
+}
+
+impl Messages<'_> {
+    fn next_message(&mut self) -> Option<Result<Message<'static>, ReadError>> {
+        let log = self.log;
+        loop {
+            let event = match self.reader.next_event()? {
+                Ok(event) => event,
+                Err(e) => return Some(Err(log.corrupt(e))),
+            };
+            let (opcode, data) = match event {
+                LinearReadEvent::ReadRequest(need) => {
+                    match read_retrying(&mut self.source, self.reader.insert(need)) {
+                        Ok(n) => self.reader.notify_read(n),
+                        Err(e) => return Some(Err(log.io(e))),
+                    }
+                    continue;
+                }
+                LinearReadEvent::Record { opcode, data } => (opcode, data),
+            };
+            if let Err(e) = check_record(opcode, data) {
+                return Some(Err(log.bad_field(e)));
+            }
+            if opcode == op::DATA_END {
+                if self.skip_end_magic {
+                    return None;
+                }
+                self.past_data_end = true;
+                continue;
+            }
+            let record = match mcap::parse_record(opcode, data) {
+                Ok(record) => record,
+                Err(e) => return Some(Err(log.corrupt(e))),
+            };
+            if self.past_data_end {
+                continue;
+            }
+            let linked = match record {
+                Record::Schema { header, data } => {
+                    self.channels.add_schema_from_slice(header, &data)
+                }
+                Record::Channel(channel) => self.channels.add_channel(channel),
+                Record::Message { header, data } => {
+                    let Some(channel) = self.channels.get(header.channel_id) else {
+                        return Some(Err(log.corrupt(mcap::McapError::UnknownChannel(
+                            header.sequence,
+                            header.channel_id,
+                        ))));
+                    };
+                    return Some(Ok(Message {
+                        channel,
+                        sequence: header.sequence,
+                        log_time: header.log_time,
+                        publish_time: header.publish_time,
+                        data: std::borrow::Cow::Owned(data.into_owned()),
+                    }));
+                }
+                _ => Ok(()),
+            };
+            if let Err(e) = linked {
+                return Some(Err(log.corrupt(e)));
+            }
+        }
     }
 }
 

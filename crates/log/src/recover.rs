@@ -176,6 +176,10 @@ pub fn recover_into<W: Write + Seek>(
             // The rest is the summary: the writer makes a new one.
             break;
         }
+        if let Err(e) = crate::fields::check_record(opcode, raw) {
+            report.damage = Some(e.to_string());
+            break;
+        }
         let record = match mcap::parse_record(opcode, raw) {
             Ok(r) => r,
             Err(e) => {

@@ -1,0 +1,280 @@
+//! The length prefixes inside an MCAP record, checked against the record before `mcap` parses
+//! it.
+//!
+//! `mcap`'s record parser (0.26, through binrw) reserves a string's declared length before it
+//! reads the string, so a 24-byte header record that declares a 2 GiB profile string costs
+//! 2 GiB of address space — found by the `mcap` fuzz target; under an address-space limit that
+//! is an abort, not an error. Every record the reader parses — top-level, inside a chunk, in
+//! the summary, or read out on its own through an index — is first walked here: each string,
+//! byte array and map must fit in what is left of the record, and a fixed-size field must be
+//! there at all. The walk reads the record in place and allocates nothing.
+//!
+//! The layouts are the MCAP specification's (records of opcodes 0x01–0x0F); a record of an
+//! unknown opcode is left to the caller (mcap keeps it as raw bytes).
+
+use mcap::records::op;
+
+/// A record whose field does not fit in it.
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+#[error(
+    "{record} record: its {field} declares {declared} bytes, but only {available} remain in the \
+     record"
+)]
+pub struct FieldError {
+    /// The kind of record (`header`, `channel`, …).
+    pub record: &'static str,
+    /// The field whose length does not fit.
+    pub field: &'static str,
+    /// The bytes the field needs (its declared length, or its fixed size).
+    pub declared: u64,
+    /// The bytes left in the record where the field starts.
+    pub available: u64,
+}
+
+/// One field of a record layout.
+#[derive(Clone, Copy)]
+enum Field {
+    /// Fixed-size integers, this many bytes in all.
+    Fixed(usize, &'static str),
+    /// A string: u32 length, then the bytes.
+    Str(&'static str),
+    /// A byte array with a u32 length.
+    Bytes32(&'static str),
+    /// A byte array with a u64 length.
+    Bytes64(&'static str),
+    /// A map of strings to strings: u32 length in bytes, then key and value strings.
+    StrMap(&'static str),
+    /// A map or array of fixed-size entries: u32 length in bytes, then the entries.
+    FixedMap(&'static str),
+}
+
+use Field::{Bytes32, Bytes64, Fixed, FixedMap, Str, StrMap};
+
+/// The kind and layout of the records with a known opcode; the bytes after the last field
+/// are the record's payload (a message's data) or ignored.
+fn layout(opcode: u8) -> Option<(&'static str, &'static [Field])> {
+    Some(match opcode {
+        op::HEADER => ("header", &[Str("profile"), Str("library")]),
+        op::FOOTER => ("footer", &[Fixed(20, "summary offsets and CRC")]),
+        op::SCHEMA => (
+            "schema",
+            &[
+                Fixed(2, "id"),
+                Str("name"),
+                Str("encoding"),
+                Bytes32("data"),
+            ],
+        ),
+        op::CHANNEL => (
+            "channel",
+            &[
+                Fixed(4, "ids"),
+                Str("topic"),
+                Str("message encoding"),
+                StrMap("metadata"),
+            ],
+        ),
+        op::MESSAGE => ("message", &[Fixed(22, "header")]),
+        op::CHUNK => (
+            "chunk",
+            &[
+                Fixed(28, "times, size and CRC"),
+                Str("compression"),
+                Bytes64("records"),
+            ],
+        ),
+        op::MESSAGE_INDEX => (
+            "message index",
+            &[Fixed(2, "channel id"), FixedMap("entries")],
+        ),
+        op::CHUNK_INDEX => (
+            "chunk index",
+            &[
+                Fixed(32, "times and offsets"),
+                FixedMap("message index offsets"),
+                Fixed(8, "message index length"),
+                Str("compression"),
+                Fixed(16, "sizes"),
+            ],
+        ),
+        op::ATTACHMENT => (
+            "attachment",
+            &[
+                Fixed(16, "times"),
+                Str("name"),
+                Str("media type"),
+                Bytes64("data"),
+                Fixed(4, "CRC"),
+            ],
+        ),
+        op::ATTACHMENT_INDEX => (
+            "attachment index",
+            &[
+                Fixed(40, "offsets and times"),
+                Str("name"),
+                Str("media type"),
+            ],
+        ),
+        op::STATISTICS => (
+            "statistics",
+            &[
+                Fixed(42, "counts and times"),
+                FixedMap("channel message counts"),
+            ],
+        ),
+        op::METADATA => ("metadata", &[Str("name"), StrMap("metadata")]),
+        op::METADATA_INDEX => (
+            "metadata index",
+            &[Fixed(16, "offset and length"), Str("name")],
+        ),
+        op::SUMMARY_OFFSET => ("summary offset", &[Fixed(17, "group")]),
+        op::DATA_END => ("data end", &[Fixed(4, "CRC")]),
+        _ => return None,
+    })
+}
+
+/// Checks that every field of a record of `opcode` fits in `body` (the record without its
+/// opcode and length). Records of unknown opcodes pass.
+pub fn check_record(opcode: u8, body: &[u8]) -> Result<(), FieldError> {
+    let Some((record, fields)) = layout(opcode) else {
+        return Ok(());
+    };
+    let mut rest = body;
+    for field in fields {
+        rest = match *field {
+            Fixed(n, name) => take(record, name, rest, n as u64)?.1,
+            Str(name) | Bytes32(name) | FixedMap(name) => take_prefixed32(record, name, rest)?.1,
+            Bytes64(name) => {
+                let (len, after) = take(record, name, rest, 8)?;
+                let len = u64::from_le_bytes(len.try_into().expect("8 bytes"));
+                take(record, name, after, len)?.1
+            }
+            StrMap(name) => {
+                let (mut map, after) = take_prefixed32(record, name, rest)?;
+                while !map.is_empty() {
+                    map = take_prefixed32(record, name, map)?.1;
+                    map = take_prefixed32(record, name, map)?.1;
+                }
+                after
+            }
+        };
+    }
+    Ok(())
+}
+
+/// Checks a whole record as an index points at it: opcode, u64 length, body.
+pub fn check_framed_record(record: &[u8]) -> Result<(), FieldError> {
+    match record {
+        [opcode, _, _, _, _, _, _, _, _, body @ ..] => check_record(*opcode, body),
+        _ => Err(FieldError {
+            record: "indexed",
+            field: "opcode and length",
+            declared: 9,
+            available: record.len() as u64,
+        }),
+    }
+}
+
+/// Splits `n` bytes off the front of `bytes`.
+fn take<'a>(
+    record: &'static str,
+    field: &'static str,
+    bytes: &'a [u8],
+    n: u64,
+) -> Result<(&'a [u8], &'a [u8]), FieldError> {
+    match usize::try_from(n) {
+        Ok(n) if n <= bytes.len() => Ok(bytes.split_at(n)),
+        _ => Err(FieldError {
+            record,
+            field,
+            declared: n,
+            available: bytes.len() as u64,
+        }),
+    }
+}
+
+/// Splits a u32-length-prefixed field off the front of `bytes`: (its contents, the rest).
+fn take_prefixed32<'a>(
+    record: &'static str,
+    field: &'static str,
+    bytes: &'a [u8],
+) -> Result<(&'a [u8], &'a [u8]), FieldError> {
+    let (len, after) = take(record, field, bytes, 4)?;
+    let len = u32::from_le_bytes(len.try_into().expect("4 bytes"));
+    take(record, field, after, u64::from(len))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn string(s: &str) -> Vec<u8> {
+        let mut v = (s.len() as u32).to_le_bytes().to_vec();
+        v.extend_from_slice(s.as_bytes());
+        v
+    }
+
+    #[test]
+    fn a_header_that_fits_passes_and_an_oversized_string_is_named() {
+        let mut body = string("ros2");
+        body.extend(string("peghole"));
+        assert_eq!(check_record(op::HEADER, &body), Ok(()));
+
+        // The fuzz finding: a 2 GiB profile inside a 24-byte record.
+        let mut crafted = 0x8000_0000u32.to_le_bytes().to_vec();
+        crafted.extend([0; 20]);
+        let e = check_record(op::HEADER, &crafted).unwrap_err();
+        assert_eq!(
+            (e.record, e.field, e.declared, e.available),
+            ("header", "profile", 0x8000_0000, 20)
+        );
+        assert!(
+            e.to_string().contains("profile declares 2147483648 bytes"),
+            "{e}"
+        );
+    }
+
+    #[test]
+    fn map_entries_are_checked_inside_the_map() {
+        let mut map = string("key");
+        map.extend(0xFFFF_FFFFu32.to_le_bytes()); // a value that claims 4 GiB
+        let mut body = vec![1, 0, 1, 0];
+        body.extend(string("/control/cycle"));
+        body.extend(string("json"));
+        body.extend((map.len() as u32).to_le_bytes());
+        body.extend(&map);
+        let e = check_record(op::CHANNEL, &body).unwrap_err();
+        assert_eq!((e.record, e.field), ("channel", "metadata"));
+
+        // The map's own length past the record.
+        let mut body = vec![1, 0, 1, 0];
+        body.extend(string("/t"));
+        body.extend(string("json"));
+        body.extend(1000u32.to_le_bytes());
+        assert_eq!(check_record(op::CHANNEL, &body).unwrap_err().declared, 1000);
+    }
+
+    #[test]
+    fn missing_fixed_fields_and_u64_lengths_are_refused() {
+        // An attachment whose data length runs past the record (and leaves no CRC).
+        let mut body = vec![0; 16];
+        body.extend(string("config"));
+        body.extend(string("text/plain"));
+        body.extend(3u64.to_le_bytes());
+        body.extend(b"abc");
+        let e = check_record(op::ATTACHMENT, &body).unwrap_err();
+        assert_eq!((e.field, e.declared, e.available), ("CRC", 4, 0));
+        body.extend([0; 4]);
+        assert_eq!(check_record(op::ATTACHMENT, &body), Ok(()));
+        body[16 + 10 + 14 + 7] = 0xFF; // the data length's top byte
+        assert_eq!(
+            check_record(op::ATTACHMENT, &body).unwrap_err().field,
+            "data"
+        );
+
+        assert!(check_record(op::MESSAGE, &[0; 21]).is_err());
+        assert_eq!(check_record(op::MESSAGE, &[0; 22]), Ok(()));
+        assert_eq!(check_record(0x80, &[]), Ok(()), "unknown opcodes pass");
+        assert!(check_framed_record(&[op::FOOTER, 0, 0]).is_err());
+    }
+}
