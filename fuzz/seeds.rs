@@ -294,6 +294,27 @@ fn log_recover() -> Vec<Vec<u8>> {
     seeds
 }
 
+/// FT 300 URCap stream: single tuples as the encoder writes them, a run of tuples with no
+/// separator (as the stream arrives), and the other line conventions the decoder accepts.
+fn robotiq() -> Vec<Vec<u8>> {
+    let wrenches = [
+        [0.0; 6],
+        [1.25, -2.5, 9.81, 0.012, -0.034, 0.005],
+        [-300.0, 299.99, -2999.0, 29.999, -0.001, 0.0],
+    ];
+    let mut seeds: Vec<Vec<u8>> = wrenches
+        .iter()
+        .map(|w| {
+            let mut out = Vec::new();
+            ur_io::robotiq::encode_tuple(w, &mut out);
+            out
+        })
+        .collect();
+    seeds.push(seeds.concat());
+    seeds.push(b"(1.00,2.00,3.00,0.100,0.200,0.300)\r\n(4.00,5.00,6.00,0,0,0)\n".to_vec());
+    seeds
+}
+
 fn main() -> std::io::Result<()> {
     let Some(dir) = std::env::args_os().nth(1) else {
         eprintln!("usage: seeds CORPUS_DIR");
@@ -312,5 +333,6 @@ fn main() -> std::io::Result<()> {
     write(dir, "scenario", &scenario())?;
     write(dir, "samples_csv", &samples_csv())?;
     write(dir, "log_recover", &log_recover())?;
+    write(dir, "robotiq", &robotiq())?;
     Ok(())
 }

@@ -9,8 +9,12 @@
 //! byte array and map must fit in what is left of the record, and a fixed-size field must be
 //! there at all. The walk reads the record in place and allocates nothing.
 //!
-//! The layouts are the MCAP specification's (records of opcodes 0x01–0x0F); a record of an
-//! unknown opcode is left to the caller (mcap keeps it as raw bytes).
+//! The layouts are the MCAP specification's (records of opcodes 0x01–0x0F), walked the way
+//! mcap's parser reads them — a map is read entry by entry while short of its length, so a
+//! length that is not a whole number of entries is refused here (the second fuzz finding: a
+//! chunk index whose 14-byte map of 10-byte entries made mcap read on into the next field and
+//! take a 2 GiB string length from there). A record of an unknown opcode is left to the
+//! caller (mcap keeps it as raw bytes).
 
 use mcap::records::op;
 
@@ -44,8 +48,11 @@ enum Field {
     Bytes64(&'static str),
     /// A map of strings to strings: u32 length in bytes, then key and value strings.
     StrMap(&'static str),
-    /// A map or array of fixed-size entries: u32 length in bytes, then the entries.
-    FixedMap(&'static str),
+    /// A map or array of entries of this many bytes: u32 length in bytes, then the entries.
+    /// The length must be a whole number of entries: mcap's parser reads entries while it is
+    /// short of the length, so a partial last entry would run into the next field and the
+    /// fields after it would be parsed from other offsets than the ones checked here.
+    FixedMap(&'static str, usize),
 }
 
 use Field::{Bytes32, Bytes64, Fixed, FixedMap, Str, StrMap};
@@ -85,13 +92,13 @@ fn layout(opcode: u8) -> Option<(&'static str, &'static [Field])> {
         ),
         op::MESSAGE_INDEX => (
             "message index",
-            &[Fixed(2, "channel id"), FixedMap("entries")],
+            &[Fixed(2, "channel id"), FixedMap("entries", 16)],
         ),
         op::CHUNK_INDEX => (
             "chunk index",
             &[
                 Fixed(32, "times and offsets"),
-                FixedMap("message index offsets"),
+                FixedMap("message index offsets", 10),
                 Fixed(8, "message index length"),
                 Str("compression"),
                 Fixed(16, "sizes"),
@@ -119,7 +126,7 @@ fn layout(opcode: u8) -> Option<(&'static str, &'static [Field])> {
             "statistics",
             &[
                 Fixed(42, "counts and times"),
-                FixedMap("channel message counts"),
+                FixedMap("channel message counts", 10),
             ],
         ),
         op::METADATA => ("metadata", &[Str("name"), StrMap("metadata")]),
@@ -143,7 +150,19 @@ pub fn check_record(opcode: u8, body: &[u8]) -> Result<(), FieldError> {
     for field in fields {
         rest = match *field {
             Fixed(n, name) => take(record, name, rest, n as u64)?.1,
-            Str(name) | Bytes32(name) | FixedMap(name) => take_prefixed32(record, name, rest)?.1,
+            Str(name) | Bytes32(name) => take_prefixed32(record, name, rest)?.1,
+            FixedMap(name, entry) => {
+                let (map, after) = take_prefixed32(record, name, rest)?;
+                if map.len() % entry != 0 {
+                    return Err(FieldError {
+                        record,
+                        field: name,
+                        declared: map.len().next_multiple_of(entry) as u64,
+                        available: map.len() as u64,
+                    });
+                }
+                after
+            }
             Bytes64(name) => {
                 let (len, after) = take(record, name, rest, 8)?;
                 let len = u64::from_le_bytes(len.try_into().expect("8 bytes"));
@@ -276,5 +295,28 @@ mod tests {
         assert_eq!(check_record(op::MESSAGE, &[0; 22]), Ok(()));
         assert_eq!(check_record(0x80, &[]), Ok(()), "unknown opcodes pass");
         assert!(check_framed_record(&[op::FOOTER, 0, 0]).is_err());
+    }
+
+    #[test]
+    fn a_map_of_fixed_entries_must_hold_whole_entries() {
+        // The second fuzz finding's shape: a chunk index whose 14-byte offsets map holds one
+        // 10-byte entry and a part of another.
+        let index = |map_len: u32| {
+            let mut body = vec![0; 32];
+            body.extend(map_len.to_le_bytes());
+            body.extend(vec![0; map_len as usize]);
+            body.extend([0; 8]);
+            body.extend(string("zstd"));
+            body.extend([0; 16]);
+            body
+        };
+        assert_eq!(check_record(op::CHUNK_INDEX, &index(20)), Ok(()));
+        let e = check_record(op::CHUNK_INDEX, &index(14)).unwrap_err();
+        assert_eq!(
+            (e.field, e.declared, e.available),
+            ("message index offsets", 20, 14)
+        );
+        let message_index = [&[0, 0][..], &8u32.to_le_bytes(), &[0; 8]].concat();
+        assert!(check_record(op::MESSAGE_INDEX, &message_index).is_err());
     }
 }

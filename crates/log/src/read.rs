@@ -375,32 +375,34 @@ impl LogFile {
         Ok(reader.finish())
     }
 
-    /// Walks the summary section's records (footer → summary start → each record up to the
-    /// footer) and checks their fields ([`crate::fields`]) before mcap's summary reader parses
-    /// them. A footer, offset or record length that does not fit is left for the summary
-    /// reader to report: the walk stops there.
+    /// Walks the records mcap's summary reader will parse and checks their fields
+    /// ([`crate::fields`]) first. That reader goes from the footer's summary start record by
+    /// record through the footer to the end of the file, so this walk does too: it stops at
+    /// the footer record, at a record over [`MAX_RECORD_LEN`] or past the end of the file
+    /// (which the summary reader refuses without parsing), or at a summary start that is not
+    /// in the file (the same).
     fn check_summary_fields(&self, r: &mut dyn ReadSeek) -> Result<(), ReadError> {
         let footer_at = self.len - FOOTER_AND_MAGIC_LEN;
         let mut footer = [0u8; (FOOTER_AND_MAGIC_LEN - MAGIC.len() as u64) as usize];
         r.seek(SeekFrom::Start(footer_at))
             .and_then(|_| r.read_exact(&mut footer))
             .map_err(|e| self.io(e))?;
-        if footer[0] != op::FOOTER {
-            return Ok(());
-        }
         let mut at = u64::from_le_bytes(footer[9..17].try_into().expect("8 bytes"));
-        if at == 0 || at < MAGIC.len() as u64 || at > footer_at {
+        if footer[0] != op::FOOTER || at == 0 || at > self.len {
             return Ok(());
         }
         r.seek(SeekFrom::Start(at)).map_err(|e| self.io(e))?;
         let mut body = Vec::new();
-        while footer_at - at >= OPCODE_AND_LEN {
+        while self.len - at >= OPCODE_AND_LEN {
             let mut head = [0u8; OPCODE_AND_LEN as usize];
             r.read_exact(&mut head).map_err(|e| self.io(e))?;
+            if head[0] == op::FOOTER {
+                return Ok(());
+            }
             let body_len = u64::from_le_bytes(head[1..].try_into().expect("8 length bytes"));
             let Some(n) = usize::try_from(body_len)
                 .ok()
-                .filter(|n| *n <= MAX_RECORD_LEN && body_len <= footer_at - at - OPCODE_AND_LEN)
+                .filter(|n| *n <= MAX_RECORD_LEN && body_len <= self.len - at - OPCODE_AND_LEN)
             else {
                 return Ok(());
             };

@@ -241,3 +241,36 @@ fn a_peghole_log_whose_header_declares_a_2_gib_profile_is_refused() {
         "{e}"
     );
 }
+
+/// The two fuzz inputs themselves (`tests/data/`): a header declaring a 2 GiB profile, and a
+/// summary chunk index whose 14-byte map of 10-byte entries made mcap read on into the next
+/// field and take its 2 GiB compression-string length from there.
+#[test]
+fn the_fuzz_inputs_are_refused_without_a_large_allocation() {
+    let _turn = ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());
+    let data = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/data");
+    for (file, expected) in [
+        (
+            "fuzz_header_profile.mcap",
+            "header record: its profile declares 2147483648 bytes",
+        ),
+        (
+            "fuzz_chunk_index_map.mcap",
+            "chunk index record: its message index offsets declares 20 bytes, but only 14",
+        ),
+    ] {
+        let bytes = std::fs::read(data.join(file)).unwrap();
+        LARGEST.store(0, Ordering::Relaxed);
+        let results = read_everything(bytes);
+        assert!(
+            LARGEST.load(Ordering::Relaxed) < MAX_RECORD_LEN,
+            "{file}: {results:?}"
+        );
+        assert!(
+            results
+                .iter()
+                .any(|r| r.as_ref().is_err_and(|e| e.contains(expected))),
+            "{file}: {results:?}"
+        );
+    }
+}
