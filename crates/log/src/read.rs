@@ -254,6 +254,7 @@ impl LogFile {
                 path: file.path.clone(),
             });
         }
+        file.check_header(&mut *r)?;
         let mut end = [0u8; MAGIC.len()];
         let has_end_magic = len >= 2 * MAGIC.len() as u64
             && r.seek(SeekFrom::Start(len - MAGIC.len() as u64))
@@ -262,7 +263,9 @@ impl LogFile {
                 .map(|()| end == MAGIC)?;
         if !has_end_magic {
             drop(r);
-            file.truncation = Some(file.walk_records()?);
+            let truncation = file.walk_records()?;
+            file.check_uncompressed_chunks(truncation.complete_len)?;
+            file.truncation = Some(truncation);
             return Ok(file);
         }
         if len < MAGIC.len() as u64 + FOOTER_AND_MAGIC_LEN {
@@ -272,6 +275,7 @@ impl LogFile {
         drop(r);
         file.summary = summary;
         file.check_indexes()?;
+        file.check_uncompressed_chunks(len)?;
         Ok(file)
     }
 
@@ -326,6 +330,110 @@ impl LogFile {
             chunks,
             attachments,
         })
+    }
+
+    /// The first record's fields, if it is a header that fits in the file and the reader's
+    /// cap ([`crate::fields`]); anything else is left to the passes, which report it.
+    fn check_header(&self, r: &mut dyn ReadSeek) -> Result<(), ReadError> {
+        let at = MAGIC.len() as u64;
+        if self.len - at < OPCODE_AND_LEN {
+            return Ok(());
+        }
+        r.seek(SeekFrom::Start(at)).map_err(|e| self.io(e))?;
+        let (opcode, body_len) = read_record_head(r).map_err(|e| self.io(e))?;
+        let fits = body_len <= self.len - at - OPCODE_AND_LEN && body_len <= MAX_RECORD_LEN as u64;
+        if opcode != op::HEADER || !fits {
+            return Ok(());
+        }
+        let mut body = vec![0; body_len as usize];
+        r.read_exact(&mut body).map_err(|e| self.io(e))?;
+        check_record(opcode, &body).map_err(|e| self.bad_field(e))
+    }
+
+    /// Walks the data section's top-level records up to `end` and, inside every chunk stored
+    /// without compression, the record headers: each must fit in what is left of the chunk.
+    /// mcap's linear reader reads such a chunk's records straight from the file and subtracts
+    /// each record's length from what is left unchecked (a third fuzz finding: an overflow
+    /// panic with overflow checks on, a reader that runs on past the chunk without them).
+    /// Compressed chunks are decompressed into a buffer of their declared size, which mcap
+    /// bounds; they are skipped here. Reads 9 bytes a record, nothing is allocated; the walk
+    /// stops at the data end or footer record, or at a record that runs past `end` (the
+    /// reader reports that one itself).
+    fn check_uncompressed_chunks(&self, end: u64) -> Result<(), ReadError> {
+        let mut r: Box<dyn ReadSeek + '_> = match &self.source {
+            Source::File(p) => Box::new(BufReader::with_capacity(
+                4096,
+                File::open(p).map_err(|e| self.io(e))?,
+            )),
+            Source::Memory(b) => Box::new(Cursor::new(&b[..])),
+        };
+        let io = |e| self.io(e);
+        let mut at = MAGIC.len() as u64;
+        while end.saturating_sub(at) >= OPCODE_AND_LEN {
+            r.seek(SeekFrom::Start(at)).map_err(io)?;
+            let (opcode, body_len) = read_record_head(&mut *r).map_err(io)?;
+            let Some(next) = (at + OPCODE_AND_LEN)
+                .checked_add(body_len)
+                .filter(|next| *next <= end)
+            else {
+                return Ok(());
+            };
+            match opcode {
+                op::DATA_END | op::FOOTER => return Ok(()),
+                op::CHUNK => {
+                    // Times, uncompressed size and CRC (28 bytes), the compression string's
+                    // length, then (uncompressed) compressed size and the records.
+                    let mut head = [0u8; 32];
+                    if body_len < 32 + 8 {
+                        at = next;
+                        continue; // The reader refuses a chunk this short.
+                    }
+                    r.read_exact(&mut head).map_err(io)?;
+                    if head[28..32] == [0; 4] {
+                        let mut size = [0u8; 8];
+                        r.read_exact(&mut size).map_err(io)?;
+                        let size = u64::from_le_bytes(size).min(body_len - 40);
+                        self.check_chunk_records(&mut *r, at + OPCODE_AND_LEN + 40, size)?;
+                    }
+                }
+                _ => {}
+            }
+            at = next;
+        }
+        Ok(())
+    }
+
+    /// The record headers of an uncompressed chunk's `size` bytes of records at `from`.
+    fn check_chunk_records(
+        &self,
+        r: &mut dyn ReadSeek,
+        from: u64,
+        size: u64,
+    ) -> Result<(), ReadError> {
+        let mut left = size;
+        let mut at = from;
+        while left > 0 {
+            let short = |declared| {
+                self.bad_field(FieldError {
+                    record: "chunk",
+                    field: "inner record",
+                    declared,
+                    available: left,
+                })
+            };
+            if left < OPCODE_AND_LEN {
+                return Err(short(OPCODE_AND_LEN));
+            }
+            r.seek(SeekFrom::Start(at)).map_err(|e| self.io(e))?;
+            let (_, len) = read_record_head(r).map_err(|e| self.io(e))?;
+            let whole = len.saturating_add(OPCODE_AND_LEN);
+            if whole > left {
+                return Err(short(whole));
+            }
+            left -= whole;
+            at += whole;
+        }
+        Ok(())
     }
 
     /// Set when the file has no end magic: what is left of it (module doc).
@@ -942,6 +1050,14 @@ impl Messages<'_> {
             }
         }
     }
+}
+
+/// A record's opcode and body length.
+fn read_record_head(r: &mut dyn Read) -> std::io::Result<(u8, u64)> {
+    let mut head = [0u8; OPCODE_AND_LEN as usize];
+    r.read_exact(&mut head)?;
+    let len = u64::from_le_bytes(head[1..].try_into().expect("8 length bytes"));
+    Ok((head[0], len))
 }
 
 /// An index entry for a record read out on its own (at offset 0).

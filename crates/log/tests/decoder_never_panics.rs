@@ -1,5 +1,6 @@
 //! Never-panic properties of the log's decoders: the CDR wrench and the MCAP reader, on
-//! arbitrary bytes and on a valid log with bytes flipped, cut or its CRCs left intact.
+//! arbitrary bytes, on a valid log with bytes flipped, cut or its CRCs left intact, and on an
+//! uncompressed file without CRCs with bytes overwritten or cut.
 
 use std::io::Cursor;
 use std::path::Path;
@@ -27,6 +28,49 @@ fn valid_log() -> Vec<u8> {
     w.finish(0, 0).unwrap().0.into_inner()
 }
 
+/// An MCAP file with uncompressed chunks and no CRCs, so a flipped byte reaches the record
+/// parsers instead of a CRC check (where the fuzzer found mcap's unchecked inner-record
+/// lengths): schema, channel with metadata, messages, metadata, attachment, summary.
+fn plain_file() -> Vec<u8> {
+    let opts = mcap::WriteOptions::new()
+        .compression(None)
+        .chunk_size(Some(400))
+        .calculate_chunk_crcs(false)
+        .calculate_data_section_crc(false)
+        .calculate_summary_section_crc(false)
+        .calculate_attachment_crcs(false);
+    let mut w = opts.create(Cursor::new(Vec::new())).unwrap();
+    let sid = w
+        .add_schema("peghole.ControlCycle", "jsonschema", b"{}")
+        .unwrap();
+    let meta = std::collections::BTreeMap::from([("k".to_owned(), "v".to_owned())]);
+    let cid = w.add_channel(sid, "/control/cycle", "json", &meta).unwrap();
+    for seq in 0..20u32 {
+        let header = mcap::records::MessageHeader {
+            channel_id: cid,
+            sequence: seq,
+            log_time: u64::from(seq),
+            publish_time: u64::from(seq),
+        };
+        w.write_to_known_channel(&header, b"{\"cycle\":1}").unwrap();
+    }
+    w.write_metadata(&mcap::records::Metadata {
+        name: "run".into(),
+        metadata: meta,
+    })
+    .unwrap();
+    w.attach(&mcap::Attachment {
+        log_time: 0,
+        create_time: 0,
+        name: "config.toml".into(),
+        media_type: "text/plain".into(),
+        data: std::borrow::Cow::Borrowed(b"[cell]"),
+    })
+    .unwrap();
+    w.finish().unwrap();
+    w.into_inner().into_inner()
+}
+
 fn read_everything(bytes: Vec<u8>) {
     if let Ok(f) = LogFile::from_bytes(bytes, Path::new("p.mcap")) {
         let _ = f.info();
@@ -34,6 +78,8 @@ fn read_everything(bytes: Vec<u8>) {
         let _ = f.calib_samples();
         let _ = f.phase_names();
         let _ = f.attachment("config.toml");
+        let _ = f.run_metadata();
+        let _ = peghole_log::recover_into(&f, Cursor::new(Vec::new()), Path::new("out.mcap"));
     }
 }
 
@@ -74,5 +120,14 @@ proptest! {
         let mut cut_b = b[..cut % (n + 1)].to_vec();
         cut_b.extend_from_slice(mcap::MAGIC);
         read_everything(cut_b);
+    }
+
+    #[test]
+    fn mcap_reader_never_panics_on_a_mutated_uncompressed_file(flips in prop::collection::vec((any::<usize>(), any::<u8>()), 1..6), cut in any::<usize>()) {
+        let mut b = plain_file();
+        let n = b.len();
+        for (i, x) in &flips { b[i % n] = *x; }
+        read_everything(b.clone());
+        read_everything(b[..cut % (n + 1)].to_vec());
     }
 }

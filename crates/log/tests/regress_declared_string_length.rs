@@ -242,9 +242,11 @@ fn a_peghole_log_whose_header_declares_a_2_gib_profile_is_refused() {
     );
 }
 
-/// The two fuzz inputs themselves (`tests/data/`): a header declaring a 2 GiB profile, and a
-/// summary chunk index whose 14-byte map of 10-byte entries made mcap read on into the next
-/// field and take its 2 GiB compression-string length from there.
+/// The fuzz inputs themselves (`tests/data/`): a header declaring a 2 GiB profile; a summary
+/// chunk index whose 14-byte map of 10-byte entries made mcap read on into the next field and
+/// take its 2 GiB compression-string length from there; an uncompressed chunk whose record
+/// runs past the chunk. Each is refused with the record and field named, no entry point
+/// panics, and no allocation reaches [`MAX_RECORD_LEN`].
 #[test]
 fn the_fuzz_inputs_are_refused_without_a_large_allocation() {
     let _turn = ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());
@@ -257,6 +259,13 @@ fn the_fuzz_inputs_are_refused_without_a_large_allocation() {
         (
             "fuzz_chunk_index_map.mcap",
             "chunk index record: its message index offsets declares 20 bytes, but only 14",
+        ),
+        // Found by the log_recover target: an uncompressed chunk whose inner record runs past
+        // the chunk; mcap's linear reader subtracted its length from what was left unchecked
+        // (an overflow panic in this, the test profile).
+        (
+            "fuzz_uncompressed_chunk_record.mcap",
+            "chunk record: its inner record declares",
         ),
     ] {
         let bytes = std::fs::read(data.join(file)).unwrap();
