@@ -153,7 +153,18 @@ fn a_message_record_that_declares_2_pow_40_bytes_is_refused() {
     let first = chunk + 9 + 32 + clen as usize + 8;
     set_u64(&mut b, first + 1, TERA);
     let e = read_all(b).unwrap_err();
-    assert!(matches!(e, ReadError::Corrupt { .. }), "{e:?}");
+    // Refused at open: the record does not fit in its uncompressed chunk (read.rs,
+    // `check_uncompressed_chunks`), before mcap's linear reader sees it.
+    assert!(
+        matches!(
+            &e,
+            ReadError::BadField { problem, .. }
+                if problem.record == "chunk"
+                    && problem.field == "inner record"
+                    && problem.declared == TERA + 9
+        ),
+        "{e:?}"
+    );
 }
 
 #[test]
