@@ -107,6 +107,20 @@ pub enum ReadError {
         /// The record and field, and the lengths.
         problem: crate::fields::FieldError,
     },
+    /// The summary section holds a chunk record (mcap's summary reader would descend into it
+    /// and parse its records, unchecked); a summary holds schemas, channels, indexes and
+    /// statistics only.
+    #[error(
+        "{}: a chunk record at byte {offset} lies in the summary section, which holds schemas, \
+         channels, indexes and statistics only",
+        path.display()
+    )]
+    ChunkInSummary {
+        /// The file.
+        path: PathBuf,
+        /// The chunk record's byte offset.
+        offset: u64,
+    },
     /// A channel the operation needs is not in the file.
     #[error("{} has no channel {topic} (channels: {present})", path.display())]
     MissingChannel {

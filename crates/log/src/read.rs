@@ -484,7 +484,8 @@ impl LogFile {
     }
 
     /// Walks the records mcap's summary reader will parse and checks their fields
-    /// ([`crate::fields`]) first. That reader goes from the footer's summary start record by
+    /// ([`crate::fields`]) first, and refuses a chunk record there (that reader would descend
+    /// into it). That reader goes from the footer's summary start record by
     /// record through the footer to the end of the file, so this walk does too: it stops at
     /// the footer record, at a record over [`MAX_RECORD_LEN`] or past the end of the file
     /// (which the summary reader refuses without parsing), or at a summary start that is not
@@ -506,6 +507,14 @@ impl LogFile {
             r.read_exact(&mut head).map_err(|e| self.io(e))?;
             if head[0] == op::FOOTER {
                 return Ok(());
+            }
+            if head[0] == op::CHUNK {
+                // The summary reader's linear reader would decompress it and parse its records
+                // (the fourth fuzz finding: a channel inside with a 3.5 GB topic length).
+                return Err(ReadError::ChunkInSummary {
+                    path: self.path.clone(),
+                    offset: at,
+                });
             }
             let body_len = u64::from_le_bytes(head[1..].try_into().expect("8 length bytes"));
             let Some(n) = usize::try_from(body_len)

@@ -245,7 +245,7 @@ fn a_peghole_log_whose_header_declares_a_2_gib_profile_is_refused() {
 /// The fuzz inputs themselves (`tests/data/`): a header declaring a 2 GiB profile; a summary
 /// chunk index whose 14-byte map of 10-byte entries made mcap read on into the next field and
 /// take its 2 GiB compression-string length from there; an uncompressed chunk whose record
-/// runs past the chunk. Each is refused with the record and field named, no entry point
+/// runs past the chunk; a chunk in the summary section. Each is refused with the record and field named, no entry point
 /// panics, and no allocation reaches [`MAX_RECORD_LEN`].
 #[test]
 fn the_fuzz_inputs_are_refused_without_a_large_allocation() {
@@ -266,6 +266,12 @@ fn the_fuzz_inputs_are_refused_without_a_large_allocation() {
         (
             "fuzz_uncompressed_chunk_record.mcap",
             "chunk record: its inner record declares",
+        ),
+        // A chunk in the summary section, holding a channel whose topic declares 3.5 GB: mcap's
+        // summary reader descends into chunks.
+        (
+            "fuzz_chunk_in_summary.mcap",
+            "a chunk record at byte 6205 lies in the summary section",
         ),
     ] {
         let bytes = std::fs::read(data.join(file)).unwrap();
