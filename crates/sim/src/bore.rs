@@ -357,6 +357,13 @@ impl BoreDispatcher {
         // Peg rims against the block.
         for (circle, sign) in [(0u32, 1.0), (1u32, -1.0)] {
             let rim_centre = centre + axis * (sign * peg.half_height);
+            // A signed distance is 1-Lipschitz: no point of the rim comes closer to the block
+            // than its centre's distance less the radius, so a rim that far off yields no
+            // sample below the prediction distance and is skipped unsampled (the output is
+            // the same).
+            if self.profile.distance_3d(rim_centre).0 - peg.radius >= prediction {
+                continue;
+            }
             let point_at = |(cos, sin): (f64, f64)| rim_centre + (e1 * cos + e2 * sin) * peg.radius;
             let point = |phi: f64| point_at((phi.cos(), phi.sin()));
             for (s, &azimuth) in samples.iter_mut().zip(&self.azimuths) {
@@ -388,6 +395,12 @@ impl BoreDispatcher {
         // Block edges against the peg.
         for (index, &(radius, z)) in self.profile.edges.iter().enumerate() {
             let circle = 2 + index as u32;
+            // As for the rims, bounded by the peg's distance to the circle's centre (on the
+            // bore axis).
+            let centre_in_peg = peg_from_bore.transform_point(Vector::new(0.0, 0.0, z));
+            if peg.distance(centre_in_peg).0 - radius >= prediction {
+                continue;
+            }
             let eval_at = |(cos, sin): (f64, f64)| {
                 let q = Vector::new(radius * cos, radius * sin, z);
                 let q_peg = peg_from_bore.transform_point(q);
