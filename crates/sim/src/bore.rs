@@ -1,6 +1,6 @@
-//! Exact contact between the cylindrical peg and the round, chamfered bore, plugged into
-//! rapier's narrow phase as a query dispatcher (`BoreDispatcher`), in place of the faceted
-//! stave compound.
+//! Exact contact between the cylindrical peg and the round, chamfered bore
+//! (`BoreDispatcher`), in place of the faceted stave compound; its contacts are solved by
+//! `contact_solver.rs`.
 //!
 //! The hole block is a solid of revolution about the bore axis, so its signed distance at a
 //! point is the 2D signed distance of the point's meridian coordinates (ρ, z) to the block's
@@ -21,9 +21,8 @@
 //! still apart gives its closest point (a local minimum refined by a parabola through its
 //! neighbours) as one speculative contact within the prediction distance. Where a circle meets
 //! a *flat* face (the top face, the floor, a peg end face) its samples join one manifold of
-//! common normal, reduced to four spread points, so a peg standing on the floor rests like a
-//! box on a table. Contact impulses are carried from step to step by position, for the
-//! solver's warm start.
+//! common normal, reduced to four spread points (`contact_solver.rs`), so a peg standing on
+//! the floor rests like a box on a table.
 //!
 //! Why a patch and not one closest point per region: a 25.0 mm peg against a 25.1 mm bore is
 //! nearly conformal, and the closest point (with its normal) swings around the bore by
@@ -35,14 +34,8 @@
 //! the bore axis, material at z > 0); the peg collider's frame is parry's cylinder frame (axis
 //! y, origin at the centre).
 
-use rapier3d_f64::math::{Pose, Real, Vector};
-use rapier3d_f64::parry::query::details::NormalConstraints;
-use rapier3d_f64::parry::query::{
-    ClosestPoints, Contact, ContactManifold, ContactManifoldsWorkspace, NonlinearRigidMotion,
-    PersistentQueryDispatcher, QueryDispatcher, ShapeCastHit, ShapeCastOptions, ShapeDistance,
-    ShapeIntersection, TrackedContact, Unsupported,
-};
-use rapier3d_f64::parry::shape::{Cylinder, PackedFeatureId, Shape};
+use rapier3d_f64::math::{Pose, Vector};
+use rapier3d_f64::parry::shape::Cylinder;
 
 use crate::config::GeometryConfig;
 use crate::hole::TOP_RING_WIDTH_M;
@@ -62,9 +55,6 @@ const PATCH_M: f64 = 2.0e-6;
 /// left to the rim's own contacts, m: well above contact penetrations (µm), well below the
 /// lateral errors at which a peg's end face really lands on the bore edge.
 const CORNER_MARGIN_M: f64 = 1.0e-4;
-
-/// Old and new contact points closer than this share warm-start impulses, m.
-const WARM_START_MATCH_M: f64 = 1.0e-3;
 
 /// The block's cross-section in the meridian half-plane (ρ ≥ 0, z down), material inside.
 #[derive(Debug, Clone, PartialEq)]
@@ -302,45 +292,37 @@ impl PegDistance for Cylinder {
 /// ({H}), the normal from the peg toward the block (peg frame), the signed distance, and the
 /// key that groups it into a manifold.
 #[derive(Debug, Clone, Copy)]
-struct BoreContact {
-    on_peg: Vector,
-    on_block: Vector,
-    normal_on_peg: Vector,
-    dist: f64,
+pub(crate) struct BoreContact {
+    pub(crate) on_peg: Vector,
+    pub(crate) on_block: Vector,
+    pub(crate) normal_on_peg: Vector,
+    pub(crate) dist: f64,
     /// (circle, feature): circles 0–1 are the peg rims, 2.. the block edges.
-    key: (u32, u32),
+    pub(crate) key: (u32, u32),
     /// Part of a flat-face group (one manifold for the group).
-    flat: bool,
+    pub(crate) flat: bool,
 }
 
-/// The bore's contact generator, chained in front of parry's default dispatcher: it answers
-/// for the (peg cylinder, bore collider) pair and returns `Unsupported` for every other, which
-/// the chain hands to the default dispatcher.
+/// The bore's contact generator: the peg's contacts with the block at a pose, for
+/// `contact_solver.rs` (and the clearance check of a teleport).
 #[derive(Debug, Clone)]
 pub(crate) struct BoreDispatcher {
     profile: BoreProfile,
     /// (cos, sin) of each sample azimuth [`angle`]`(k)`: every step evaluates all four circles
     /// at these fixed azimuths, so the trigonometry is done once.
     azimuths: [(f64, f64); SAMPLES],
-    /// Address of the bore collider's shape: the pair is recognised by identity.
-    bore_shape: usize,
 }
 
 impl BoreDispatcher {
-    pub(crate) fn new(profile: BoreProfile, bore_shape: &dyn Shape) -> Self {
+    pub(crate) fn new(profile: BoreProfile) -> Self {
         Self {
             profile,
             azimuths: std::array::from_fn(|k| (angle(k).cos(), angle(k).sin())),
-            bore_shape: bore_shape as *const dyn Shape as *const () as usize,
         }
     }
 
-    fn is_bore(&self, shape: &dyn Shape) -> bool {
-        shape as *const dyn Shape as *const () as usize == self.bore_shape
-    }
-
     /// All contacts between the peg at `bore_from_peg` and the block, within `prediction`.
-    fn contacts(
+    pub(crate) fn contacts(
         &self,
         peg: Cylinder,
         bore_from_peg: &Pose,
@@ -357,10 +339,8 @@ impl BoreDispatcher {
         // Peg rims against the block.
         for (circle, sign) in [(0u32, 1.0), (1u32, -1.0)] {
             let rim_centre = centre + axis * (sign * peg.half_height);
-            // A signed distance is 1-Lipschitz: no point of the rim comes closer to the block
-            // than its centre's distance less the radius, so a rim that far off yields no
-            // sample below the prediction distance and is skipped unsampled (the output is
-            // the same).
+            // A signed distance is 1-Lipschitz: no point of the rim comes closer than the
+            // centre's distance less the radius, so a rim that far is skipped unsampled.
             if self.profile.distance_3d(rim_centre).0 - peg.radius >= prediction {
                 continue;
             }
@@ -395,8 +375,7 @@ impl BoreDispatcher {
         // Block edges against the peg.
         for (index, &(radius, z)) in self.profile.edges.iter().enumerate() {
             let circle = 2 + index as u32;
-            // As for the rims, bounded by the peg's distance to the circle's centre (on the
-            // bore axis).
+            // As for the rims: the edge circle's centre on the bore axis bounds it.
             let centre_in_peg = peg_from_bore.transform_point(Vector::new(0.0, 0.0, z));
             if peg.distance(centre_in_peg).0 - radius >= prediction {
                 continue;
@@ -440,85 +419,6 @@ impl BoreDispatcher {
         self.contacts(*peg, bore_from_peg, 0.0, &mut out);
         out.iter().map(|c| -c.dist).fold(0.0, f64::max)
     }
-
-    fn manifolds<ManifoldData: Default + Clone, ContactData: Default + Copy>(
-        &self,
-        peg: Cylinder,
-        bore_from_peg: &Pose,
-        prediction: f64,
-        flipped: bool,
-        manifolds: &mut Vec<ContactManifold<ManifoldData, ContactData>>,
-    ) {
-        let mut contacts = Vec::with_capacity(8);
-        self.contacts(peg, bore_from_peg, prediction, &mut contacts);
-        let old = std::mem::take(manifolds);
-        let mut grouped: Vec<ContactManifold<ManifoldData, ContactData>> = Vec::new();
-        for c in &contacts {
-            // Flat-face groups share one manifold per key; curved contacts get their own.
-            let slot = if c.flat {
-                grouped
-                    .iter()
-                    .position(|m| (m.subshape1, m.subshape2) == c.key && !m.points.is_empty())
-            } else {
-                None
-            };
-            let manifold = match slot {
-                Some(i) => &mut grouped[i],
-                None => {
-                    let mut m =
-                        ContactManifold::with_data(c.key.0, c.key.1, ManifoldData::default());
-                    let (n1, n2) = (c.normal_on_peg, -(bore_from_peg.rotation * c.normal_on_peg));
-                    if flipped {
-                        m.local_n1 = n2;
-                        m.local_n2 = n1;
-                    } else {
-                        m.local_n1 = n1;
-                        m.local_n2 = n2;
-                    }
-                    grouped.push(m);
-                    grouped.last_mut().expect("just pushed")
-                }
-            };
-            let fid = PackedFeatureId::UNKNOWN;
-            manifold.points.push(TrackedContact::flipped(
-                c.on_peg, c.on_block, fid, fid, c.dist, flipped,
-            ));
-        }
-        for m in &mut grouped {
-            let normal = m.local_n1;
-            reduce_to_four(&mut m.points, normal);
-            let key = (m.subshape1, m.subshape2);
-            for o in old.iter().filter(|o| (o.subshape1, o.subshape2) == key) {
-                m.match_contacts_using_positions(&o.points, WARM_START_MATCH_M);
-            }
-        }
-        *manifolds = grouped;
-    }
-}
-
-/// Keeps at most four points of a flat-face manifold: the extreme points along two fixed
-/// directions of the face plane (in the peg's frame, so the choice does not hop between
-/// samples from step to step and the solver's warm start follows the same points).
-fn reduce_to_four<D: Copy>(points: &mut Vec<TrackedContact<D>>, normal: Vector) {
-    if points.len() <= 4 {
-        return;
-    }
-    let (u, v) = orthonormal_pair(normal);
-    let extreme = |dir: Vector| {
-        (0..points.len())
-            .max_by(|&a, &b| {
-                points[a]
-                    .local_p1
-                    .dot(dir)
-                    .total_cmp(&points[b].local_p1.dot(dir))
-            })
-            .expect("non-empty")
-    };
-    let mut keep = vec![extreme(u), extreme(-u), extreme(v), extreme(-v)];
-    keep.sort_unstable();
-    keep.dedup();
-    let kept: Vec<_> = keep.iter().map(|&i| points[i]).collect();
-    *points = kept;
 }
 
 fn angle(k: usize) -> f64 {
@@ -581,113 +481,6 @@ fn collect(
         if sd < prediction && !flat {
             out.push(make(sd, p, n, f, false));
         }
-    }
-}
-
-impl QueryDispatcher for BoreDispatcher {
-    fn intersection_test(
-        &self,
-        _: &Pose,
-        _: &dyn Shape,
-        _: &dyn Shape,
-    ) -> Result<ShapeIntersection, Unsupported> {
-        Err(Unsupported)
-    }
-
-    fn distance(
-        &self,
-        _: &Pose,
-        _: &dyn Shape,
-        _: &dyn Shape,
-    ) -> Result<ShapeDistance, Unsupported> {
-        Err(Unsupported)
-    }
-
-    fn contact(
-        &self,
-        _: &Pose,
-        _: &dyn Shape,
-        _: &dyn Shape,
-        _: Real,
-    ) -> Result<Option<Contact>, Unsupported> {
-        Err(Unsupported)
-    }
-
-    fn closest_points(
-        &self,
-        _: &Pose,
-        _: &dyn Shape,
-        _: &dyn Shape,
-        _: Real,
-    ) -> Result<ClosestPoints, Unsupported> {
-        Err(Unsupported)
-    }
-
-    fn cast_shapes(
-        &self,
-        _: &Pose,
-        _: Vector,
-        _: &dyn Shape,
-        _: &dyn Shape,
-        _: ShapeCastOptions,
-    ) -> Result<Option<ShapeCastHit>, Unsupported> {
-        Err(Unsupported)
-    }
-
-    fn cast_shapes_nonlinear(
-        &self,
-        _: &NonlinearRigidMotion,
-        _: &dyn Shape,
-        _: &NonlinearRigidMotion,
-        _: &dyn Shape,
-        _: Real,
-        _: Real,
-        _: bool,
-    ) -> Result<Option<ShapeCastHit>, Unsupported> {
-        Err(Unsupported)
-    }
-}
-
-impl<ManifoldData, ContactData> PersistentQueryDispatcher<ManifoldData, ContactData>
-    for BoreDispatcher
-where
-    ManifoldData: Default + Clone + Send + Sync,
-    ContactData: Default + Copy + Send + Sync,
-{
-    fn contact_manifolds(
-        &self,
-        pos12: &Pose,
-        g1: &dyn Shape,
-        g2: &dyn Shape,
-        prediction: Real,
-        manifolds: &mut Vec<ContactManifold<ManifoldData, ContactData>>,
-        _workspace: &mut Option<ContactManifoldsWorkspace>,
-    ) -> Result<(), Unsupported> {
-        // pos12: shape 2's pose in shape 1's frame.
-        let (peg, bore_from_peg, flipped) = if self.is_bore(g2) {
-            let cyl = g1.as_shape::<Cylinder>().ok_or(Unsupported)?;
-            (cyl, pos12.inverse(), false)
-        } else if self.is_bore(g1) {
-            let cyl = g2.as_shape::<Cylinder>().ok_or(Unsupported)?;
-            (cyl, *pos12, true)
-        } else {
-            return Err(Unsupported);
-        };
-        self.manifolds(*peg, &bore_from_peg, prediction, flipped, manifolds);
-        Ok(())
-    }
-
-    fn contact_manifold_convex_convex(
-        &self,
-        _: &Pose,
-        _: &dyn Shape,
-        _: &dyn Shape,
-        _: Option<&dyn NormalConstraints>,
-        _: Option<&dyn NormalConstraints>,
-        _: Real,
-        _: &mut ContactManifold<ManifoldData, ContactData>,
-    ) -> Result<(), Unsupported> {
-        Err(Unsupported)
     }
 }
 
@@ -762,7 +555,7 @@ mod tests {
     fn centred_peg_in_the_bore_has_no_contact_and_an_offset_one_touches_once() {
         let (g, p) = profile();
         let shape = Cylinder::new(0.5 * g.peg_length_m, 0.5 * g.peg_diameter_m);
-        let d = BoreDispatcher::new(p, &shape);
+        let d = BoreDispatcher::new(p);
         let gap = 0.5 * (g.hole_diameter_m - g.peg_diameter_m);
         assert_eq!(d.penetration(&shape, &peg_pose(&g, 0.01, 0.0, 0.0)), 0.0);
         // Pushed 10 µm past the gap into the +x wall: rim and edge see the same 10 µm.
@@ -803,7 +596,7 @@ mod tests {
     fn two_point_contact_of_a_tilted_peg_is_where_geometry_puts_it() {
         let (g, p) = profile();
         let shape = Cylinder::new(0.5 * g.peg_length_m, 0.5 * g.peg_diameter_m);
-        let d = BoreDispatcher::new(p, &shape);
+        let d = BoreDispatcher::new(p);
         let peg = shape;
         let (r, big_r, c) = (shape.radius, 0.5 * g.hole_diameter_m, g.chamfer_m);
         for ell in [0.004, 0.008, 0.012] {
@@ -846,7 +639,7 @@ mod tests {
     fn rim_on_the_bore_edge_is_not_held_by_an_end_face_contact() {
         let (g, p) = profile();
         let shape = Cylinder::new(0.5 * g.peg_length_m, 0.5 * g.peg_diameter_m);
-        let d = BoreDispatcher::new(p, &shape);
+        let d = BoreDispatcher::new(p);
         let peg = shape;
         let big_r = 0.5 * g.hole_diameter_m;
         // The tip's +x rim corner just past the edge circle at z = c: the edge point sits

@@ -155,7 +155,9 @@ pub struct SolverConfig {
     pub dt_s: f64,
     /// TGS substeps per step (rapier's `num_solver_iterations`).
     pub substeps: u32,
-    /// PGS sweeps per substep. 40, because a peg in two-point contact is squeezed between the
+    /// PGS sweeps per substep of rapier's solver, which the stave bore runs (the exact bore
+    /// solves its contacts directly, `contact_solver.rs`, and ignores this). 40, because a peg
+    /// in two-point contact is squeezed between the
     /// bore's opposite walls, and the internal force that sets its friction is badly
     /// conditioned for Gauss–Seidel: the two contacts lie ℓ (5–25 mm) apart on a tool whose
     /// centre of mass is ~0.12 m above them, so an impulse at one is almost undone at the other

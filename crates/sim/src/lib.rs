@@ -11,11 +11,16 @@
 //! - **Sensor**: the reading is the wrench the compliance carries plus the tool's weight, in a
 //!   frame mounted at θ about the flange z (plus optional roll/pitch), with bias, seeded
 //!   Gaussian noise and count quantisation — `F = g_S + F0 + F_ext` (docs/ARCHITECTURE.md).
-//! - **Contact**: rapier3d-f64 with a stiff soft contact (δ = F/(m_eff·ω²)) and Coulomb
-//!   friction. The round, chamfered bore has its own contact generator plugged into rapier's
-//!   narrow phase (`bore.rs`): exact signed distances of the two solids of revolution, a patch
-//!   of sample points per contact region. `geometry.bore_contact = "staves"` builds the bore
-//!   from 128 convex staves through rapier's general GJK/EPA path instead (the cross-check).
+//! - **Contact**: rapier3d-f64's stiff soft contact (δ = F/(m_eff·ω²)) with Coulomb friction.
+//!   The round, chamfered bore has its own contact generator (`bore.rs`: exact signed
+//!   distances of the two solids of revolution, a patch of sample points per contact region)
+//!   and its own solve (`contact_solver.rs`): the tool is the only dynamic body, so each
+//!   substep's contact problem is solved in the tool's six velocities by Newton's method —
+//!   rapier's soft-contact model term for term (its biased normal solve converged, its one
+//!   relax sweep with the friction) — and the tool is stepped there, not by rapier's pipeline,
+//!   which keeps the world (bodies, colliders) and is what `geometry.bore_contact = "staves"`
+//!   runs: a bore of 128 convex staves through rapier's general GJK/EPA path and PGS solver
+//!   (the cross-check).
 //!
 //! Deterministic: the same scenario and seed give a bit-identical run.
 //!
@@ -31,9 +36,10 @@
 //! ℓ = μd and, once the wrist is unloaded, stays squeezed by its contact forces (> 40 % of the
 //! loaded penetration kept); tilted 0.7(D − d)/(μd) it meets it past μd and the squeeze lets
 //! go (< 2 % kept). A compliance centre
-//! 0.15 m above the tip jams, at the tip the peg slides in (`jamming.rs`). The two-point
-//! contact needs the solver's 40 PGS sweeps per substep ([`SolverConfig::pgs_iterations`]):
-//! with 10 its friction is lost at depth.
+//! 0.15 m above the tip jams, at the tip the peg slides in (`jamming.rs`). Through rapier's
+//! PGS solver (the staves) the two-point contact needs 40 sweeps per substep
+//! ([`SolverConfig::pgs_iterations`]); the exact bore's direct solve has no sweep count. A
+//! step on the exact bore allocates nothing once warmed up (`step_allocations.rs`).
 //! Cost: see the README's measured performance (`benches/step.rs`).
 //!
 //! ```
@@ -56,6 +62,7 @@
 
 mod bore;
 mod config;
+mod contact_solver;
 mod error;
 mod hole;
 mod sensor;

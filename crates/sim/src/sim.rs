@@ -10,11 +10,11 @@ use rapier3d_f64::prelude::*;
 
 use crate::bore::{BoreDispatcher, BoreProfile};
 use crate::config::{BoreContact, SimConfig};
+use crate::contact_solver::{ExactContactSolver, SolverSettings, ToolState};
 use crate::error::SimError;
 use crate::hole::hole_shapes;
 use crate::sensor::SensorModel;
 use crate::speedl::Speedl;
-use rapier3d_f64::parry::query::{DefaultQueryDispatcher, QueryDispatcher};
 
 /// What the robot and the sensor report after one step: the control loop's input.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -92,6 +92,8 @@ pub struct Sim {
     hole: ColliderHandle,
     /// The exact bore's contact generator (`bore_contact = "exact"`), for the clearance check.
     bore: Option<BoreDispatcher>,
+    /// The exact bore's contact solve, which steps the tool in place of rapier's pipeline.
+    exact: Option<ExactContactSolver>,
     speedl: Speedl,
     sensor: SensorModel,
     dt_s: f64,
@@ -181,20 +183,16 @@ impl Sim {
         let (hole_shape, bore) = match g.bore_contact {
             BoreContact::Staves => (SharedShape::compound(hole_shapes(g)), None),
             BoreContact::Exact => {
-                // The collider's own shape only bounds the block for the broad phase; its
-                // contacts with the peg come from the bore dispatcher, which knows this
-                // shape by identity.
+                // The collider's own shape only bounds the block in the world; its contacts
+                // with the peg come from the bore's generator and solve
+                // (`contact_solver.rs`), which step the tool instead of rapier's pipeline.
                 let profile = BoreProfile::new(g);
                 let (half_width, bottom) = profile.extent();
                 let shape = SharedShape::compound(vec![(
                     Pose::from_translation(Vector::Z * (0.5 * bottom)),
                     SharedShape::cuboid(half_width, half_width, 0.5 * bottom),
                 )]);
-                let dispatcher = BoreDispatcher::new(profile, shape.as_ref());
-                world.narrow_phase = NarrowPhase::with_query_dispatcher(
-                    dispatcher.clone().chain(DefaultQueryDispatcher),
-                );
-                (shape, Some(dispatcher))
+                (shape, Some(BoreDispatcher::new(profile)))
             }
         };
         let hole = world.insert_collider(
@@ -240,6 +238,39 @@ impl Sim {
             Some(tool),
         );
 
+        // Rapier merges the tool's mass properties into the body on its first step; the exact
+        // bore never steps the world, so merge them now (the centre of mass, and through it
+        // `velocity_at_point`, the spring's damping and the contact wrench, depend on it).
+        {
+            let colliders = &world.colliders;
+            world.bodies[tool].recompute_mass_properties_from_colliders(colliders);
+        }
+        let exact = bore.as_ref().map(|bore| {
+            let peg_shape = world.colliders[peg]
+                .shape()
+                .as_cylinder()
+                .copied()
+                .expect("invariant: the peg collider is a cylinder");
+            ExactContactSolver::new(
+                bore.clone(),
+                peg_shape,
+                Pose::from(flange_from_peg_centre),
+                Pose::from(base_from_hole),
+                SolverSettings {
+                    dt_s: s.dt_s,
+                    substeps: s.substeps,
+                    softness: contact,
+                    max_corrective_velocity_m_per_s: world
+                        .integration_parameters
+                        .max_corrective_velocity(),
+                    prediction_m: s.prediction_distance_m,
+                    // Both colliders carry the same coefficient (combine rule Min).
+                    friction: config.contact.friction,
+                    mass_kg: t.mass_kg,
+                    principal_inertia: to_glam(&principal),
+                },
+            )
+        });
         let w = &config.wrist;
         let mut sim = Sim {
             config: config.clone(),
@@ -248,6 +279,7 @@ impl Sim {
             peg,
             hole,
             bore,
+            exact,
             speedl: Speedl::new(&config.robot, s.dt_s),
             sensor: SensorModel::new(&config.sensor, seed),
             dt_s: s.dt_s,
@@ -313,12 +345,29 @@ impl Sim {
             let com = from_glam(body.center_of_mass());
             let torque_at_com = spring.torque_at_centre_in_base
                 + (spring.centre_in_base - com).cross(&spring.force_in_base);
-            body.reset_forces(false);
-            body.reset_torques(false);
-            body.add_force(to_glam(&spring.force_in_base), false);
-            body.add_torque(to_glam(&torque_at_com), false);
+            if let Some(solver) = &mut self.exact {
+                let mut state = ToolState {
+                    pose: *body.position(),
+                    local_com: to_glam(&self.centroid_in_flange),
+                    linvel: body.linvel(),
+                    angvel: body.angvel(),
+                };
+                solver.step(
+                    &mut state,
+                    to_glam(&spring.force_in_base),
+                    to_glam(&torque_at_com),
+                );
+                body.set_position(state.pose, false);
+                body.set_linvel(state.linvel, false);
+                body.set_angvel(state.angvel, false);
+            } else {
+                body.reset_forces(false);
+                body.reset_torques(false);
+                body.add_force(to_glam(&spring.force_in_base), false);
+                body.add_torque(to_glam(&torque_at_com), false);
+                self.world.step();
+            }
         }
-        self.world.step();
 
         // The flange follows the commanded twist exactly (kinematic arm).
         let dt = self.dt_s;
@@ -427,6 +476,10 @@ impl Sim {
     /// (solver contact points that carried force in the last step, deepest penetration
     /// among them).
     fn contact_points(&self) -> (usize, f64) {
+        if let Some(solver) = &self.exact {
+            let summary = solver.summary();
+            return (summary.count, summary.deepest_m);
+        }
         let Some(pair) = self.world.narrow_phase.contact_pair(self.peg, self.hole) else {
             return (0, 0.0);
         };
@@ -559,6 +612,9 @@ impl Sim {
         body.set_angvel(Vector::ZERO, true);
         self.contact_wrench_at_com = Wrench::zero();
         self.max_penetration_m = 0.0;
+        if let Some(solver) = &mut self.exact {
+            solver.reset();
+        }
         self.spring = self.compute_spring();
         Ok(())
     }
