@@ -616,33 +616,21 @@ fn read_csv_line(
     Ok(read)
 }
 
-/// Bytes read from a samples CSV per block: each block (cut after its last newline) is parsed
-/// on its own, blocks of a batch in parallel.
-const CSV_BLOCK_BYTES: usize = 1 << 20;
-
-/// Blocks parsed at once: what the reader holds beyond the [`SampleSet`] is this many blocks.
-const CSV_BLOCKS_PER_BATCH: usize = 8;
-
-/// Reads a samples CSV, streaming: the rows go straight into the fit's [`SampleSet`] (120
+/// Reads a samples CSV, streaming: each row goes straight into the fit's [`SampleSet`] (120
 /// bytes a row), so nothing else grows with the file. Errors name the data row (0-based, as
 /// outliers are reported), the file line, the column and the value.
 ///
 /// The header is parsed by the `csv` crate (quoted names allowed). The data rows are numbers
-/// only, so they are split here: fields at commas, each trimmed of whitespace and of one pair
-/// of enclosing quotes; a row whose field count differs from the header's is an error; blank
-/// lines are skipped; a line longer than [`MAX_CSV_LINE_BYTES`] is refused before it is held
-/// whole. The file is read in 1 MiB blocks cut at line ends, [`CSV_BLOCKS_PER_BATCH`] of them
-/// parsed in parallel (rayon) and appended in file order, so the rows, their order and the
-/// first error are those of a line-by-line read. The `csv` crate's general record machinery
-/// was two thirds of `calibrate --model paper --no-robust` on a 100 000-row file, and the
-/// number parsing about half of what was left (issue 14).
+/// only, so they are split here: a line at a time (at most [`MAX_CSV_LINE_BYTES`]) out of a
+/// 1 MiB buffer, fields at commas, each trimmed of whitespace and of one pair of enclosing
+/// quotes; a row whose field count differs from the header's is an error; blank lines are
+/// skipped. The `csv` crate's general
+/// record machinery (quoting state machine, per-field trimming and UTF-8 checks) was two
+/// thirds of `calibrate --model paper --no-robust` on a 100 000-row file (issue 14).
 pub fn read_samples_csv(path: &Path) -> anyhow::Result<SampleSet> {
-    use rayon::prelude::*;
-    use std::io::Read as _;
-
     let file = std::fs::File::open(path)
         .with_context(|| format!("cannot read samples file {}", path.display()))?;
-    let mut input = std::io::BufReader::with_capacity(1 << 16, file);
+    let mut input = std::io::BufReader::with_capacity(1 << 20, file);
     let mut line_bytes = Vec::new();
     read_csv_line(&mut input, &mut line_bytes, 1)
         .with_context(|| format!("cannot read samples file {}", path.display()))?;
@@ -672,193 +660,72 @@ pub fn read_samples_csv(path: &Path) -> anyhow::Result<SampleSet> {
                 )
             })?;
     }
-    // Column of the file → slot in a row's values (or none: a column the fit does not read).
+    // Column of the file → slot in `v` (or none: a column the fit does not read).
     let mut slot_of_column = vec![None; headers.len()];
     for (slot, &col) in index.iter().enumerate() {
         slot_of_column[col] = Some(slot);
     }
-    let layout = RowLayout {
-        slot_of_column,
-        fields: headers.len(),
-    };
-
     let mut samples = SampleSet::default();
-    // Lines and data rows before the current batch (the header is line 1).
-    let mut lines_before = 1usize;
-    let mut rows_before = 0usize;
-    let mut carry: Vec<u8> = Vec::new();
-    let mut at_end = false;
-    while !at_end {
-        // A batch of blocks, each ending at a line end (the last one at the end of the file).
-        let mut blocks = Vec::with_capacity(CSV_BLOCKS_PER_BATCH);
-        while blocks.len() < CSV_BLOCKS_PER_BATCH && !at_end {
-            let mut block = std::mem::take(&mut carry);
-            let had = block.len();
-            (&mut input)
-                .take(CSV_BLOCK_BYTES as u64)
-                .read_to_end(&mut block)
-                .with_context(|| format!("{}: cannot read", path.display()))?;
-            if block.len() == had {
-                at_end = true;
-            } else if let Some(last) = block.iter().rposition(|&b| b == b'\n') {
-                carry = block.split_off(last + 1);
-            } else {
-                // No line end yet: the block is one long line so far.
-                carry = block;
-                if carry.len() > MAX_CSV_LINE_BYTES {
-                    let line = lines_before
-                        + blocks
-                            .iter()
-                            .map(|b: &Vec<u8>| b.iter().filter(|&&c| c == b'\n').count())
-                            .sum::<usize>()
-                        + 1;
-                    bail!(
-                        "{}: line {line} is longer than {} MiB: not a samples CSV",
-                        path.display(),
-                        MAX_CSV_LINE_BYTES >> 20
-                    );
-                }
-                continue;
-            }
-            if !block.is_empty() {
-                blocks.push(block);
-            }
+    let mut row = 0usize;
+    let mut line = 1usize;
+    loop {
+        line_bytes.clear();
+        let read = read_csv_line(&mut input, &mut line_bytes, line + 1)
+            .with_context(|| format!("{}: data row {row}", path.display()))?;
+        if read == 0 {
+            break;
         }
-        let parsed: Vec<Result<ParsedBlock, RowError>> =
-            blocks.par_iter().map(|b| parse_block(b, &layout)).collect();
-        for block in parsed {
-            let block = block.map_err(|e| e.in_file(path, lines_before, rows_before))?;
-            for (k, sample) in block.samples.iter().enumerate() {
-                samples.push(sample).with_context(|| {
-                    let (row, line) = (rows_before + k, lines_before + block.line_of_row[k]);
-                    format!("{}: data row {row} (line {line})", path.display())
-                })?;
-            }
-            lines_before += block.lines;
-            rows_before += block.samples.len();
-        }
-    }
-    Ok(samples)
-}
-
-/// Where a data row's values are: the header's field count and each column's slot.
-struct RowLayout {
-    slot_of_column: Vec<Option<usize>>,
-    fields: usize,
-}
-
-/// One block's rows.
-struct ParsedBlock {
-    samples: Vec<Sample>,
-    /// For each sample, its line within the block (1 = the block's first line).
-    line_of_row: Vec<usize>,
-    /// Lines in the block.
-    lines: usize,
-}
-
-/// A bad data row, placed within its block.
-struct RowError {
-    /// Line within the block (1 = its first line) and data row within it (0-based).
-    line: usize,
-    row: usize,
-    kind: RowErrorKind,
-}
-
-enum RowErrorKind {
-    TooLong,
-    NotNumber { column: &'static str, text: String },
-    NotFinite { column: &'static str, text: String },
-    FieldCount { fields: usize, header: usize },
-}
-
-impl RowError {
-    /// The message a line-by-line read gives, with the block placed in the file.
-    fn in_file(self, path: &Path, lines_before: usize, rows_before: usize) -> anyhow::Error {
-        let (line, row, path) = (
-            lines_before + self.line,
-            rows_before + self.row,
-            path.display(),
-        );
-        match self.kind {
-            RowErrorKind::TooLong => anyhow::anyhow!(
-                "{path}: line {line} is longer than {} MiB: not a samples CSV",
-                MAX_CSV_LINE_BYTES >> 20
-            ),
-            RowErrorKind::NotNumber { column, text } => anyhow::anyhow!(
-                "{path}: data row {row} (line {line}), column `{column}`: {text:?} is not a number"
-            ),
-            RowErrorKind::NotFinite { column, text } => anyhow::anyhow!(
-                "{path}: data row {row} (line {line}), column `{column}`: {text:?} is not finite"
-            ),
-            RowErrorKind::FieldCount { fields, header } => anyhow::anyhow!(
-                "{path}: data row {row} (line {line}): malformed CSV: {fields} fields, the \
-                 header has {header}"
-            ),
-        }
-    }
-}
-
-/// Parses the data rows of one block (whole lines); stops at the first bad row.
-fn parse_block(block: &[u8], layout: &RowLayout) -> Result<ParsedBlock, RowError> {
-    let mut out = ParsedBlock {
-        samples: Vec::with_capacity(block.len() / 100),
-        line_of_row: Vec::with_capacity(block.len() / 100),
-        lines: 0,
-    };
-    let text = block.strip_suffix(b"\n").unwrap_or(block);
-    for raw in text.split(|&b| b == b'\n') {
-        out.lines += 1;
-        let (line, row) = (out.lines, out.samples.len());
-        let fail = |kind| RowError { line, row, kind };
-        if raw.len() > MAX_CSV_LINE_BYTES {
-            return Err(fail(RowErrorKind::TooLong));
-        }
-        let raw = raw.trim_ascii();
-        if raw.is_empty() {
+        line += 1;
+        let text = line_bytes.trim_ascii();
+        if text.is_empty() {
             continue;
         }
         let mut v = [0.0_f64; 9];
         let mut fields = 0usize;
-        for (col, field) in raw.split(|&b| b == b',').enumerate() {
+        for (col, field) in text.split(|&b| b == b',').enumerate() {
             fields += 1;
-            let Some(&Some(slot)) = layout.slot_of_column.get(col) else {
+            let Some(&Some(slot)) = slot_of_column.get(col) else {
                 continue;
             };
             let mut field = field.trim_ascii();
             if let [b'"', inner @ .., b'"'] = field {
                 field = inner.trim_ascii();
             }
-            let column = COLUMNS[slot];
+            let name = COLUMNS[slot];
             let text = std::str::from_utf8(field).unwrap_or("<not UTF-8>");
-            let Ok(parsed) = text.parse::<f64>() else {
-                return Err(fail(RowErrorKind::NotNumber {
-                    column,
-                    text: text.to_owned(),
-                }));
-            };
+            let parsed: f64 = text.parse().map_err(|_| {
+                anyhow::anyhow!(
+                    "{}: data row {row} (line {line}), column `{name}`: {text:?} is not a number",
+                    path.display()
+                )
+            })?;
             if !parsed.is_finite() {
-                return Err(fail(RowErrorKind::NotFinite {
-                    column,
-                    text: text.to_owned(),
-                }));
+                bail!(
+                    "{}: data row {row} (line {line}), column `{name}`: {text:?} is not finite",
+                    path.display()
+                );
             }
             v[slot] = parsed;
         }
-        if fields != layout.fields {
-            return Err(fail(RowErrorKind::FieldCount {
-                fields,
-                header: layout.fields,
-            }));
+        if fields != headers.len() {
+            bail!(
+                "{}: data row {row} (line {line}): malformed CSV: {fields} fields, the header \
+                 has {}",
+                path.display(),
+                headers.len()
+            );
         }
-        out.samples.push(Sample {
-            base_from_flange_rotation: UnitQuaternion::from_scaled_axis(Vector3::new(
-                v[0], v[1], v[2],
-            )),
-            wrench_raw_in_sensor: Wrench::from_array([v[3], v[4], v[5], v[6], v[7], v[8]]),
-        });
-        out.line_of_row.push(line);
+        samples
+            .push(&Sample {
+                base_from_flange_rotation: UnitQuaternion::from_scaled_axis(Vector3::new(
+                    v[0], v[1], v[2],
+                )),
+                wrench_raw_in_sensor: Wrench::from_array([v[3], v[4], v[5], v[6], v[7], v[8]]),
+            })
+            .with_context(|| format!("{}: data row {row} (line {line})", path.display()))?;
+        row += 1;
     }
-    Ok(out)
+    Ok(samples)
 }
 
 /// Writes `bytes` to `path` through a temporary file in the same directory and a rename, so
@@ -883,70 +750,4 @@ pub(crate) fn write_atomically(path: &Path, bytes: &[u8]) -> std::io::Result<()>
         let _ = std::fs::remove_file(&tmp);
     }
     result
-}
-
-#[cfg(test)]
-mod tests {
-    use super::*;
-
-    /// A CSV of `rows` data rows over more than one batch of blocks, with blank and CRLF
-    /// lines; row `bad` (if any) holds a value that is not a number. Returns the file and the
-    /// line of each data row.
-    fn write_csv(dir: &Path, rows: usize, bad: Option<usize>) -> (PathBuf, Vec<usize>) {
-        let mut text = String::from("tcp_x,tcp_y,tcp_z,tcp_rx,tcp_ry,tcp_rz,fx,fy,fz,tx,ty,tz\n");
-        let mut line = 1;
-        let mut lines = Vec::with_capacity(rows);
-        for row in 0..rows {
-            if row % 1000 == 7 {
-                text.push('\n');
-                line += 1;
-            }
-            let fz = if Some(row) == bad {
-                "1.2.3".to_owned()
-            } else {
-                format!("{:.6}", -9.81 + row as f64 * 1e-6)
-            };
-            let end = if row % 3 == 0 { "\r\n" } else { "\n" };
-            let _ = write!(
-                text,
-                "0.4,0.1,0.3,{:.9},{:.9},0.000000001,0.25,-0.125,{fz},0.012,-0.034,0.005\
-                 ,padding-column-to-make-the-file-span-several-mebibytes-{row:08}{end}",
-                (row as f64 * 1e-4).sin(),
-                (row as f64 * 1e-4).cos()
-            );
-            line += 1;
-            lines.push(line);
-        }
-        // The header names 12 columns; every row carries one more, so name it.
-        let text = text.replacen(
-            "tz
-", "tz,note
-", 1,
-        );
-        let path = dir.join("big.csv");
-        std::fs::write(&path, text).expect("write");
-        (path, lines)
-    }
-
-    #[test]
-    fn rows_and_error_positions_are_those_of_a_line_by_line_read_across_blocks() {
-        let dir = tempfile::tempdir().expect("tempdir");
-        let rows = 90_000; // ≈ 13 MB: two batches of 1 MiB blocks
-        let (path, _) = write_csv(dir.path(), rows, None);
-        assert!(
-            std::fs::metadata(&path).unwrap().len()
-                > (CSV_BLOCKS_PER_BATCH * CSV_BLOCK_BYTES) as u64
-        );
-        assert_eq!(read_samples_csv(&path).expect("reads").len(), rows);
-
-        for bad in [0, 6_999, 61_234, rows - 1] {
-            let (path, lines) = write_csv(dir.path(), rows, Some(bad));
-            let e = read_samples_csv(&path).unwrap_err().to_string();
-            let expected = format!(
-                "data row {bad} (line {}), column `fz`: \"1.2.3\" is not a number",
-                lines[bad]
-            );
-            assert!(e.contains(&expected), "{e}\nexpected: {expected}");
-        }
-    }
 }
