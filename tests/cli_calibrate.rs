@@ -195,6 +195,55 @@ fn non_finite_number_names_row_column_and_value() {
     );
 }
 
+/// The calibration JSON of `text` as a samples CSV.
+fn calibration_of(text: &str) -> serde_json::Value {
+    let dir = tempfile::tempdir().expect("tempdir");
+    let input = dir.path().join("in.csv");
+    std::fs::write(&input, text).expect("write input");
+    json_of(&["calibrate", "--samples", input.to_str().unwrap(), "--json"])
+}
+
+#[test]
+fn every_decimal_spelling_of_a_value_parses_to_it() {
+    // The reader parses fields from bytes (fast-float2): each spelling a CSV export may use
+    // for 13 and −0.9 must give exactly the golden calibration.
+    let golden = calibration_of(&golden_text());
+    for (thirteen, minus_point_nine) in [
+        ("1.3e1", "-9e-1"),
+        ("+13", "-.9"),
+        ("13.", "-0.90"),
+        ("13.000000000000000000000001", "-0.9E0"),
+        ("\"13\"", " -0.9 "),
+    ] {
+        let text = golden_text()
+            .replacen(",13,", &format!(",{thirteen},"), 1)
+            .replacen(",-0.9,", &format!(",{minus_point_nine},"), 1);
+        let j = calibration_of(&text);
+        assert_eq!(j, golden, "{thirteen} / {minus_point_nine}");
+    }
+}
+
+#[test]
+fn malformed_numbers_are_refused_by_name() {
+    for (value, what) in [
+        ("1.3.0", "not a number"),
+        ("0x0d", "not a number"),
+        ("1 3", "not a number"),
+        ("13e", "not a number"),
+        ("", "not a number"),
+        ("nan13", "not a number"),
+        ("inf", "not finite"),
+        ("-Infinity", "not finite"),
+        ("1e400", "not finite"),
+    ] {
+        let text = golden_text().replacen(",13,", &format!(",{value},"), 1);
+        fails_without_touching_output(
+            &text,
+            &format!("data row 4 (line 6), column `fz`: {value:?} is {what}"),
+        );
+    }
+}
+
 #[test]
 fn too_few_samples_is_reported() {
     let text: String = golden_text()

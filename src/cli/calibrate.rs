@@ -624,9 +624,10 @@ fn read_csv_line(
 /// only, so they are split here: a line at a time (at most [`MAX_CSV_LINE_BYTES`]) out of a
 /// 1 MiB buffer, fields at commas, each trimmed of whitespace and of one pair of enclosing
 /// quotes; a row whose field count differs from the header's is an error; blank lines are
-/// skipped. The `csv` crate's general
-/// record machinery (quoting state machine, per-field trimming and UTF-8 checks) was two
-/// thirds of `calibrate --model paper --no-robust` on a 100 000-row file (issue 14).
+/// skipped; each field is parsed from its bytes by `fast-float2` (no UTF-8 pass; `str::parse`
+/// and its UTF-8 check were a quarter of `calibrate --model paper --no-robust` on a
+/// 100 000-row file). The `csv` crate's general record machinery (quoting state machine,
+/// per-field trimming and UTF-8 checks) was two thirds of it before that (issue 14).
 pub fn read_samples_csv(path: &Path) -> anyhow::Result<SampleSet> {
     let file = std::fs::File::open(path)
         .with_context(|| format!("cannot read samples file {}", path.display()))?;
@@ -691,19 +692,17 @@ pub fn read_samples_csv(path: &Path) -> anyhow::Result<SampleSet> {
             if let [b'"', inner @ .., b'"'] = field {
                 field = inner.trim_ascii();
             }
-            let name = COLUMNS[slot];
-            let text = std::str::from_utf8(field).unwrap_or("<not UTF-8>");
-            let parsed: f64 = text.parse().map_err(|_| {
+            let field_error = |what: &str| {
                 anyhow::anyhow!(
-                    "{}: data row {row} (line {line}), column `{name}`: {text:?} is not a number",
-                    path.display()
+                    "{}: data row {row} (line {line}), column `{}`: {:?} is {what}",
+                    path.display(),
+                    COLUMNS[slot],
+                    String::from_utf8_lossy(field)
                 )
-            })?;
+            };
+            let parsed: f64 = fast_float2::parse(field).map_err(|_| field_error("not a number"))?;
             if !parsed.is_finite() {
-                bail!(
-                    "{}: data row {row} (line {line}), column `{name}`: {text:?} is not finite",
-                    path.display()
-                );
+                return Err(field_error("not finite"));
             }
             v[slot] = parsed;
         }
