@@ -19,18 +19,6 @@ use sim::{Sim, SimConfig};
 /// 1 mm above the entry + 25 mm + spring take-up, at 5 mm/s.
 const STEPS: u64 = 5500;
 
-fn scene() -> SimConfig {
-    let mut c = SimConfig::default();
-    c.wrist.linear_stiffness_n_per_m = [2.0e4; 3];
-    c.wrist.angular_stiffness_n_m_per_rad = [20.0; 3];
-    c.wrist.linear_damping_n_s_per_m = [140.0; 3];
-    c.initial.tilt_rad = 1.5_f64.to_radians();
-    c.initial.tilt_axis_azimuth_rad = 0.0;
-    c.initial.lateral_error_in_base_m = [0.0, 30e-6];
-    c.initial.tip_height_m = 0.001;
-    c
-}
-
 fn insertion(config: &SimConfig) -> f64 {
     let mut sim = Sim::new(config, 1).expect("default scenario is valid");
     let down = Twist::new(Vector3::new(0.0, 0.0, -0.005), Vector3::zeros());
@@ -41,7 +29,7 @@ fn insertion(config: &SimConfig) -> f64 {
 }
 
 fn bench(c: &mut Criterion) {
-    let config = scene();
+    let config = SimConfig::reference_insertion();
     let depth = insertion(&config);
     let started = std::time::Instant::now();
     insertion(&config);
@@ -62,7 +50,7 @@ fn bench(c: &mut Criterion) {
 /// The same insertion through the 128-stave compound (`bore_contact = "staves"`), for the
 /// comparison in the README.
 fn bench_staves(c: &mut Criterion) {
-    let mut config = scene();
+    let mut config = SimConfig::reference_insertion();
     config.geometry.bore_contact = sim::BoreContact::Staves;
     // Manifold clustering pays off for the stave compound's many adjacent contacts.
     config.solver.contact_clustering = true;

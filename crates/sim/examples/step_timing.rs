@@ -10,18 +10,6 @@ use sim::{Sim, SimConfig};
 /// Same as the bench: 1 mm above the entry + 25 mm + spring take-up, at 5 mm/s.
 const STEPS: u64 = 5500;
 
-fn scene() -> SimConfig {
-    let mut c = SimConfig::default();
-    c.wrist.linear_stiffness_n_per_m = [2.0e4; 3];
-    c.wrist.angular_stiffness_n_m_per_rad = [20.0; 3];
-    c.wrist.linear_damping_n_s_per_m = [140.0; 3];
-    c.initial.tilt_rad = 1.5_f64.to_radians();
-    c.initial.tilt_axis_azimuth_rad = 0.0;
-    c.initial.lateral_error_in_base_m = [0.0, 30e-6];
-    c.initial.tip_height_m = 0.001;
-    c
-}
-
 /// CPU time of this process (user + system), s.
 fn cpu_time_s() -> f64 {
     let stat = std::fs::read_to_string("/proc/self/stat").unwrap_or_default();
@@ -40,7 +28,7 @@ fn cpu_time_s() -> f64 {
 fn main() {
     let mut args = std::env::args().skip(1);
     let runs: u32 = args.next().and_then(|a| a.parse().ok()).unwrap_or(3);
-    let mut config = scene();
+    let mut config = SimConfig::reference_insertion();
     if args.next().as_deref() == Some("staves") {
         config.geometry.bore_contact = sim::BoreContact::Staves;
         config.solver.contact_clustering = true;

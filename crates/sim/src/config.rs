@@ -65,6 +65,28 @@ impl Default for SimConfig {
     }
 }
 
+impl SimConfig {
+    /// The reference two-point insertion (the `sim/step/default_insertion` bench, the
+    /// allocation test and the `step_timing` example run it): the default cell with the peg
+    /// tilted 1.5° about the base x axis, its tip 30 µm off the axis toward the wall it will
+    /// touch and 1 mm above the entry, on a passive wrist compliance at the tip (2e4 N/m,
+    /// 20 N·m/rad, 140 N·s/m). Driven straight down at 5 mm/s (no controller), it meets
+    /// one-point contact, then two-point contact from ℓ ≈ 4 mm, and slides: the contact load of
+    /// an insertion (`tests/step_allocations.rs` checks two or more contacts over steps
+    /// 2000–3000).
+    pub fn reference_insertion() -> Self {
+        let mut c = Self::default();
+        c.wrist.linear_stiffness_n_per_m = [2.0e4; 3];
+        c.wrist.angular_stiffness_n_m_per_rad = [20.0; 3];
+        c.wrist.linear_damping_n_s_per_m = [140.0; 3];
+        c.initial.tilt_rad = 1.5_f64.to_radians();
+        c.initial.tilt_axis_azimuth_rad = 0.0;
+        c.initial.lateral_error_in_base_m = [0.0, 30e-6];
+        c.initial.tip_height_m = 0.001;
+        c
+    }
+}
+
 /// Peg and hole geometry (m). The hole is a blind bore in a block whose top face is the hole
 /// entry plane.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]

@@ -39,14 +39,7 @@ static GLOBAL: Counting = Counting;
 #[test]
 fn exact_bore_step_does_not_allocate_in_two_point_contact() {
     // The bench scene (benches/step.rs): tilted 1.5°, 30 µm off, passive wrist at the tip.
-    let mut c = SimConfig::default();
-    c.wrist.linear_stiffness_n_per_m = [2.0e4; 3];
-    c.wrist.angular_stiffness_n_m_per_rad = [20.0; 3];
-    c.wrist.linear_damping_n_s_per_m = [140.0; 3];
-    c.initial.tilt_rad = 1.5_f64.to_radians();
-    c.initial.tilt_axis_azimuth_rad = 0.0;
-    c.initial.lateral_error_in_base_m = [0.0, 30e-6];
-    c.initial.tip_height_m = 0.001;
+    let c = SimConfig::reference_insertion();
     let mut sim = Sim::new(&c, 1).expect("the bench scene is valid");
     let down = Twist::new(Vector3::new(0.0, 0.0, -0.005), Vector3::zeros());
     // Warm-up: down to ℓ ≈ 8 mm, two-point contact from ℓ ≈ 4 mm; the buffers grow to the
