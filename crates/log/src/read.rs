@@ -358,7 +358,11 @@ impl LogFile {
     /// Compressed chunks are decompressed into a buffer of their declared size, which mcap
     /// bounds; they are skipped here. Reads 9 bytes a record, nothing is allocated; the walk
     /// stops at the data end or footer record, or at a record that runs past `end` (the
-    /// reader reports that one itself).
+    /// reader reports that one itself) — after the inner records of such a record if it is a
+    /// chunk: mcap streams a chunk's records without first checking that the chunk fits in the
+    /// file, so it parses every inner record whose header lies before `end` (a fifth fuzz
+    /// finding, `mcap`: a chunk declaring 413 bytes in a 194-byte file, its first record 55
+    /// bytes in 12).
     fn check_uncompressed_chunks(&self, end: u64) -> Result<(), ReadError> {
         let mut r: Box<dyn ReadSeek + '_> = match &self.source {
             Source::File(p) => Box::new(BufReader::with_capacity(
@@ -372,47 +376,51 @@ impl LogFile {
         while end.saturating_sub(at) >= OPCODE_AND_LEN {
             r.seek(SeekFrom::Start(at)).map_err(io)?;
             let (opcode, body_len) = read_record_head(&mut *r).map_err(io)?;
+            // Times, uncompressed size and CRC (28 bytes), the compression string's length,
+            // then (uncompressed) the compressed size (8) and the records.
+            const CHUNK_HEAD: u64 = 40;
+            let records_at = at + OPCODE_AND_LEN + CHUNK_HEAD;
+            // A chunk shorter than its fixed fields is refused by the reader; one whose fixed
+            // fields run past `end` ends the reader's pass before its records.
+            if opcode == op::CHUNK && body_len >= CHUNK_HEAD && records_at <= end {
+                let mut head = [0u8; 32];
+                r.read_exact(&mut head).map_err(io)?;
+                if head[28..32] == [0; 4] {
+                    let mut size = [0u8; 8];
+                    r.read_exact(&mut size).map_err(io)?;
+                    let size = u64::from_le_bytes(size).min(body_len - CHUNK_HEAD);
+                    self.check_chunk_records(&mut *r, records_at, size, end)?;
+                }
+            }
             let Some(next) = (at + OPCODE_AND_LEN)
                 .checked_add(body_len)
                 .filter(|next| *next <= end)
             else {
                 return Ok(());
             };
-            match opcode {
-                op::DATA_END | op::FOOTER => return Ok(()),
-                op::CHUNK => {
-                    // Times, uncompressed size and CRC (28 bytes), the compression string's
-                    // length, then (uncompressed) compressed size and the records.
-                    let mut head = [0u8; 32];
-                    if body_len < 32 + 8 {
-                        at = next;
-                        continue; // The reader refuses a chunk this short.
-                    }
-                    r.read_exact(&mut head).map_err(io)?;
-                    if head[28..32] == [0; 4] {
-                        let mut size = [0u8; 8];
-                        r.read_exact(&mut size).map_err(io)?;
-                        let size = u64::from_le_bytes(size).min(body_len - 40);
-                        self.check_chunk_records(&mut *r, at + OPCODE_AND_LEN + 40, size)?;
-                    }
-                }
-                _ => {}
+            if matches!(opcode, op::DATA_END | op::FOOTER) {
+                return Ok(());
             }
             at = next;
         }
         Ok(())
     }
 
-    /// The record headers of an uncompressed chunk's `size` bytes of records at `from`.
+    /// The record headers of an uncompressed chunk's `size` bytes of records at `from`, up to
+    /// the last header that lies before `end` (the reader stops at the end of the data).
     fn check_chunk_records(
         &self,
         r: &mut dyn ReadSeek,
         from: u64,
         size: u64,
+        end: u64,
     ) -> Result<(), ReadError> {
         let mut left = size;
         let mut at = from;
         while left > 0 {
+            if end.saturating_sub(at) < OPCODE_AND_LEN {
+                return Ok(());
+            }
             let short = |declared| {
                 self.bad_field(FieldError {
                     record: "chunk",

@@ -245,7 +245,8 @@ fn a_peghole_log_whose_header_declares_a_2_gib_profile_is_refused() {
 /// The fuzz inputs themselves (`tests/data/`): a header declaring a 2 GiB profile; a summary
 /// chunk index whose 14-byte map of 10-byte entries made mcap read on into the next field and
 /// take its 2 GiB compression-string length from there; an uncompressed chunk whose record
-/// runs past the chunk; a chunk in the summary section. Each is refused with the record and field named, no entry point
+/// runs past the chunk; a chunk in the summary section; a chunk cut by the end of the file
+/// whose first record runs past the chunk. Each is refused with the record and field named, no entry point
 /// panics, and no allocation reaches [`MAX_RECORD_LEN`].
 #[test]
 fn the_fuzz_inputs_are_refused_without_a_large_allocation() {
@@ -272,6 +273,13 @@ fn the_fuzz_inputs_are_refused_without_a_large_allocation() {
         (
             "fuzz_chunk_in_summary.mcap",
             "a chunk record at byte 6205 lies in the summary section",
+        ),
+        // Found by the mcap target: an uncompressed chunk that declares 413 bytes in a
+        // 194-byte file (the end magic in place), its first record 55 bytes in 12 bytes of
+        // records; mcap streams the chunk's records before it knows the chunk is cut.
+        (
+            "fuzz_chunk_past_the_file.mcap",
+            "chunk record: its inner record declares 55 bytes, but only 12",
         ),
     ] {
         let bytes = std::fs::read(data.join(file)).unwrap();
