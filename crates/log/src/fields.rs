@@ -182,9 +182,21 @@ pub fn check_record(opcode: u8, body: &[u8]) -> Result<(), FieldError> {
 }
 
 /// Checks a whole record as an index points at it: opcode, u64 length, body.
+///
+/// mcap splits the bytes an index points at by the record's own length, not the index's, so
+/// the body checked is the one that length declares (a sixth fuzz finding: an attachment
+/// index one byte longer than the attachment it points at had the 63 bytes it spans checked,
+/// while mcap parsed the 62 the record declares, too short for its CRC, and sliced out of
+/// bounds).
+/// A record longer than the bytes indexed is refused; one shorter leaves bytes after it,
+/// which mcap refuses as a bad index.
 pub fn check_framed_record(record: &[u8]) -> Result<(), FieldError> {
     match record {
-        [opcode, _, _, _, _, _, _, _, _, body @ ..] => check_record(*opcode, body),
+        [opcode, l0, l1, l2, l3, l4, l5, l6, l7, body @ ..] => {
+            let declared = u64::from_le_bytes([*l0, *l1, *l2, *l3, *l4, *l5, *l6, *l7]);
+            let (own, _) = take("indexed", "record", body, declared)?;
+            check_record(*opcode, own)
+        }
         _ => Err(FieldError {
             record: "indexed",
             field: "opcode and length",
@@ -295,6 +307,30 @@ mod tests {
         assert_eq!(check_record(op::MESSAGE, &[0; 22]), Ok(()));
         assert_eq!(check_record(0x80, &[]), Ok(()), "unknown opcodes pass");
         assert!(check_framed_record(&[op::FOOTER, 0, 0]).is_err());
+    }
+
+    #[test]
+    fn a_framed_record_is_checked_by_its_own_length() {
+        // The sixth fuzz finding's shape: the index spans one byte more than the attachment
+        // declares, and that byte would have served as the last byte of its CRC.
+        let mut body = vec![0; 16];
+        body.extend(string("config"));
+        body.extend(string("text/plain"));
+        body.extend(0u64.to_le_bytes());
+        body.extend([0; 3]);
+        let mut framed = vec![op::ATTACHMENT];
+        framed.extend((body.len() as u64).to_le_bytes());
+        framed.extend(&body);
+        framed.push(0);
+        let e = check_framed_record(&framed).unwrap_err();
+        assert_eq!((e.field, e.declared, e.available), ("CRC", 4, 3));
+        // A record that declares more than the bytes indexed.
+        framed[1..9].copy_from_slice(&(body.len() as u64 + 2).to_le_bytes());
+        let e = check_framed_record(&framed).unwrap_err();
+        assert_eq!((e.record, e.field), ("indexed", "record"));
+        // Declared and indexed agree, CRC whole.
+        framed[1..9].copy_from_slice(&(body.len() as u64 + 1).to_le_bytes());
+        assert_eq!(check_framed_record(&framed), Ok(()));
     }
 
     #[test]

@@ -246,7 +246,8 @@ fn a_peghole_log_whose_header_declares_a_2_gib_profile_is_refused() {
 /// chunk index whose 14-byte map of 10-byte entries made mcap read on into the next field and
 /// take its 2 GiB compression-string length from there; an uncompressed chunk whose record
 /// runs past the chunk; a chunk in the summary section; a chunk cut by the end of the file
-/// whose first record runs past the chunk. Each is refused with the record and field named, no entry point
+/// whose first record runs past the chunk; an attachment index longer than its attachment.
+/// Each is refused with the record and field named, no entry point
 /// panics, and no allocation reaches [`MAX_RECORD_LEN`].
 #[test]
 fn the_fuzz_inputs_are_refused_without_a_large_allocation() {
@@ -280,6 +281,13 @@ fn the_fuzz_inputs_are_refused_without_a_large_allocation() {
         (
             "fuzz_chunk_past_the_file.mcap",
             "chunk record: its inner record declares 55 bytes, but only 12",
+        ),
+        // Found by the mcap target: an attachment index one byte longer than the attachment
+        // it points at; mcap parses the 62-byte body the record declares, which has no room
+        // for its CRC, and sliced out of bounds.
+        (
+            "fuzz_attachment_index_longer.mcap",
+            "attachment record: its CRC declares 4 bytes, but only 3",
         ),
     ] {
         let bytes = std::fs::read(data.join(file)).unwrap();
