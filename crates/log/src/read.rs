@@ -335,19 +335,29 @@ impl LogFile {
     /// The first record's fields, if it is a header that fits in the file and the reader's
     /// cap ([`crate::fields`]); anything else is left to the passes, which report it.
     fn check_header(&self, r: &mut dyn ReadSeek) -> Result<(), ReadError> {
+        match self.header_body(r)? {
+            Some(body) => check_record(op::HEADER, &body).map_err(|e| self.bad_field(e)),
+            None => Ok(()),
+        }
+    }
+
+    /// The body of the first record, if it is a header that fits in the file and under
+    /// [`MAX_RECORD_LEN`]. Read by its own length, not by mcap's linear reader, which would
+    /// stream the records of a chunk in its place before knowing that the chunk fits.
+    fn header_body(&self, r: &mut dyn ReadSeek) -> Result<Option<Vec<u8>>, ReadError> {
         let at = MAGIC.len() as u64;
-        if self.len - at < OPCODE_AND_LEN {
-            return Ok(());
+        if self.len.saturating_sub(at) < OPCODE_AND_LEN {
+            return Ok(None);
         }
         r.seek(SeekFrom::Start(at)).map_err(|e| self.io(e))?;
         let (opcode, body_len) = read_record_head(r).map_err(|e| self.io(e))?;
         let fits = body_len <= self.len - at - OPCODE_AND_LEN && body_len <= MAX_RECORD_LEN as u64;
         if opcode != op::HEADER || !fits {
-            return Ok(());
+            return Ok(None);
         }
         let mut body = vec![0; body_len as usize];
         r.read_exact(&mut body).map_err(|e| self.io(e))?;
-        check_record(opcode, &body).map_err(|e| self.bad_field(e))
+        Ok(Some(body))
     }
 
     /// Walks the data section's top-level records up to `end` and, inside every chunk stored
@@ -897,34 +907,25 @@ impl LogFile {
         })
     }
 
+    /// The header record's library, or empty when the file does not start with a whole
+    /// header. (Through mcap's linear reader this was a seventh fuzz finding, `mcap` and
+    /// `log_recover`: a cut file whose first record is a chunk that runs past the end had its
+    /// records streamed, past the walk at open, into the overflow of finding 3.)
     fn library(&self) -> String {
-        // The header is the first record, right after the magic.
-        let Ok(mut r) = self.reader() else {
-            return String::new();
-        };
-        let mut reader = mcap::sans_io::LinearReader::new_with_options(
-            LinearReaderOptions::default().with_record_length_limit(MAX_RECORD_LEN),
-        );
-        while let Some(Ok(event)) = reader.next_event() {
-            match event {
-                mcap::sans_io::LinearReadEvent::ReadRequest(need) => {
-                    let Ok(n) = read_retrying(&mut r, reader.insert(need)) else {
-                        return String::new();
-                    };
-                    reader.notify_read(n);
-                }
-                mcap::sans_io::LinearReadEvent::Record { data, opcode } => {
-                    if check_record(opcode, data).is_err() {
-                        return String::new();
-                    }
-                    return match mcap::parse_record(opcode, data) {
-                        Ok(mcap::records::Record::Header(h)) => h.library,
-                        _ => String::new(),
-                    };
+        let body = self
+            .reader()
+            .and_then(|mut r| self.header_body(&mut *r))
+            .ok()
+            .flatten();
+        match body {
+            Some(body) if check_record(op::HEADER, &body).is_ok() => {
+                match mcap::parse_record(op::HEADER, &body) {
+                    Ok(mcap::records::Record::Header(h)) => h.library,
+                    _ => String::new(),
                 }
             }
+            _ => String::new(),
         }
-        String::new()
     }
 
     /// Contents of the named attachment, if present.

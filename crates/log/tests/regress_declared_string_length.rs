@@ -305,3 +305,32 @@ fn the_fuzz_inputs_are_refused_without_a_large_allocation() {
         );
     }
 }
+
+/// Found by the `mcap` and `log_recover` targets: files cut inside their first record, a chunk
+/// that runs past the end with a record longer than the chunk's records. Every read stops at
+/// the cut, so nothing of the chunk is read; the header lookup for `info`'s library once read
+/// on through mcap's linear reader and overflowed (finding 3's subtraction, in another entry
+/// point). Each opens as truncated with nothing complete, and no entry point panics.
+#[test]
+fn a_file_cut_inside_its_first_chunk_reads_as_empty_and_truncated() {
+    let _turn = ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());
+    let data = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/data");
+    for file in [
+        "fuzz_cut_file_starting_with_a_chunk.mcap",
+        "fuzz_cut_file_starting_with_a_chunk_2.mcap",
+    ] {
+        let bytes = std::fs::read(data.join(file)).unwrap();
+        let len = bytes.len() as u64;
+        let log = LogFile::from_bytes(bytes.clone(), Path::new(file)).unwrap();
+        let info = log.info().unwrap();
+        let cut = info.truncated.as_ref().expect("opens as truncated");
+        assert_eq!((cut.complete_len, cut.chunks, cut.file_len), (8, 0, len));
+        assert_eq!((info.message_count, info.library.as_str()), (0, ""));
+        LARGEST.store(0, Ordering::Relaxed);
+        let results = read_everything(bytes);
+        assert!(
+            LARGEST.load(Ordering::Relaxed) < MAX_RECORD_LEN,
+            "{file}: {results:?}"
+        );
+    }
+}
