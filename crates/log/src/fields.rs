@@ -285,13 +285,20 @@ mod tests {
         assert_eq!(check_record(op::CHANNEL, &body).unwrap_err().declared, 1000);
     }
 
-    #[test]
-    fn missing_fixed_fields_and_u64_lengths_are_refused() {
-        // An attachment whose data length runs past the record (and leaves no CRC).
+    /// An attachment body up to its data: times, name `config`, media type `text/plain`,
+    /// the data length `data_len`.
+    fn attachment_up_to_data(data_len: u64) -> Vec<u8> {
         let mut body = vec![0; 16];
         body.extend(string("config"));
         body.extend(string("text/plain"));
-        body.extend(3u64.to_le_bytes());
+        body.extend(data_len.to_le_bytes());
+        body
+    }
+
+    #[test]
+    fn missing_fixed_fields_and_u64_lengths_are_refused() {
+        // An attachment whose data length runs past the record (and leaves no CRC).
+        let mut body = attachment_up_to_data(3);
         body.extend(b"abc");
         let e = check_record(op::ATTACHMENT, &body).unwrap_err();
         assert_eq!((e.field, e.declared, e.available), ("CRC", 4, 0));
@@ -313,10 +320,7 @@ mod tests {
     fn a_framed_record_is_checked_by_its_own_length() {
         // The sixth fuzz finding's shape: the index spans one byte more than the attachment
         // declares, and that byte would have served as the last byte of its CRC.
-        let mut body = vec![0; 16];
-        body.extend(string("config"));
-        body.extend(string("text/plain"));
-        body.extend(0u64.to_le_bytes());
+        let mut body = attachment_up_to_data(0);
         body.extend([0; 3]);
         let mut framed = vec![op::ATTACHMENT];
         framed.extend((body.len() as u64).to_le_bytes());
