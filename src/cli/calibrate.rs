@@ -625,8 +625,8 @@ fn read_csv_line(
 /// 1 MiB buffer, fields at commas, each trimmed of whitespace and of one pair of enclosing
 /// quotes; a row whose field count differs from the header's is an error; blank lines are
 /// skipped; each field is parsed from its bytes by `fast-float2` (no UTF-8 pass; `str::parse`
-/// and its UTF-8 check were a quarter of `calibrate --model paper --no-robust` on a
-/// 100 000-row file). The `csv` crate's general record machinery (quoting state machine,
+/// and its UTF-8 check were a third of the `perf` samples of `calibrate --model paper
+/// --no-robust` on a 100 000-row file). The `csv` crate's general record machinery (quoting state machine,
 /// per-field trimming and UTF-8 checks) was two thirds of it before that (issue 14).
 pub fn read_samples_csv(path: &Path) -> anyhow::Result<SampleSet> {
     let file = std::fs::File::open(path)

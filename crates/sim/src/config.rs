@@ -68,8 +68,8 @@ impl Default for SimConfig {
 impl SimConfig {
     /// The reference two-point insertion (the `sim/step/default_insertion` bench, the
     /// allocation test and the `step_timing` example run it): the default cell with the peg
-    /// tilted 1.5° about the base x axis, its tip 30 µm off the axis toward the wall it will
-    /// touch and 1 mm above the entry, on a passive wrist compliance at the tip (2e4 N/m,
+    /// tilted 1.5° about the entry plane's x direction, its tip 30 µm off the hole axis along
+    /// base y and 1 mm above the entry, on a passive wrist compliance at the tip (2e4 N/m,
     /// 20 N·m/rad, 140 N·s/m). Driven straight down at 5 mm/s (no controller), it meets
     /// one-point contact, then two-point contact from ℓ ≈ 4 mm, and slides: the contact load of
     /// an insertion (`tests/step_allocations.rs` checks two or more contacts over steps
