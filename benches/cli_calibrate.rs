@@ -22,8 +22,8 @@ use std::path::{Path, PathBuf};
 use std::process::{Command, Stdio};
 
 use criterion::{Criterion, criterion_group, criterion_main};
-use ft_calib::{Calibration, CalibrationParts, ModelKind, Wrench};
 use nalgebra::{Unit, UnitQuaternion, Vector3};
+use peghole_ft_calib::{Calibration, CalibrationParts, ModelKind, Wrench};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 

@@ -1,5 +1,5 @@
 #!/usr/bin/env python3
-"""The paper's calibration (Zou et al., eqs. 5-19, rows corrected per ERRATA), vectorised in
+"""The paper's calibration (Zou et al., eqs. 5-19, rows corrected per docs/method.md), vectorised in
 numpy: the comparison for `peghole calibrate --model paper --no-robust`
 (`cargo bench --bench cli_calibrate` runs both on the same file).
 
@@ -80,7 +80,7 @@ def calibrate(path):
     b[:, :, 1:] = np.eye(3)[None, :, :]
     g_f0 = np.linalg.lstsq(b.reshape(3 * n, 4), force.reshape(3 * n), rcond=None)[0]
     gravity_n, bias_force = g_f0[0], g_f0[1:]
-    bias_torque = k + np.cross(p, bias_force)  # eq. (19), corrected per ERRATA
+    bias_torque = k + np.cross(p, bias_force)  # eq. (19), corrected per docs/method.md
     return {
         "samples": n,
         "gravity_n": float(gravity_n),

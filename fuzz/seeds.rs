@@ -1,5 +1,5 @@
 //! Writes the seed corpus: one directory per fuzz target under the directory given as the
-//! only argument, filled with the golden vectors of the crates' unit tests (protocols.md
+//! only argument, filled with the golden vectors of the crates' unit tests (docs/protocols.md
 //! §1.3, URCL's and pynetft's test vectors) and with messages of each crate's own encoders.
 //! `run-all.sh` runs it before fuzzing, so the seeds follow the encoders when they change.
 
@@ -8,12 +8,12 @@ use std::io::Cursor;
 use std::path::Path;
 
 use peghole_log::{CalibSample, CycleRecord, Event, LogWriter, RunMeta, encode_wrench_stamped};
-use ur_io::netft::{
+use peghole_ur_io::netft::{
     FtStatus, NetFtPage, RdtCommand, RdtRecord, RdtRequest, render_netftapi2,
 };
-use ur_io::primary::{JointData, MasterboardData, RobotModeData, RobotState, VersionMessage};
-use ur_io::rtde::{DataType, Recipe, Reply, Request, Value};
-use ur_io::script::{ControlProgramParams, control_program, speedl_line, stopl_line};
+use peghole_ur_io::primary::{JointData, MasterboardData, RobotModeData, RobotState, VersionMessage};
+use peghole_ur_io::rtde::{DataType, Recipe, Reply, Request, Value};
+use peghole_ur_io::script::{ControlProgramParams, control_program, speedl_line, stopl_line};
 
 fn hex(s: &str) -> Vec<u8> {
     s.split_whitespace()
@@ -306,7 +306,7 @@ fn robotiq() -> Vec<Vec<u8>> {
         .iter()
         .map(|w| {
             let mut out = Vec::new();
-            ur_io::robotiq::encode_tuple(w, &mut out);
+            peghole_ur_io::robotiq::encode_tuple(w, &mut out);
             out
         })
         .collect();

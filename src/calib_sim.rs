@@ -1,4 +1,4 @@
-//! Calibration of the simulated sensor: drive the simulated arm through `ft_calib::plan_poses`,
+//! Calibration of the simulated sensor: drive the simulated arm through `peghole_ft_calib::plan_poses`,
 //! hold each pose, average the raw readings, and fit — what a calibration on the real arm does,
 //! so the compensation used by `insert --sim` comes from identified, not
 //! true, parameters.
@@ -7,18 +7,18 @@
 //! hole block; the arm is then held still (`speedl` zero) for a settling time before the
 //! readings are averaged.
 
-use ft_calib::{
+use nalgebra::{Isometry3, Translation3, Unit, UnitQuaternion, Vector3};
+use peghole_ft_calib::{
     Calibration, CalibrationParts, CalibrationReport, FitOptions, ModelKind, Sample, Wrench,
 };
-use nalgebra::{Isometry3, Translation3, Unit, UnitQuaternion, Vector3};
-use sim::{SensorTruth, Sim};
+use peghole_sim::{SensorTruth, Sim};
 
 use peghole_spatial::Twist;
 
 /// How the simulated calibration samples.
 #[derive(Debug, Clone, PartialEq)]
 pub struct CalibSimOptions {
-    /// Number of orientations (`ft_calib::plan_poses`). 24: the paper's method needs 3, the full
+    /// Number of orientations (`peghole_ft_calib::plan_poses`). 24: the paper's method needs 3, the full
     /// model 4+; two dozen average the noise down and let the robust fit reject outliers.
     pub poses: usize,
     /// Steps held still after each move before reading, to let the wrist spring settle.
@@ -61,14 +61,14 @@ pub struct SimCalibration {
 pub enum CalibSimError {
     /// The pose plan could not be made, or the fit failed.
     #[error("calibration: {0}")]
-    Calib(#[from] ft_calib::CalibError),
+    Calib(#[from] peghole_ft_calib::CalibError),
     /// The simulator refused a pose.
     #[error("simulated calibration pose {index}: {source}")]
     Pose {
         /// Index in the plan.
         index: usize,
         /// The simulator's error.
-        source: sim::SimError,
+        source: peghole_sim::SimError,
     },
     /// `average_steps` is 0.
     #[error("calibration needs at least one reading per pose (average_steps = 0)")]
@@ -85,7 +85,7 @@ pub fn collect_samples(
     if options.average_steps == 0 {
         return Err(CalibSimError::NoReadings);
     }
-    let plan = ft_calib::plan_poses(options.poses)?;
+    let plan = peghole_ft_calib::plan_poses(options.poses)?;
     let above_hole = sim.base_from_hole().translation.vector
         + Vector3::new(0.0, 0.0, options.flange_height_above_hole_m);
     let mut samples = Vec::with_capacity(plan.flange_rotation_vectors_in_base.len());
@@ -127,7 +127,7 @@ pub fn calibrate(
     on_sample: impl FnMut(&Isometry3<f64>, &Wrench),
 ) -> Result<SimCalibration, CalibSimError> {
     let (samples, poses) = collect_samples(sim, options, on_sample)?;
-    let report = ft_calib::fit(&samples, fit_options)?;
+    let report = peghole_ft_calib::fit(&samples, fit_options)?;
     Ok(SimCalibration {
         samples,
         poses,
@@ -137,7 +137,7 @@ pub fn calibrate(
 }
 
 /// The simulator's truth expressed as a [`Calibration`] (full model: any mounting, any tilt).
-pub fn truth_calibration(truth: &SensorTruth) -> Result<Calibration, ft_calib::CalibError> {
+pub fn truth_calibration(truth: &SensorTruth) -> Result<Calibration, peghole_ft_calib::CalibError> {
     let g = truth.gravity_in_base.norm();
     Calibration::new(CalibrationParts {
         model: ModelKind::Full,
@@ -152,7 +152,7 @@ pub fn truth_calibration(truth: &SensorTruth) -> Result<Calibration, ft_calib::C
 #[cfg(test)]
 mod tests {
     use super::*;
-    use sim::SimConfig;
+    use peghole_sim::SimConfig;
 
     #[test]
     fn identifies_the_simulated_sensor() {

@@ -27,11 +27,11 @@
 
 use std::path::{Path, PathBuf};
 
-use admittance::AdmittanceConfig;
-use ft_calib::Calibration;
 use nalgebra::{Isometry3, Translation3, UnitQuaternion, Vector3};
+use peghole_admittance::AdmittanceConfig;
+use peghole_ft_calib::Calibration;
+use peghole_sim::SimConfig;
 use serde::{Deserialize, Serialize};
-use sim::SimConfig;
 
 use peghole_task::{InsertionSetup, TaskConfig, TaskConfigError, TaskGeometry};
 
@@ -192,7 +192,7 @@ impl Default for Scenario {
 
 /// The paper's controller, with its frames placed where the default simulated cell has them:
 /// the sensor at its true mounting and the compliance point at the peg tip (Whitney: a
-/// compliance centre far above the tip jams the peg, sim-rapier.md §11.4).
+/// compliance centre far above the tip jams the peg, docs/contact.md §11.4).
 fn default_controller() -> AdmittanceConfig {
     let sim = SimConfig::default();
     AdmittanceConfig {
@@ -225,10 +225,10 @@ pub enum ScenarioError {
     },
     /// A `[sim]` value is out of range.
     #[error("invalid [sim] section: {0}")]
-    Sim(#[from] sim::SimError),
+    Sim(#[from] peghole_sim::SimError),
     /// A `[controller]` value is out of range.
     #[error("invalid [controller] section: {0}")]
-    Controller(#[from] admittance::ConfigError),
+    Controller(#[from] peghole_admittance::ConfigError),
     /// A `[task]` value is out of range.
     #[error("invalid [task] section: {0}")]
     Task(#[from] TaskConfigError),
@@ -430,7 +430,7 @@ mod tests {
     fn default_is_valid_and_mirrors_the_paper() {
         let s = Scenario::default();
         s.validate().expect("the default scenario is valid");
-        assert_eq!(s.controller.gains, admittance::Gains::paper());
+        assert_eq!(s.controller.gains, peghole_admittance::Gains::paper());
         assert_eq!(
             s.controller.setpoint.wrench_desired().to_array(),
             [0.0, 0.0, 10.0, 0.0, 0.0, 0.0]
@@ -443,8 +443,13 @@ mod tests {
 
     #[test]
     fn the_compliance_point_follows_the_cells_tip_unless_moved() {
-        let calibration = Calibration::paper(ft_calib::Wrench::zero(), 10.0, Vector3::zeros(), 0.0)
-            .expect("valid");
+        let calibration = Calibration::paper(
+            peghole_ft_calib::Wrench::zero(),
+            10.0,
+            Vector3::zeros(),
+            0.0,
+        )
+        .expect("valid");
         let mut s = Scenario::default();
         s.cell.tip_in_flange.translation_m = [0.0, 0.0, 0.31];
         let c = s.controller_config(&calibration);

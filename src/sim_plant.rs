@@ -7,10 +7,10 @@
 
 use std::sync::atomic::AtomicBool;
 
-use ft_calib::Calibration;
 use nalgebra::Isometry3;
+use peghole_ft_calib::Calibration;
+use peghole_sim::{Diagnostics, Sim, SimConfig, SimError};
 use peghole_spatial::Twist;
-use sim::{Diagnostics, Sim, SimConfig, SimError};
 
 use peghole_log::LogSink;
 use peghole_task::{
@@ -19,7 +19,7 @@ use peghole_task::{
 
 use crate::scenario::Scenario;
 
-/// A [`Plant`] backed by [`sim::Sim`].
+/// A [`Plant`] backed by [`peghole_sim::Sim`].
 pub struct SimPlant {
     sim: Sim,
     twist_cmd_in_base: Twist,

@@ -60,8 +60,8 @@ fn the_task_crate_has_no_cli_runtime_or_physics() {
             "rapier3d-f64",
             "plotters",
             "indicatif",
-            "sim",
-            "ur-io",
+            "peghole-sim",
+            "peghole-ur-io",
             "mcap",
         ],
     );
@@ -69,17 +69,31 @@ fn the_task_crate_has_no_cli_runtime_or_physics() {
 
 #[test]
 fn the_pure_crates_depend_only_on_the_shared_types() {
-    assert_none_of("admittance", &["faer", "ft-calib", "tokio"]);
-    assert_none_of("sim", &["admittance", "ft-calib", "ur-io", "tokio"]);
-    assert_none_of("ft-calib", &["admittance", "tokio", "rayon", "faer"]);
-    assert_none_of("peghole-spatial", &["faer", "ft-calib", "admittance"]);
+    assert_none_of("peghole-admittance", &["faer", "peghole-ft-calib", "tokio"]);
+    assert_none_of(
+        "peghole-sim",
+        &[
+            "peghole-admittance",
+            "peghole-ft-calib",
+            "peghole-ur-io",
+            "tokio",
+        ],
+    );
+    assert_none_of(
+        "peghole-ft-calib",
+        &["peghole-admittance", "tokio", "rayon", "faer"],
+    );
+    assert_none_of(
+        "peghole-spatial",
+        &["faer", "peghole-ft-calib", "peghole-admittance"],
+    );
 }
 
 #[test]
 fn the_robot_path_has_no_simulator_and_the_io_crate_no_simulator() {
     assert_none_of(
         "peghole-robot",
-        &["rapier3d-f64", "sim", "peghole-emulator", "clap"],
+        &["rapier3d-f64", "peghole-sim", "peghole-emulator", "clap"],
     );
-    assert_none_of("ur-io", &["rapier3d-f64", "sim"]);
+    assert_none_of("peghole-ur-io", &["rapier3d-f64", "peghole-sim"]);
 }

@@ -2,15 +2,15 @@
 //! simulated sensor, waits for a lagging stream, stops on Ctrl-C and names bad options.
 use std::sync::atomic::AtomicBool;
 
-use ft_calib::Sample;
 use nalgebra::{Isometry3, UnitQuaternion, Vector3};
 use peghole::sim_plant::SimPlant;
+use peghole_ft_calib::Sample;
+use peghole_sim::{Sim, SimConfig};
 use peghole_spatial::{Twist, Wrench};
 use peghole_task::calib_drive::{
     DriveError, DriveObserver, DriveOptions, DrivenSample, Quiet, collect_samples, targets,
 };
 use peghole_task::{Observation, Plant, PlantError};
-use sim::{Sim, SimConfig};
 
 /// A simulated cell with the flange parked 0.3 m above the hole: clear for every plan pose.
 fn parked_plant() -> SimPlant {
@@ -67,7 +67,8 @@ fn drives_the_simulated_arm_through_the_plan_and_identifies_the_sensor() {
     assert!(end.rotation.angle_to(&start.rotation) < 0.5_f64.to_radians());
 
     let fit: Vec<Sample> = samples.iter().map(|s| s.sample).collect();
-    let report = ft_calib::fit(&fit, &ft_calib::FitOptions::default()).expect("fits");
+    let report =
+        peghole_ft_calib::fit(&fit, &peghole_ft_calib::FitOptions::default()).expect("fits");
     let c = &report.calibration;
     assert!(
         (c.mass_kg() - truth.mass_kg).abs() < 2e-3,
@@ -125,7 +126,8 @@ fn a_lagging_sensor_stream_is_waited_for_not_averaged_in() {
     let truth = plant.inner.sim().truth();
     let samples = collect_samples(&mut plant, &fast(), None, &mut Quiet).expect("calibration run");
     let fit: Vec<Sample> = samples.iter().map(|s| s.sample).collect();
-    let report = ft_calib::fit(&fit, &ft_calib::FitOptions::default()).expect("fits");
+    let report =
+        peghole_ft_calib::fit(&fit, &peghole_ft_calib::FitOptions::default()).expect("fits");
     assert!(report.outliers.is_empty(), "{:?}", report.outliers);
     let c = &report.calibration;
     assert!(

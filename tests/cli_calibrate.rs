@@ -88,7 +88,8 @@ fn readable_report_and_output_file() {
         serde_json::from_str(&std::fs::read_to_string(&out).expect("written")).expect("JSON");
     assert!(close(&j["gravity_n"], 10.0));
     // The written file is a loadable calibration.
-    let c: ft_calib::Calibration = serde_json::from_value(j).expect("loads as a Calibration");
+    let c: peghole_ft_calib::Calibration =
+        serde_json::from_value(j).expect("loads as a Calibration");
     assert!((c.gravity_n() - 10.0).abs() < 1e-9);
 }
 
@@ -297,10 +298,10 @@ fn ragged_row_is_reported() {
 /// excluded rows and says how many more there are; `--json` lists every one.
 #[test]
 fn long_outlier_lists_are_shortened_in_the_readable_report_only() {
-    use ft_calib::Calibration;
     use nalgebra::{UnitQuaternion, Vector3};
+    use peghole_ft_calib::Calibration;
     let truth = Calibration::paper(
-        ft_calib::Wrench::new(Vector3::new(1.0, -2.0, 3.0), Vector3::new(0.1, 0.0, -0.1)),
+        peghole_ft_calib::Wrench::new(Vector3::new(1.0, -2.0, 3.0), Vector3::new(0.1, 0.0, -0.1)),
         12.0,
         Vector3::new(0.0, 0.003, 0.05),
         0.3,

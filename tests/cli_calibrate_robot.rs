@@ -82,8 +82,12 @@ fn robot_calibration_against_the_emulator_identifies_the_sensor_and_carries_the_
 
     // Identified against the emulated sensor's truth.
     let scenario = Scenario::default();
-    let truth =
-        truth_calibration(&sim::Sim::new(&scenario.sim, 0).expect("cell").truth()).expect("truth");
+    let truth = truth_calibration(
+        &peghole_sim::Sim::new(&scenario.sim, 0)
+            .expect("cell")
+            .truth(),
+    )
+    .expect("truth");
     // Every pose kept. Before issue 15 the robust fit excluded one of the 8 clean poses in
     // about one run of five; the cause was the outlier test itself (a χ²₆ cut that ignored
     // leverage and the estimated noise scale flagged a clean pose in 30 % of 8-pose fits),
@@ -220,8 +224,12 @@ fn calibrate_and_insert_with(host: &str, sensor: &str, ft: &str, ft_extra: &[&st
         .expect("runs");
     let j = json(&out);
     let scenario = Scenario::default();
-    let truth =
-        truth_calibration(&sim::Sim::new(&scenario.sim, 0).expect("cell").truth()).expect("truth");
+    let truth = truth_calibration(
+        &peghole_sim::Sim::new(&scenario.sim, 0)
+            .expect("cell")
+            .truth(),
+    )
+    .expect("truth");
     let mass = j["mass_kg"].as_f64().expect("mass");
     let mass_error = (mass - truth.mass_kg()).abs() / truth.mass_kg();
     let centroid_error_m = (0..3)

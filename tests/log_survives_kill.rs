@@ -221,7 +221,8 @@ fn kill_9_during_insert_sim_keeps_every_complete_chunk() {
     let g = slower.controller.gains;
     let mut damping = g.damping();
     damping[2] *= 10.0;
-    slower.controller.gains = admittance::Gains::new(g.mass(), damping, g.stiffness()).unwrap();
+    slower.controller.gains =
+        peghole_admittance::Gains::new(g.mass(), damping, g.stiffness()).unwrap();
     let scenario = write_scenario(&slower, dir.path());
     let log = dir.path().join("sim.mcap");
     let run = Run::spawn({

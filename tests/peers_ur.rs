@@ -212,7 +212,7 @@ fn pynetft_streams_and_biases_wrenches() {
 
 #[test]
 fn ur_rtde_receive_interface_works_with_a_cb3_personality() {
-    // 3.15: ur_rtde asks for 125 Hz and its 57-name list (protocols.md §1.8).
+    // 3.15: ur_rtde asks for 125 Hz and its 57-name list (docs/protocols.md §1.8).
     let _e = emulate_kinematic("127.0.0.23", "18023", &["--cb3"]);
     let out = run_peer(
         "ur_rtde_receive.py",

@@ -1,16 +1,16 @@
 //! Same scenario and seed → a bit-identical run, calibration included (the promise of
 //! `peghole insert --sim --seed N`); a different seed changes the sensor noise and so the run.
 
-use ft_calib::FitOptions;
 use peghole::calib_sim::{self, CalibSimOptions};
 use peghole::scenario::Scenario;
 use peghole::sim_plant::run_sim_insertion;
+use peghole_ft_calib::FitOptions;
 use peghole_log::LogSink;
 use peghole_spatial::pose_array;
 
 fn run(seed: u64) -> ([u64; 7], u64, u64) {
     let scenario = Scenario::default();
-    let mut sim = sim::Sim::new(&scenario.sim, seed).expect("default cell");
+    let mut sim = peghole_sim::Sim::new(&scenario.sim, seed).expect("default cell");
     let calibration = calib_sim::calibrate(
         &mut sim,
         &CalibSimOptions::default(),

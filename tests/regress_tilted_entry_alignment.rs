@@ -3,23 +3,23 @@
 //! chamfer and across the axis; on the 128-stave bore the peg then sat with its end face on
 //! a stave's edge (contact wrench purely axial, no lateral force to recover) and the task
 //! declared a jam at 0.6 mm. 1.5° is twice Whitney's wedging-free limit c/μ ≈ 0.76°
-//! (sim-rapier.md §11.3). Turning the tool toward the taught hole axis during the approach
+//! (docs/contact.md §11.3). Turning the tool toward the taught hole axis during the approach
 //! (`task.approach_align_gain_per_s`, default 2/s) brings the tilt below 0.2° before contact.
 //!
 //! With the exact bore the unaligned peg gets in too — its rim slides over the bore edge
 //! rather than standing on it — but against about three times the contact force and 40 %
 //! slower. This pins the alignment default by what it buys: a low-force, quick entry.
 
-use ft_calib::FitOptions;
 use peghole::calib_sim::{self, CalibSimOptions};
 use peghole::scenario::Scenario;
 use peghole::sim_plant::run_sim_insertion;
+use peghole_ft_calib::FitOptions;
 use peghole_log::LogSink;
 
 #[test]
 fn approach_alignment_makes_the_tilted_entry_gentle() {
     let aligned = Scenario::default();
-    let mut sim = sim::Sim::new(&aligned.sim, 3).expect("default cell");
+    let mut sim = peghole_sim::Sim::new(&aligned.sim, 3).expect("default cell");
     let calibration = calib_sim::calibrate(
         &mut sim,
         &CalibSimOptions::default(),

@@ -2,7 +2,7 @@
 #![no_main]
 
 use libfuzzer_sys::fuzz_target;
-use ur_io::netft::CalInfo;
+use peghole_ur_io::netft::CalInfo;
 
 fuzz_target!(|data: &[u8]| {
     if let Ok(info) = CalInfo::decode(data) {

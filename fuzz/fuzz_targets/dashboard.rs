@@ -2,7 +2,7 @@
 #![no_main]
 
 use libfuzzer_sys::fuzz_target;
-use ur_io::dashboard::{DashboardCommand, RobotMode, SafetyMode, reply_is_true};
+use peghole_ur_io::dashboard::{DashboardCommand, RobotMode, SafetyMode, reply_is_true};
 
 fuzz_target!(|data: &[u8]| {
     let line = String::from_utf8_lossy(data);

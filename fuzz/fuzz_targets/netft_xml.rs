@@ -2,7 +2,7 @@
 #![no_main]
 
 use libfuzzer_sys::fuzz_target;
-use ur_io::netft::{parse_http_reply, parse_netftapi2};
+use peghole_ur_io::netft::{parse_http_reply, parse_netftapi2};
 
 fuzz_target!(|data: &[u8]| {
     let _ = parse_http_reply(data);

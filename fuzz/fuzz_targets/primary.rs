@@ -2,7 +2,7 @@
 #![no_main]
 
 use libfuzzer_sys::fuzz_target;
-use ur_io::primary::{RobotState, VersionMessage};
+use peghole_ur_io::primary::{RobotState, VersionMessage};
 
 fuzz_target!(|data: &[u8]| {
     let _ = VersionMessage::decode(data);

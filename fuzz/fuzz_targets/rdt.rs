@@ -2,7 +2,7 @@
 #![no_main]
 
 use libfuzzer_sys::fuzz_target;
-use ur_io::netft::{RdtRecord, RdtRequest};
+use peghole_ur_io::netft::{RdtRecord, RdtRequest};
 
 fuzz_target!(|data: &[u8]| {
     let _ = RdtRecord::decode(data);

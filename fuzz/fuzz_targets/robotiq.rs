@@ -3,7 +3,7 @@
 #![no_main]
 
 use libfuzzer_sys::fuzz_target;
-use ur_io::robotiq::{MAX_ABS_FORCE_N, MAX_ABS_TORQUE_NM, TupleFramer, decode_tuple};
+use peghole_ur_io::robotiq::{MAX_ABS_FORCE_N, MAX_ABS_TORQUE_NM, TupleFramer, decode_tuple};
 
 fn check(w: &[f64; 6]) {
     for (k, v) in w.iter().enumerate() {

@@ -3,7 +3,7 @@
 #![no_main]
 
 use libfuzzer_sys::fuzz_target;
-use ur_io::rtde::{DataType, ProtocolVersion, Recipe, Reply, Request, frame_len};
+use peghole_ur_io::rtde::{DataType, ProtocolVersion, Recipe, Reply, Request, frame_len};
 
 const TYPES: [DataType; 10] = [
     DataType::Bool,

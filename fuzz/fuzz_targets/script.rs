@@ -5,8 +5,8 @@ use libfuzzer_sys::fuzz_target;
 
 fuzz_target!(|data: &[u8]| {
     let text = String::from_utf8_lossy(data);
-    let _ = ur_io::script::classify(&text);
+    let _ = peghole_ur_io::script::classify(&text);
     for line in text.lines().take(64) {
-        let _ = ur_io::script::parse_statement(line);
+        let _ = peghole_ur_io::script::parse_statement(line);
     }
 });

@@ -11,8 +11,10 @@ use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 
 use anyhow::{Context, bail};
-use ft_calib::{Calibration, CalibrationReport, FitOptions, Model, Sample, SampleSet, Wrench};
 use nalgebra::{UnitQuaternion, Vector3};
+use peghole_ft_calib::{
+    Calibration, CalibrationReport, FitOptions, Model, Sample, SampleSet, Wrench,
+};
 use peghole_log::Logger;
 
 use crate::cli::calibrate_sources as sources;
@@ -238,9 +240,11 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
     let report = match args.source()? {
         Source::SamplesCsv(path) => {
             let samples = read_samples_csv(&path)?;
-            ft_calib::fit_set(&samples, &args.fit_options())
+            peghole_ft_calib::fit_set(&samples, &args.fit_options())
         }
-        Source::Log(path) => ft_calib::fit(&sources::samples_from_log(&path)?, &args.fit_options()),
+        Source::Log(path) => {
+            peghole_ft_calib::fit(&sources::samples_from_log(&path)?, &args.fit_options())
+        }
         Source::Sim => return run_sim(&args),
         Source::Robot { robot, ft } => return run_robot(&args, &robot, &ft),
     }
@@ -313,7 +317,7 @@ fn run_robot(
     let drive = args.drive.options(args.poses);
     drive.validate()?;
     // The plan is checked before anything connects: a bad --poses never moves the arm.
-    ft_calib::plan_poses(args.poses).context("pose plan")?;
+    peghole_ft_calib::plan_poses(args.poses).context("pose plan")?;
     let scenario = match &args.scenario {
         Some(path) => Scenario::load(path)?,
         None => Scenario::default(),
@@ -358,7 +362,7 @@ fn run_robot(
             .with_context(|| format!("cannot write {}", path.display()))?;
     }
     let fit: Vec<Sample> = samples.iter().map(|s| s.sample).collect();
-    let report = ft_calib::fit(&fit, &args.fit_options()).context("calibration failed")?;
+    let report = peghole_ft_calib::fit(&fit, &args.fit_options()).context("calibration failed")?;
     report_and_write(&report, args, None)?;
     Ok(ExitCode::SUCCESS)
 }
@@ -559,7 +563,7 @@ pub fn format_report(report: &CalibrationReport, truth: Option<&Calibration>) ->
 }
 
 fn print_plan(n: usize, json: bool) -> anyhow::Result<()> {
-    let plan = ft_calib::plan_poses(n).context("cannot plan poses")?;
+    let plan = peghole_ft_calib::plan_poses(n).context("cannot plan poses")?;
     let mut text = String::new();
     if json {
         text = serde_json::to_string_pretty(&plan).context("cannot encode the plan")?;
@@ -572,8 +576,8 @@ fn print_plan(n: usize, json: bool) -> anyhow::Result<()> {
         eprintln!(
             "{n} flange orientations (UR rotation vectors, rad; tool pointing down, tilted up to \
              {:.0}° and turned ±{:.0}° about its axis); full-model condition number {:.1}",
-            ft_calib::PLAN_MAX_TILT_RAD.to_degrees(),
-            ft_calib::PLAN_MAX_YAW_RAD.to_degrees(),
+            peghole_ft_calib::PLAN_MAX_TILT_RAD.to_degrees(),
+            peghole_ft_calib::PLAN_MAX_YAW_RAD.to_degrees(),
             plan.condition_number
         );
     }

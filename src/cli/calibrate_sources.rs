@@ -5,13 +5,13 @@
 use std::path::Path;
 
 use anyhow::Context;
-use ft_calib::{Calibration, CalibrationReport, FitOptions, Sample, Wrench};
 use nalgebra::{Quaternion, UnitQuaternion};
+use peghole_ft_calib::{Calibration, CalibrationReport, FitOptions, Sample, Wrench};
 use std::sync::atomic::AtomicBool;
 
 use peghole_log::{CycleRecord, Level, LogHandle, Logger};
+use peghole_sim::Sim;
 use peghole_spatial::Twist;
-use sim::Sim;
 
 use peghole::calib_sim::{self, CalibSimOptions};
 use peghole::scenario::Scenario;

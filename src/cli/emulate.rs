@@ -14,7 +14,7 @@ use peghole_emulator::{
     ArmPhysics, Emulator, EmulatorConfig, FaultPlan, KinematicArm, LagStats, NetFtSettings,
     Personality, Ports, RTDE_STALL_EVERY_RANGE_S, RTDE_STALL_RANGE_S, SensorKind, SimArm,
 };
-use ur_io::rtde::ControllerVersion;
+use peghole_ur_io::rtde::ControllerVersion;
 
 /// The wrist sensor the emulated cell carries.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]

@@ -10,7 +10,7 @@ use std::process::ExitCode;
 use std::sync::atomic::AtomicBool;
 
 use anyhow::{Context, bail};
-use ft_calib::{Calibration, FitOptions};
+use peghole_ft_calib::{Calibration, FitOptions};
 use peghole_log::{LogSummary, Logger, RunMeta, SceneGeometry};
 use serde::Serialize;
 
@@ -238,8 +238,8 @@ impl FtSpec {
             )),
             ("robotiq", None) => Ok(FtSpec::Robotiq {
                 host: None,
-                port: ur_io::robotiq::STREAM_PORT,
-                command_port: ur_io::robotiq::COMMAND_PORT,
+                port: peghole_ur_io::robotiq::STREAM_PORT,
+                command_port: peghole_ur_io::robotiq::COMMAND_PORT,
             }),
             ("robotiq", Some(rest)) => {
                 let (host, ports) = split_host(rest).map_err(|e| format!("--ft {value}: {e}"))?;
@@ -258,8 +258,8 @@ impl FtSpec {
                 };
                 Ok(FtSpec::Robotiq {
                     host: Some(host),
-                    port: port_at(0, ur_io::robotiq::STREAM_PORT, "stream port")?,
-                    command_port: port_at(1, ur_io::robotiq::COMMAND_PORT, "command port")?,
+                    port: port_at(0, peghole_ur_io::robotiq::STREAM_PORT, "stream port")?,
+                    command_port: port_at(1, peghole_ur_io::robotiq::COMMAND_PORT, "command port")?,
                 })
             }
             ("ati", Some(rest)) => {
@@ -434,7 +434,7 @@ fn run_robot(
     calibration: &Calibration,
     log: &LogSink,
     interrupt: &AtomicBool,
-) -> anyhow::Result<(RunReport, Option<sim::Diagnostics>)> {
+) -> anyhow::Result<(RunReport, Option<peghole_sim::Diagnostics>)> {
     let mut plant = RobotPlant::connect(config.clone()).with_context(|| {
         format!(
             "connecting to the robot at {} and {}",
@@ -482,8 +482,8 @@ pub fn load_calibration(path: &Path) -> anyhow::Result<Calibration> {
 /// Runs the simulated calibration on its own copy of the cell (the insertion starts from the
 /// scenario's initial pose in a fresh one).
 fn simulated_calibration(scenario: &Scenario, seed: u64) -> anyhow::Result<CalibrationSource> {
-    let mut sim =
-        sim::Sim::new(&scenario.sim_config(), seed).context("building the simulated cell")?;
+    let mut sim = peghole_sim::Sim::new(&scenario.sim_config(), seed)
+        .context("building the simulated cell")?;
     let cal = calib_sim::calibrate(
         &mut sim,
         &CalibSimOptions::default(),
@@ -653,7 +653,7 @@ impl Summary {
     fn new(
         command: &str,
         r: &RunReport,
-        truth: Option<&sim::Diagnostics>,
+        truth: Option<&peghole_sim::Diagnostics>,
         cal: &CalibrationSource,
         log: Option<&LogSummary>,
         seed: u64,

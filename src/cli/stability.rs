@@ -1,13 +1,13 @@
 //! `peghole stability`: is one admittance axis stable against an environment stiffness, with
-//! which margins, and which damping would give a 45° phase margin? See `admittance::stability`
+//! which margins, and which damping would give a 45° phase margin? See `peghole_admittance::stability`
 //! for the models.
 
 use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 
-use admittance::stability::{self, BRange, LoopParams, Model, StabilityReport};
 use anyhow::{Context, anyhow};
+use peghole_admittance::stability::{self, BRange, LoopParams, Model, StabilityReport};
 use plotters::prelude::*;
 
 use crate::cli::font::{FONT_FAMILY, register_font};

@@ -24,8 +24,8 @@ use std::process::ExitCode;
 use std::sync::Mutex;
 
 use anyhow::{Context, bail};
-use ft_calib::FitOptions;
 use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
+use peghole_ft_calib::FitOptions;
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use rayon::prelude::*;
@@ -497,7 +497,8 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
     };
     let indices: Vec<usize> = (0..args.n).filter(|&i| shard.holds(i)).collect();
 
-    let mut sim = sim::Sim::new(&base.sim, args.seed).context("building the simulated cell")?;
+    let mut sim =
+        peghole_sim::Sim::new(&base.sim, args.seed).context("building the simulated cell")?;
     let calibration = calib_sim::calibrate(
         &mut sim,
         &CalibSimOptions::default(),
@@ -903,7 +904,7 @@ fn force_stats(runs: &[RunResult]) -> ForceStats {
 
 /// Success rate by band. The band edges are the theory's: lateral error against the half
 /// clearance and the chamfer (entry without a search needs ε₀ < (D − d)/2 + chamfer,
-/// sim-rapier.md §11.2); tilt against the wedging-free limit c/μ (§11.3, at the mean friction).
+/// docs/contact.md §11.2); tilt against the wedging-free limit c/μ (§11.3, at the mean friction).
 fn bands(runs: &[RunResult], base: &Scenario) -> Vec<Band> {
     let g = &base.sim.geometry;
     let half_clearance = 0.5 * (g.hole_diameter_m - g.peg_diameter_m);

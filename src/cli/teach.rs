@@ -19,7 +19,7 @@ use serde::Serialize;
 
 use peghole::scenario::{CellConfig, PoseSpec, Scenario};
 use peghole_spatial::ur_pose_to_isometry;
-use ur_io::RtdeClient;
+use peghole_ur_io::RtdeClient;
 
 /// Flags of `peghole teach`.
 #[derive(Debug, clap::Args)]

@@ -18,7 +18,7 @@ import urx
 
 
 def main() -> int:
-    # urx warns about skipping the version message (protocols.md §5); that is expected.
+    # urx warns about skipping the version message (docs/protocols.md §5); that is expected.
     logging.basicConfig(level=logging.ERROR)
     host = sys.argv[1]
     r = urx.URRobot(host)

@@ -9,9 +9,9 @@ use std::io::{BufRead, BufReader};
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Stdio};
 
-use ft_calib::FitOptions;
 use peghole::calib_sim::{self, CalibSimOptions};
 use peghole::scenario::Scenario;
+use peghole_ft_calib::FitOptions;
 
 /// Stall and watchdog limits for `insert --robot` on a shared CI machine. The defaults (5 RTDE
 /// cycles, 10 ms F/T, a 50 Hz controller watchdog) suit a real robot but trip on scheduling
@@ -28,7 +28,8 @@ pub const LOADED_MACHINE_LIMITS: [&str; 6] = [
 /// Calibrates `scenario`'s simulated sensor (as `peghole calibrate --sim -o` would) and writes
 /// the calibration JSON into `dir`, returning its path.
 pub fn write_sim_calibration(scenario: &Scenario, dir: &Path) -> PathBuf {
-    let mut sim = sim::Sim::new(&scenario.sim_config(), 0).expect("the scenario's cell builds");
+    let mut sim =
+        peghole_sim::Sim::new(&scenario.sim_config(), 0).expect("the scenario's cell builds");
     let cal = calib_sim::calibrate(
         &mut sim,
         &CalibSimOptions::default(),

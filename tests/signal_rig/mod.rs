@@ -20,7 +20,7 @@ use std::time::{Duration, Instant};
 
 use peghole::scenario::Scenario;
 use peghole_spatial::ur_pose_to_isometry;
-use ur_io::RtdeClient;
+use peghole_ur_io::RtdeClient;
 
 pub use robot_rig::{KillOnDrop, LOADED_MACHINE_LIMITS, start_emulator, write_sim_calibration};
 
@@ -33,7 +33,7 @@ pub fn slow_insertion() -> Scenario {
     let mut damping = g.damping();
     damping[2] = 2400.0;
     s.controller.gains =
-        admittance::Gains::new(g.mass(), damping, g.stiffness()).expect("valid gains");
+        peghole_admittance::Gains::new(g.mass(), damping, g.stiffness()).expect("valid gains");
     s
 }
 

@@ -6,9 +6,9 @@
 
 use std::hint::black_box;
 
-use admittance::{AdmittanceConfig, AdmittanceController, ControlFrame, ControlInput};
 use criterion::{Criterion, criterion_group, criterion_main};
 use nalgebra::{Isometry3, Translation3, UnitQuaternion, Vector3};
+use peghole_admittance::{AdmittanceConfig, AdmittanceController, ControlFrame, ControlInput};
 use peghole_spatial::Wrench;
 
 fn step(c: &mut Criterion) {

@@ -513,7 +513,7 @@ pub enum ControlFrame {
 /// Frames: {W} flange, {S} sensor, {C} control point (the compliance centre). The default
 /// control point is the peg tip, 0.20 m along the flange z axis (a Mini45, 15.7 mm, plus a
 /// Robotiq 2F-85, about 163 mm to the finger tips, plus some peg stick-out): quasi-static
-/// peg-in-hole theory (Whitney; see `shared/reference/sim-rapier.md` §11) says a compliance
+/// peg-in-hole theory (Whitney; see docs/contact.md §11) says a compliance
 /// centre far above the tip jams the peg, so the sensor frame is the wrong default.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]

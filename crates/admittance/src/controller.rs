@@ -6,7 +6,7 @@
 //! 2. Filter the external wrench in the sensor frame (first order, `T_F`, exact).
 //! 3. Move it to the control point and express it in the control frame; apply the deadband.
 //! 4. Advance each axis of `M_d ė + B_d e + K x = F_d − W_c` (`W_c = −W_ext`, eq. (22), paper;
-//!    sign fixed, see ERRATA and docs/ARCHITECTURE.md) by the exact ZOH step, `V = V_d + e`.
+//!    sign fixed, see docs/method.md and docs/ARCHITECTURE.md) by the exact ZOH step, `V = V_d + e`.
 //! 5. Map the control-point twist to the flange origin in {B} (what UR `speedl` takes), clamp
 //!    speed and acceleration, and feed any clamping back into the state (anti-windup), so the
 //!    internal velocity never runs away from what the robot was told.

@@ -2,7 +2,7 @@
 //!
 //! Per axis, with `e = V − V_d` and `x = ∫ e dt` (the displacement of the control point from the
 //! feed-forward reference), the law `M ė + B e + K x = u` (eq. (22), paper, sign fixed, see
-//! ERRATA; `u = F_d − W_c`) is the linear system
+//! docs/method.md; `u = F_d − W_c`) is the linear system
 //!
 //! ```text
 //! d/dt [x, e]ᵀ = A [x, e]ᵀ + b u,   A = [[0, 1], [−K/M, −B/M]],   b = [0, 1/M]ᵀ.

@@ -1,6 +1,6 @@
 //! Velocity admittance control for force-guided insertion, and its stability analysis.
 //!
-//! **The law** (paper eq. (22), sign fixed once in `docs/ARCHITECTURE.md`, see ERRATA): per axis of
+//! **The law** (paper eq. (22), sign fixed once in `docs/ARCHITECTURE.md`, see docs/method.md): per axis of
 //! a control frame whose origin is the compliance point (by default the peg tip),
 //!
 //! ```text
@@ -20,8 +20,8 @@
 //! and the range of `B` that keeps a 45° phase margin.
 //!
 //! ```
-//! use admittance::{AdmittanceConfig, AdmittanceController, ControlInput, Twist};
-//! use admittance::stability::{self, LoopParams, Model};
+//! use peghole_admittance::{AdmittanceConfig, AdmittanceController, ControlInput, Twist};
+//! use peghole_admittance::stability::{self, LoopParams, Model};
 //! use peghole_spatial::Wrench;
 //! use nalgebra::Isometry3;
 //!

@@ -1,11 +1,11 @@
 //! Behaviour of the admittance controller through its public API: step responses against the
 //! continuous solution, rate independence, the compliance point and frames, limits and faults.
 
-use admittance::{
+use nalgebra::{Isometry3, Translation3, UnitQuaternion, Vector3};
+use peghole_admittance::{
     AdmittanceConfig, AdmittanceController, ConfigError, ControlFrame, ControlInput, ControlOutput,
     Fault, Gains, Limits, Setpoint, Twist,
 };
-use nalgebra::{Isometry3, Translation3, UnitQuaternion, Vector3};
 use peghole_spatial::Wrench;
 
 /// Limits that never bind, so the linear law can be compared with its closed form.

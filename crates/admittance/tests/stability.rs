@@ -2,11 +2,11 @@
 //! polynomial roots (companion-matrix eigenvalues), numpy goldens and the frequency response
 //! evaluated as a plain complex product.
 
-use admittance::stability::{
+use nalgebra::Complex;
+use peghole_admittance::stability::{
     self, LoopParams, Model, Polynomial, RouthArray, StabilityError, characteristic_polynomial,
     k_env_max, margins, open_loop,
 };
-use nalgebra::Complex;
 use proptest::prelude::*;
 
 fn example() -> LoopParams {

@@ -4,17 +4,17 @@
 //! and [`Controller::dashboard`], the ticker calls [`Controller::tick`] once per controller
 //! cycle and publishes the returned [`Snapshot`] to every RTDE connection.
 
-use ur_io::dashboard::{DashboardCommand, RobotMode, SafetyMode};
-use ur_io::rtde::{ControllerVersion, Value};
-use ur_io::script::{self, ControlMode, ControlProgramParams, Program, Statement};
+use peghole_ur_io::dashboard::{DashboardCommand, RobotMode, SafetyMode};
+use peghole_ur_io::rtde::{ControllerVersion, Value};
+use peghole_ur_io::script::{self, ControlMode, ControlProgramParams, Program, Statement};
 
 use super::physics::{ArmPhysics, ArmState, MotionCommand};
 use super::ur_rtde_control::{Outcome, UrRtdeControl};
 use peghole_spatial::isometry_to_ur_pose;
-use ur_io::rtde::runtime_state;
+use peghole_ur_io::rtde::runtime_state;
 
 /// The controller clock at power-up, s. URCL's `isRobotBooted()` waits a second unless
-/// `timestamp ≥ 40` (protocols.md §1.7 rule 9), so the emulated controller has been up 40 s.
+/// `timestamp ≥ 40` (docs/protocols.md §1.7 rule 9), so the emulated controller has been up 40 s.
 pub const BOOT_TIMESTAMP_S: f64 = 40.0;
 
 /// What the controller is running.
@@ -120,7 +120,7 @@ pub struct Snapshot {
 
 impl Controller {
     /// A powered, idle arm in normal safety mode with no program (runtime_state STOPPED, as
-    /// ur_rtde needs before its upload, protocols.md §1.8).
+    /// ur_rtde needs before its upload, docs/protocols.md §1.8).
     pub fn new(physics: Box<dyn ArmPhysics>, version: ControllerVersion) -> Self {
         let period_s = 1.0 / version.max_output_hz();
         let arm = physics.state();
@@ -180,7 +180,7 @@ impl Controller {
     }
 
     /// A script received on 30001–30003. A new program replaces the running one
-    /// (protocols.md §2.1). Refused (logged) while not in normal safety mode.
+    /// (docs/protocols.md §2.1). Refused (logged) while not in normal safety mode.
     pub fn load_script(&mut self, text: &str) {
         self.scripts_received += 1;
         if self.safety_mode != SafetyMode::Normal {
@@ -439,7 +439,7 @@ impl Controller {
         }
     }
 
-    /// Answers one dashboard line (protocols.md §3).
+    /// Answers one dashboard line (docs/protocols.md §3).
     pub fn dashboard(&mut self, command: &DashboardCommand) -> String {
         let v = self.version;
         match command {
@@ -506,7 +506,7 @@ fn arm_at_rest(arm: &ArmState) -> bool {
 pub(crate) fn output_available(version: ControllerVersion, name: &str) -> bool {
     match name {
         "ft_raw_wrench" => version.major > 5 || (version.major == 5 && version.minor >= 9),
-        _ => ur_io::output_type(name).is_some(),
+        _ => peghole_ur_io::output_type(name).is_some(),
     }
 }
 
@@ -515,7 +515,7 @@ impl Snapshot {
     /// Variables the emulator does not model (joint data, currents, temperatures) read as
     /// zero of their type.
     pub fn value(&self, name: &str) -> Option<Value> {
-        let data_type = ur_io::output_type(name)?;
+        let data_type = peghole_ur_io::output_type(name)?;
         if let Some(n) = register(name, "output_int_register_") {
             return Some(Value::Int32(self.output_int[n]));
         }
@@ -690,7 +690,11 @@ mod tests {
             "output_int_register_24",
         ] {
             let v = s.value(name).expect("known output");
-            assert_eq!(Some(v.data_type()), ur_io::output_type(name), "{name}");
+            assert_eq!(
+                Some(v.data_type()),
+                peghole_ur_io::output_type(name),
+                "{name}"
+            );
         }
         assert_eq!(s.value("no_such_variable"), None);
     }

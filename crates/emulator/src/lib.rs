@@ -7,7 +7,7 @@
 //! backend (`SimArm` for the rapier cell, feature `sim`; [`KinematicArm`] for wire tests). A ticker thread
 //! runs one controller cycle per period (2 ms e-Series, 8 ms CB3) in real time and publishes a
 //! [`Snapshot`]; each RTDE connection sends its recipe from the newest snapshot (never a
-//! backlog, protocols.md §1.7 rule 10). Scripts on 30001–30003, dashboard lines on 29999 and
+//! backlog, docs/protocols.md §1.7 rule 10). Scripts on 30001–30003, dashboard lines on 29999 and
 //! RTDE inputs go into the same controller. It runs three kinds of program: peghole's control
 //! program, one-line `speedl`/`stopl`, and ur_rtde's `rtde_control` script. The last is run by
 //! its register handshake (speedL, speedStop, blocking moveL, stopL, setWatchdog, stopScript);
@@ -65,12 +65,12 @@ mod ur_rtde_control;
 
 pub use controller::{BOOT_TIMESTAMP_S, Controller, Snapshot};
 pub use pacing::{LAG_REPORT_INTERVAL, LAG_WARN_LATE, LagReport, LagStats, MAX_CATCH_UP_S};
+pub use peghole_ur_io::rtde::runtime_state;
 pub use physics::{ArmPhysics, ArmState, KinematicArm, MotionCommand};
 pub use robotiq::{ROBOTIQ_RATE_HZ, ROBOTIQ_ZERO_COMMAND};
 #[cfg(feature = "sim")]
 pub use sim_arm::SimArm;
 pub use tcp_servers::MAX_SCRIPT_LEN;
-pub use ur_io::rtde::runtime_state;
 
 use std::net::{IpAddr, SocketAddr};
 use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
@@ -78,8 +78,8 @@ use std::sync::{Arc, Mutex, MutexGuard};
 use std::thread::JoinHandle;
 use std::time::{Duration, Instant};
 
+use peghole_ur_io::rtde::ControllerVersion;
 use tokio::sync::watch;
-use ur_io::rtde::ControllerVersion;
 
 /// Which controller the emulator impersonates.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
@@ -114,7 +114,7 @@ impl Personality {
 /// Which wrist force/torque sensor the emulated cell carries (issue #13).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
 pub enum SensorKind {
-    /// An ATI Net F/T box: RDT over UDP, HTTP and TCP configuration (protocols.md §6, §7).
+    /// An ATI Net F/T box: RDT over UDP, HTTP and TCP configuration (docs/protocols.md §6, §7).
     #[default]
     Ati,
     /// The UR e-Series built-in sensor: the simulated raw wrench in every RTDE package's
@@ -214,7 +214,7 @@ pub struct BoundAddresses {
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct NetFtSettings {
     /// RDT output rate, Hz (the web setting `comrdtrate`; 7000/k on a real box). Default
-    /// 500 Hz = the e-Series loop rate (protocols.md §6.3: set the RDT rate to the loop rate).
+    /// 500 Hz = the e-Series loop rate (docs/protocols.md §6.3: set the RDT rate to the loop rate).
     pub rate_hz: u32,
     /// Counts per N (`cfgcpf`); 1e6 as the Gamma SI-330-30 sample of §7.1.
     pub counts_per_force: u32,

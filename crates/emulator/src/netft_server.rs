@@ -1,4 +1,4 @@
-//! The emulated Net F/T box: RDT over UDP (protocols.md §6). One receiver thread handles
+//! The emulated Net F/T box: RDT over UDP (docs/protocols.md §6). One receiver thread handles
 //! requests; one sender thread streams records at the RDT rate, from the same socket (bound
 //! to 49152), so clients that `connect()` their socket accept them (§6.3). A late wake-up of
 //! the sender sends the owed records back to back with contiguous `rdt_sequence` and
@@ -12,7 +12,7 @@ use std::sync::atomic::Ordering;
 use std::thread::JoinHandle;
 use std::time::{Duration, Instant};
 
-use ur_io::netft::{
+use peghole_ur_io::netft::{
     CountsPerUnit, FtStatus, INTERNAL_RATE_HZ, RECORD_LEN, RdtCommand, RdtRecord, RdtRequest,
 };
 

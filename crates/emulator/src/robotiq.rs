@@ -1,4 +1,4 @@
-//! The Robotiq FT 300 as its URCap serves it on the UR controller (issue #13; protocols.md
+//! The Robotiq FT 300 as its URCap serves it on the UR controller (issue #13; docs/protocols.md
 //! §10): TCP 63351 streams one ASCII tuple per sample, TCP 63350 takes commands.
 //!
 //! Stream format, as the common FT 300 ROS nodes read it (they `recv`, strip the parentheses

@@ -1,4 +1,4 @@
-//! RTDE server (30004), one task per connection. Behaviours follow protocols.md §1.7: trailing
+//! RTDE server (30004), one task per connection. Behaviours follow docs/protocols.md §1.7: trailing
 //! commas tolerated, exact type strings, per-connection recipe ids from 1, `S` reply before
 //! data, `P` stops data before its reply, no `M` during setup, newest sample only, several
 //! clients at once, inputs accepted without `S`. Every controller cycle since the last package
@@ -10,10 +10,10 @@ use std::collections::HashMap;
 use std::sync::Arc;
 use std::sync::atomic::Ordering;
 
-use tokio::net::{TcpListener, TcpStream};
-use ur_io::rtde::{
+use peghole_ur_io::rtde::{
     DataPackage, DataType, FieldType, ProtocolVersion, Recipe, Reply, Request, frame_len,
 };
+use tokio::net::{TcpListener, TcpStream};
 
 use super::Shared;
 
@@ -226,7 +226,7 @@ impl Connection {
                 let types: Vec<FieldType> = variables
                     .iter()
                     .map(|n| {
-                        ur_io::output_type(n)
+                        peghole_ur_io::output_type(n)
                             .filter(|_| super::controller::output_available(version, n))
                             .map_or(FieldType::NotFound, FieldType::Known)
                     })
@@ -275,7 +275,7 @@ impl Connection {
                     .unwrap_or_else(|p| p.into_inner());
                 let types: Vec<FieldType> = variables
                     .iter()
-                    .map(|n| match ur_io::input_type(n) {
+                    .map(|n| match peghole_ur_io::input_type(n) {
                         None => FieldType::NotFound,
                         Some(_) if owners.get(n).is_some_and(|o| *o != self.id) => FieldType::InUse,
                         Some(t) => FieldType::Known(t),
@@ -338,7 +338,7 @@ impl Connection {
                 };
                 match recipe.decode(&payload) {
                     Ok(values) => {
-                        let fields: Vec<(String, ur_io::rtde::Value)> = recipe
+                        let fields: Vec<(String, peghole_ur_io::rtde::Value)> = recipe
                             .fields
                             .iter()
                             .map(|(n, _)| n.clone())

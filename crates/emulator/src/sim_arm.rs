@@ -8,7 +8,7 @@ use crate::physics::{ArmPhysics, ArmState, MotionCommand};
 /// The rapier simulator of `crates/sim` as the emulator's physics. `speedl` dynamics are the
 /// simulator's own (its controller-lag model), so the command's acceleration is not used.
 pub struct SimArm {
-    sim: sim::Sim,
+    sim: peghole_sim::Sim,
     state: ArmState,
 }
 
@@ -22,8 +22,8 @@ impl std::fmt::Debug for SimArm {
 
 impl SimArm {
     /// A simulated cell from a scenario's `[sim]` table and the noise seed.
-    pub fn new(config: &sim::SimConfig, seed: u64) -> Result<Self, sim::SimError> {
-        let mut sim = sim::Sim::new(config, seed)?;
+    pub fn new(config: &peghole_sim::SimConfig, seed: u64) -> Result<Self, peghole_sim::SimError> {
+        let mut sim = peghole_sim::Sim::new(config, seed)?;
         // One zero-twist step gives a complete first observation (sensor reading included).
         let obs = sim.step(&Twist::zero());
         let state = from_observation(&sim, &obs);
@@ -31,7 +31,7 @@ impl SimArm {
     }
 }
 
-fn from_observation(sim: &sim::Sim, obs: &sim::SimObservation) -> ArmState {
+fn from_observation(sim: &peghole_sim::Sim, obs: &peghole_sim::SimObservation) -> ArmState {
     let raw = obs.wrench_raw_in_sensor.to_array();
     ArmState {
         time_s: obs.time_s,
@@ -46,7 +46,11 @@ fn from_observation(sim: &sim::Sim, obs: &sim::SimObservation) -> ArmState {
 /// reading less the sensor bias and the tool's weight at its centroid (the simulator's truth,
 /// what `ft-calib` identifies), rotated into the base, torque moved from the sensor origin to
 /// the flange origin.
-fn payload_compensated(sim: &sim::Sim, obs: &sim::SimObservation, raw: &[f64; 6]) -> [f64; 6] {
+fn payload_compensated(
+    sim: &peghole_sim::Sim,
+    obs: &peghole_sim::SimObservation,
+    raw: &[f64; 6],
+) -> [f64; 6] {
     let truth = sim.truth();
     let base_from_sensor = obs.base_from_flange * sim.flange_from_sensor();
     let to_sensor = base_from_sensor.rotation.inverse();

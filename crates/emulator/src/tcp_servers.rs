@@ -5,11 +5,13 @@ use std::sync::Arc;
 use std::sync::atomic::Ordering;
 use std::time::Duration;
 
+use peghole_ur_io::dashboard::{DashboardCommand, GREETING, MAX_LINE_LEN};
+use peghole_ur_io::netft::{
+    CalInfo, FtStatus, NetFtPage, READCALINFO, TCP_COMMAND_LEN, render_netftapi2,
+};
+use peghole_ur_io::read_line_capped;
 use tokio::io::{AsyncReadExt, AsyncWriteExt, BufReader};
 use tokio::net::{TcpListener, TcpStream};
-use ur_io::dashboard::{DashboardCommand, GREETING, MAX_LINE_LEN};
-use ur_io::netft::{CalInfo, FtStatus, NetFtPage, READCALINFO, TCP_COMMAND_LEN, render_netftapi2};
-use ur_io::read_line_capped;
 
 use super::{Shared, Snapshot};
 
@@ -49,7 +51,7 @@ pub(crate) async fn accept_with_backoff(
     }
 }
 
-/// Bytes of the current e-Series realtime message (4 + 152 doubles, protocols.md §4).
+/// Bytes of the current e-Series realtime message (4 + 152 doubles, docs/protocols.md §4).
 const REALTIME_LEN: usize = 1220;
 
 /// Script ports: programs (`def`/`sec` … `end` in column 1) or single bare lines, each
@@ -156,9 +158,9 @@ fn feed_line(shared: &Shared, program: &mut Option<String>, line: &str) {
 }
 
 /// The primary/secondary version message (§5), sent once per connection.
-fn version_message(shared: &Shared, s: &Snapshot) -> ur_io::primary::VersionMessage {
+fn version_message(shared: &Shared, s: &Snapshot) -> peghole_ur_io::primary::VersionMessage {
     let v = shared.version;
-    ur_io::primary::VersionMessage {
+    peghole_ur_io::primary::VersionMessage {
         timestamp_ms: (s.timestamp_s * 1e3) as u64,
         source: -2,
         project_name: "URControl".into(),
@@ -172,11 +174,11 @@ fn version_message(shared: &Shared, s: &Snapshot) -> ur_io::primary::VersionMess
 
 /// The primary/secondary robot state (§5): mode, joints (not modelled: zero angles, running),
 /// the TCP pose, a nominal masterboard.
-fn robot_state(s: &Snapshot) -> ur_io::primary::RobotState {
-    use ur_io::primary::{
+fn robot_state(s: &Snapshot) -> peghole_ur_io::primary::RobotState {
+    use peghole_ur_io::primary::{
         JOINT_MODE_RUNNING, JointData, MasterboardData, RobotModeData, RobotState,
     };
-    let running = s.runtime_state == ur_io::rtde::runtime_state::PLAYING;
+    let running = s.runtime_state == peghole_ur_io::rtde::runtime_state::PLAYING;
     RobotState {
         mode: RobotModeData {
             timestamp_us: (s.timestamp_s * 1e6) as u64,
@@ -185,7 +187,7 @@ fn robot_state(s: &Snapshot) -> ur_io::primary::RobotState {
             power_on: true,
             emergency_stopped: false,
             protective_stopped: s.safety_mode
-                == ur_io::dashboard::SafetyMode::ProtectiveStop.code(),
+                == peghole_ur_io::dashboard::SafetyMode::ProtectiveStop.code(),
             program_running: running,
             program_paused: false,
             robot_mode: s.robot_mode as i8,
@@ -217,7 +219,7 @@ fn realtime_message(s: &Snapshot) -> Vec<u8> {
     d[0] = s.timestamp_s;
     d[55..61].copy_from_slice(&s.tcp_pose);
     d[61..67].copy_from_slice(&s.arm.twist_flange_in_base);
-    if let Some(ur_io::rtde::Value::Vector6d(f)) = s.value("actual_TCP_force") {
+    if let Some(peghole_ur_io::rtde::Value::Vector6d(f)) = s.value("actual_TCP_force") {
         d[67..73].copy_from_slice(&f);
     }
     d[73..79].copy_from_slice(&s.target_tcp_pose);
@@ -226,7 +228,7 @@ fn realtime_message(s: &Snapshot) -> Vec<u8> {
     d[95..101].copy_from_slice(&[253.0; 6]);
     d[101] = f64::from(s.safety_mode);
     d[117] = s.speed_scaling;
-    d[131] = if s.runtime_state == ur_io::rtde::runtime_state::PLAYING {
+    d[131] = if s.runtime_state == peghole_ur_io::rtde::runtime_state::PLAYING {
         1.0
     } else {
         0.0

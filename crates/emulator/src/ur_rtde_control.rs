@@ -1,4 +1,4 @@
-//! ur_rtde's `rtde_control` program, emulated by its register handshake (protocols.md §1.8)
+//! ur_rtde's `rtde_control` program, emulated by its register handshake (docs/protocols.md §1.8)
 //! rather than by running its URScript.
 //!
 //! `RTDEControlInterface` writes a command code into `input_int_register_0` and its arguments

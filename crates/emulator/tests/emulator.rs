@@ -7,11 +7,11 @@ use std::time::{Duration, Instant};
 use peghole_emulator::{
     Emulator, EmulatorConfig, FaultPlan, KinematicArm, MAX_CATCH_UP_S, Personality, Ports,
 };
-use ur_io::dashboard::{RobotMode, SafetyMode};
-use ur_io::netft::CountsPerUnit;
-use ur_io::rtde::{RecipeError, Reply, Value};
-use ur_io::script::{self, ControlProgramParams};
-use ur_io::{ClientError, DashboardClient, NetFtClient, RtdeClient, ScriptClient};
+use peghole_ur_io::dashboard::{RobotMode, SafetyMode};
+use peghole_ur_io::netft::CountsPerUnit;
+use peghole_ur_io::rtde::{RecipeError, Reply, Value};
+use peghole_ur_io::script::{self, ControlProgramParams};
+use peghole_ur_io::{ClientError, DashboardClient, NetFtClient, RtdeClient, ScriptClient};
 
 const T: Duration = Duration::from_secs(2);
 /// Standard gravity (the kinematic arm's 1 kg tool weighs this many newtons).
@@ -188,7 +188,7 @@ fn dashboard_reports_modes_and_remote_control() {
         let mut d = DashboardClient::connect(&a.dashboard.ip().to_string(), a.dashboard.port(), T)
             .await
             .expect("connect");
-        assert_eq!(d.greeting(), ur_io::dashboard::GREETING);
+        assert_eq!(d.greeting(), peghole_ur_io::dashboard::GREETING);
         assert!(d.is_in_remote_control().await.expect("reply"));
         assert_eq!(d.robot_mode().await.expect("reply"), RobotMode::Running);
         assert_eq!(d.safety_mode().await.expect("reply"), SafetyMode::Normal);
@@ -219,10 +219,10 @@ fn netft_streams_counts_biases_and_stops() {
     let a = *e.addresses();
     let h = a.netft_rdt.ip().to_string();
     rt().block_on(async {
-        let from_http = ur_io::fetch_counts_http(&h, a.netft_http.port(), T)
+        let from_http = peghole_ur_io::fetch_counts_http(&h, a.netft_http.port(), T)
             .await
             .expect("HTTP page");
-        let from_tcp = ur_io::fetch_counts_tcp(&h, a.netft_tcp.port(), T)
+        let from_tcp = peghole_ur_io::fetch_counts_tcp(&h, a.netft_tcp.port(), T)
             .await
             .expect("READCALINFO");
         assert_eq!(from_http, CountsPerUnit::si(1e6, 1e6));
@@ -258,7 +258,8 @@ fn netft_streams_counts_biases_and_stops() {
         c.bias().await.expect("bias");
         // Records sent before the box handled the bias are still in flight (more of them on
         // a loaded machine): the bias must show within 1 s, then hold for every record.
-        let biased = |s: &ur_io::NetFtSample| s.wrench_raw_in_sensor.iter().all(|w| w.abs() < 1e-6);
+        let biased =
+            |s: &peghole_ur_io::NetFtSample| s.wrench_raw_in_sensor.iter().all(|w| w.abs() < 1e-6);
         let deadline = tokio::time::Instant::now() + Duration::from_secs(1);
         loop {
             let s = c.recv(T).await.expect("record");
@@ -521,17 +522,20 @@ fn secondary_port_sends_the_version_then_the_robot_state_at_10_hz() {
         s.read_exact(&mut p[5..]).expect("body");
         p
     };
-    let v = ur_io::primary::VersionMessage::decode(&read_package()).expect("version first");
+    let v = peghole_ur_io::primary::VersionMessage::decode(&read_package()).expect("version first");
     assert_eq!((v.major, v.minor), (5, 12), "{v:?}");
-    let first = ur_io::primary::RobotState::decode(&read_package()).expect("state");
+    let first = peghole_ur_io::primary::RobotState::decode(&read_package()).expect("state");
     let mut last = first;
     for _ in 0..5 {
-        last = ur_io::primary::RobotState::decode(&read_package()).expect("state");
+        last = peghole_ur_io::primary::RobotState::decode(&read_package()).expect("state");
     }
     let expected = KinematicArm::default_pose();
     let t = expected.translation.vector;
     assert_eq!(&last.tcp_pose[..3], &[t.x, t.y, t.z]);
-    assert_eq!(last.mode.robot_mode, ur_io::primary::ROBOT_MODE_RUNNING);
+    assert_eq!(
+        last.mode.robot_mode,
+        peghole_ur_io::primary::ROBOT_MODE_RUNNING
+    );
     assert!(last.mode.power_on && !last.mode.program_running);
     // Five more states 0.1 s apart in controller time (one may come a few cycles late on a
     // loaded machine). Wall time is not asserted: the machine's load decides it, and the

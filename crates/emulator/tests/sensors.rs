@@ -12,10 +12,10 @@ use peghole_emulator::{
     Emulator, EmulatorConfig, FaultPlan, KinematicArm, MAX_CATCH_UP_S, Ports, ROBOTIQ_RATE_HZ,
     ROBOTIQ_ZERO_COMMAND, SensorKind, Ticker,
 };
-use ur_io::netft::CountsPerUnit;
-use ur_io::rtde::{ControllerVersion, RecipeError, Value};
-use ur_io::script;
-use ur_io::{ClientError, NetFtClient, RtdeClient, ScriptClient};
+use peghole_ur_io::netft::CountsPerUnit;
+use peghole_ur_io::rtde::{ControllerVersion, RecipeError, Value};
+use peghole_ur_io::script;
+use peghole_ur_io::{ClientError, NetFtClient, RtdeClient, ScriptClient};
 
 const T: Duration = Duration::from_secs(2);
 /// Standard gravity (the kinematic arm's 1 kg tool weighs this many newtons).
@@ -439,7 +439,7 @@ fn rtde_catches_up_after_a_host_stall_stamped_with_the_due_times() {
             .await
             .expect("outputs");
         c.start().await.expect("start");
-        let stamp = |d: ur_io::rtde::DataPackage| {
+        let stamp = |d: peghole_ur_io::rtde::DataPackage| {
             recipe.decode(&d.payload).expect("fits")[0]
                 .as_f64()
                 .expect("double")

@@ -9,8 +9,8 @@ mod common;
 
 use common::{Rng, full_truth, samples};
 use criterion::{BenchmarkId, Criterion, criterion_group, criterion_main};
-use ft_calib::{FitOptions, Model, Sample, fit, plan_poses};
 use nalgebra::UnitQuaternion;
+use peghole_ft_calib::{FitOptions, Model, Sample, fit, plan_poses};
 use std::hint::black_box;
 
 fn data(n: usize, outlier_every: usize) -> Vec<Sample> {

@@ -11,7 +11,7 @@ fn main() {
     let mut out = serde_json::Map::new();
     for (data_name, samples) in common::datasets::all() {
         for (options_name, options) in common::datasets::option_sets() {
-            let value = match ft_calib::fit(&samples, &options) {
+            let value = match peghole_ft_calib::fit(&samples, &options) {
                 Ok(report) => serde_json::to_value(&report).expect("report encodes"),
                 Err(e) => serde_json::json!({ "error": e.to_string() }),
             };

@@ -7,7 +7,7 @@
 //! the mounting rotation `R_SW` and the gravity direction `d_B` in the base {B}.
 //!
 //! Two models:
-//! - **paper** (Zou et al., eqs. 1–21 with the ERRATA corrections): level base, `d_B = −z`,
+//! - **paper** (Zou et al., eqs. 1–21 with the docs/method.md corrections): level base, `d_B = −z`,
 //!   and `R_SW = Rz(θ)ᵀ` — the sensor only turned about the flange axis. Two linear least-squares
 //!   problems: `(p, k)` from the torques (eqs. 5–8), `(G cosθ, G sinθ, G, F0)` from the forces
 //!   (eqs. 14–18), θ by `atan2`, G re-solved with θ fixed, `M0 = k + p × F0` (eq. 19).
@@ -43,7 +43,7 @@
 //! clock.
 //!
 //! ```
-//! use ft_calib::{Calibration, FitOptions, Model, Sample, Wrench, fit, plan_poses};
+//! use peghole_ft_calib::{Calibration, FitOptions, Model, Sample, Wrench, fit, plan_poses};
 //! use nalgebra::{UnitQuaternion, Vector3};
 //!
 //! // A 12 N tool, 5 cm below the sensor, sensor turned 30° on the flange, some bias.
@@ -73,7 +73,7 @@
 //! let q = UnitQuaternion::from_scaled_axis(Vector3::new(2.5, 0.3, -0.2));
 //! let raw = truth.predicted_raw_in_sensor(&q);
 //! assert!(report.calibration.compensate(&raw, &q).to_vector6().norm() < 1e-9);
-//! # Ok::<(), ft_calib::CalibError>(())
+//! # Ok::<(), peghole_ft_calib::CalibError>(())
 //! ```
 
 mod calibration;

@@ -1,4 +1,4 @@
-//! The paper's method (eqs. 1–21, corrected per ERRATA): two linear least-squares problems.
+//! The paper's method (eqs. 1–21, corrected per docs/method.md): two linear least-squares problems.
 
 use nalgebra::{Matrix3, Vector3};
 
@@ -55,7 +55,7 @@ pub(crate) fn fit_torque(
     })
 }
 
-/// `R_WB`'s third column: the base z axis seen from the wrist (ERRATA, "Frames and symbols").
+/// `R_WB`'s third column: the base z axis seen from the wrist (docs/method.md, "Frames and symbols").
 fn base_z_in_wrist(o: &Obs) -> Vector3<f64> {
     o.wrist_from_base.column(2).into_owned()
 }
@@ -75,11 +75,11 @@ pub(crate) fn fit(obs: &[Obs], idx: &[usize], spread_deg: f64) -> Result<ModelFi
     // Step 1 — centroid and k from the raw forces (eqs. 5–8).
     let torque = fit_torque(obs, idx, MODEL, spread_deg)?;
 
-    // Step 2 — u = [G cosθ, G sinθ, G, Fx0, Fy0, Fz0] (eqs. 14–18, rows corrected per ERRATA).
+    // Step 2 — u = [G cosθ, G sinθ, G, Fx0, Fy0, Fz0] (eqs. 14–18, rows corrected per docs/method.md).
     let (linear, _) = linear_force(obs, idx).map_err(|e| degenerate(e, spread_deg, MODEL))?;
     let u = &linear.x;
     let (g_cos, g_sin) = (u[0], u[1]);
-    // θ by atan2, not arccos (eq. 19 loses the sign; see ERRATA).
+    // θ by atan2, not arccos (eq. 19 loses the sign; see docs/method.md).
     let theta = g_sin.atan2(g_cos);
     let sigma2_linear = linear.rss / (n_eq - 6).max(1) as f64;
     let cov_u = &linear.inverse_normal * sigma2_linear;
@@ -142,7 +142,7 @@ pub(crate) fn fit(obs: &[Obs], idx: &[usize], spread_deg: f64) -> Result<ModelFi
     })
 }
 
-/// Torque bias from k (eq. 19, corrected per ERRATA): `M0 = k + p × F0`, with its covariance
+/// Torque bias from k (eq. 19, corrected per docs/method.md): `M0 = k + p × F0`, with its covariance
 /// `dM0 = dk − [F0]× dp + [p]× dF0` (the force and torque fits are independent regressions).
 pub(crate) fn torque_bias(
     torque: &TorqueFit,
@@ -167,7 +167,7 @@ pub(crate) fn torque_bias(
 /// The unconstrained linear force problem of eq. (16); returns the solution and its
 /// condition number (or the condition number of the singular regressor).
 pub(crate) fn linear_force(obs: &[Obs], idx: &[usize]) -> Result<(lstsq::LsSolution, f64), f64> {
-    // eq. (15), paper; corrected rows, see ERRATA. Slopes (G cosθ, G sinθ, G), intercepts F0.
+    // eq. (15), paper; corrected rows, see docs/method.md. Slopes (G cosθ, G sinθ, G), intercepts F0.
     let rows = || {
         idx.iter().flat_map(|&i| {
             let r = base_z_in_wrist(&obs[i]);

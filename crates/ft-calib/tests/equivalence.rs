@@ -18,7 +18,7 @@
 #[path = "common/mod.rs"]
 mod common;
 
-use ft_calib::fit;
+use peghole_ft_calib::fit;
 use serde_json::Value;
 
 /// Rounding multiplier of the `ε κ²` tolerance.
@@ -135,7 +135,10 @@ fn fit_equals_the_stacked_qr_reference() {
                 ("bias_force", force_scale),
                 ("bias_torque", torque_scale),
                 ("gravity_n", force_scale),
-                ("mass_kg", force_scale / ft_calib::STANDARD_GRAVITY_M_PER_S2),
+                (
+                    "mass_kg",
+                    force_scale / peghole_ft_calib::STANDARD_GRAVITY_M_PER_S2,
+                ),
                 ("centroid_m", amax(&as_vec(&old["centroid_m"]))),
                 ("mounting_angle_rad", 1.0),
                 ("rotation_sensor_from_wrist", 1.0),
@@ -156,7 +159,10 @@ fn fit_equals_the_stacked_qr_reference() {
                 ("bias_force", force_scale),
                 ("bias_torque", torque_scale),
                 ("gravity_n", force_scale),
-                ("mass_kg", force_scale / ft_calib::STANDARD_GRAVITY_M_PER_S2),
+                (
+                    "mass_kg",
+                    force_scale / peghole_ft_calib::STANDARD_GRAVITY_M_PER_S2,
+                ),
                 ("centroid_m", amax(&as_vec(&old["centroid_m"]))),
                 ("mounting_angle_rad", 1.0),
                 ("rotation_sensor_from_wrist", 1.0),

@@ -3,8 +3,8 @@
 mod common;
 
 use common::Rng;
-use ft_calib::{CalibError, FitOptions, Model, Sample, Wrench, fit};
 use nalgebra::{UnitQuaternion, Vector3};
+use peghole_ft_calib::{CalibError, FitOptions, Model, Sample, Wrench, fit};
 
 fn clean(n: usize) -> Vec<Sample> {
     let mut rng = Rng(7);
@@ -135,7 +135,7 @@ fn single_axis_rotations_are_degenerate_for_the_full_model_only() {
         "{err}"
     );
     let auto = fit(&data, &FitOptions::default()).expect("auto falls back to the paper model");
-    assert_eq!(auto.calibration.model(), ft_calib::ModelKind::Paper);
+    assert_eq!(auto.calibration.model(), peghole_ft_calib::ModelKind::Paper);
     assert!(
         auto.model_reason.contains("full model"),
         "{}",

@@ -6,8 +6,8 @@
 //! `M = M0 + p × g_S` with `p × (10, 0, 0) = (0, 1, 0)` and `p × (0, 10, 0) = (−1, 0, 0)`.
 //! The same rows are `tests/data/calib-golden-6.csv` for the CLI test.
 
-use ft_calib::{FitOptions, Model, ModelKind, Sample, Wrench, fit};
 use nalgebra::{UnitQuaternion, Vector3};
+use peghole_ft_calib::{FitOptions, Model, ModelKind, Sample, Wrench, fit};
 use std::f64::consts::{FRAC_PI_2, PI};
 
 fn golden() -> Vec<Sample> {

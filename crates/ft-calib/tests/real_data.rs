@@ -3,8 +3,8 @@
 //! Known about this data: the paper's model leaves about 0.63 N RMS force residual; the sensor
 //! is noisy and drifts, so held-out residuals are the honest figure.
 
-use ft_calib::{Calibration, FitOptions, Model, Sample, Wrench, cross_validate, fit};
 use nalgebra::{UnitQuaternion, Vector3};
+use peghole_ft_calib::{Calibration, FitOptions, Model, Sample, Wrench, cross_validate, fit};
 
 /// Reads the fixture CSV (trusted test data: a plain split is enough here; the CLI's reader
 /// is the one that validates user input).

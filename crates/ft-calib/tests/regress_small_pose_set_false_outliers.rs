@@ -6,8 +6,8 @@
 //! `outlier.rs`). These Monte Carlo runs hold it to its level on clean data and check that it
 //! still finds a contact.
 
-use ft_calib::{Calibration, FitOptions, Model, Sample, Wrench, fit, plan_poses};
 use nalgebra::{UnitQuaternion, Vector3};
+use peghole_ft_calib::{Calibration, FitOptions, Model, Sample, Wrench, fit, plan_poses};
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use rand_distr::{Distribution, Normal};

@@ -8,13 +8,13 @@
 mod common;
 
 use common::{Rng, full_truth, samples, within};
-use ft_calib::{Calibration, FitOptions, Model, ModelKind, Wrench, fit, plan_poses};
 use nalgebra::{UnitQuaternion, Vector3};
+use peghole_ft_calib::{Calibration, FitOptions, Model, ModelKind, Wrench, fit, plan_poses};
 use proptest::prelude::*;
 
 const K: f64 = 5.0;
 
-fn check_all(report: &ft_calib::CalibrationReport, truth: &Calibration) {
+fn check_all(report: &peghole_ft_calib::CalibrationReport, truth: &Calibration) {
     let c = &report.calibration;
     let e = &report.std_err;
     within(
@@ -264,7 +264,7 @@ fn planned_poses_are_well_conditioned() {
         let plan = plan_poses(n).expect("plan");
         assert_eq!(plan.flange_rotation_vectors_in_base.len(), n);
         assert!(
-            plan.condition_number < ft_calib::POOR_CONDITION_NUMBER,
+            plan.condition_number < peghole_ft_calib::POOR_CONDITION_NUMBER,
             "n = {n}: κ = {}",
             plan.condition_number
         );

@@ -1,5 +1,5 @@
 //! `geometry_msgs/msg/WrenchStamped` in plain CDR (XCDR1 little-endian), hand-rolled: the
-//! layout is fixed and small, see `shared/reference/mcap-logging.md` §5.1.
+//! layout is fixed and small, see docs/logging.md §5.1.
 
 /// Schema name: the ROS 2 type, which rosbag2 uses to find type support.
 pub const WRENCH_STAMPED_SCHEMA_NAME: &str = "geometry_msgs/msg/WrenchStamped";
@@ -179,7 +179,7 @@ impl<'a> Reader<'a> {
 mod tests {
     use super::*;
 
-    /// Golden vector of `shared/reference/mcap-logging.md` §5.1 (what `cdr 0.2.4` and Python
+    /// Golden vector of docs/logging.md §5.1 (what `cdr 0.2.4` and Python
     /// `mcap_ros2` produce): stamp 0, force (0.1, −0.2, −5.0), torque (0.01, 0.02, 0.0).
     const GOLDEN: [u8; 76] = [
         0x00, 0x01, 0x00, 0x00, 0x00, 0x00, 0x00, 0x00, 0x00, 0x00, 0x00, 0x00, 0x0a, 0x00, 0x00,

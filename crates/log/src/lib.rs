@@ -6,7 +6,7 @@
 //! by the [`Logger`], drains the queue into an [`mcap::Writer`] (zstd chunks, each written
 //! whole when it closes: at phase changes, after [`CHUNK_MAX_S`] of log or wall time, after
 //! [`CHUNK_MAX_BYTES`]; so a killed process loses at most the open chunk). Channels, each with a schema
-//! (`shared/reference/mcap-logging.md` §5):
+//! (docs/logging.md §5):
 //!
 //! | Topic | Schema (encoding) | Rate |
 //! |---|---|---|

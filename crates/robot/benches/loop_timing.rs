@@ -13,7 +13,7 @@
 //!
 //! Duration: `PEGHOLE_BENCH_SECS` per sensor (default 5 s; the figure is for 60 s).
 //! Sensors: `PEGHOLE_BENCH_SENSORS` (default `ati,ur,robotiq`), comma-separated.
-//! Run: `CARGO_TARGET_DIR=/work/target-bench PEGHOLE_BENCH_SECS=60 cargo bench --bench loop_timing`
+//! Run: `CARGO_TARGET_DIR=target-bench PEGHOLE_BENCH_SECS=60 cargo bench --bench loop_timing`
 
 use std::time::{Duration, Instant};
 

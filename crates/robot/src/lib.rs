@@ -61,9 +61,9 @@ mod realtime;
 
 pub use host_stall::{StallCause, classify_stall};
 pub use peghole_task::{Observation, Plant, PlantError};
+pub use peghole_ur_io::sensor::{FtReading, SensorError, SensorInfo, StreamCounts, WristSensor};
 pub use plant::{
     ConnectError, CountsSource, LatencyHistogram, LoopStats, RobotConfig, RobotPlant, SensorConfig,
     ft_stall_limit_s,
 };
 pub use realtime::{PreviousScheduling, RealtimeError, set_current_thread_fifo};
-pub use ur_io::sensor::{FtReading, SensorError, SensorInfo, StreamCounts, WristSensor};

@@ -4,12 +4,12 @@
 //! The model: setup (dashboard checks, the sensor's stream, RTDE negotiation, the program
 //! upload) runs on a tokio runtime inside the plant. The 500 Hz path then has no hop between
 //! threads: the RTDE connection is handed to the control thread as blocking sockets
-//! ([`ur_io::RtdeClient::into_blocking`]), so each state package wakes the thread that
+//! ([`peghole_ur_io::RtdeClient::into_blocking`]), so each state package wakes the thread that
 //! answers it straight from the kernel. `observe()` reads the next package, drains any
 //! backlog to the newest, pairs it with the sensor's newest reading (a [`WristSensor`]: an
 //! ATI box or a Robotiq URCap stream read by a task on the runtime, or the e-Series sensor's
 //! `ft_raw_wrench` from this very package) and checks both for staleness and faults; `command()` writes the `speedl` twist
-//! into the input registers of peghole's control program ([`ur_io::script::control_program`])
+//! into the input registers of peghole's control program ([`peghole_ur_io::script::control_program`])
 //! at once, from the same thread.
 //!
 //! Safety layers, outermost first: the controller-side RTDE watchdog stops the program if no
@@ -30,12 +30,12 @@ use std::time::{Duration, Instant};
 
 use peghole_spatial::{Twist, Wrench, ur_pose_to_isometry};
 use peghole_task::{Observation, Plant, PlantError};
-use ur_io::dashboard::{RobotMode, SafetyMode};
-use ur_io::netft::CountsPerUnit;
-use ur_io::rtde::{ControllerVersion, Recipe, RecipeError, Value};
-use ur_io::script::{self, ControlMode, ControlProgramParams};
-use ur_io::sensor::{RtdeFtSensor, SensorError, SensorInfo, StreamCounts, WristSensor};
-use ur_io::{
+use peghole_ur_io::dashboard::{RobotMode, SafetyMode};
+use peghole_ur_io::netft::CountsPerUnit;
+use peghole_ur_io::rtde::{ControllerVersion, Recipe, RecipeError, Value};
+use peghole_ur_io::script::{self, ControlMode, ControlProgramParams};
+use peghole_ur_io::sensor::{RtdeFtSensor, SensorError, SensorInfo, StreamCounts, WristSensor};
+use peghole_ur_io::{
     BlockingRtdeReader, BlockingRtdeWriter, ClientError, DashboardClient, NetFtClient, NetFtSensor,
     RobotiqSensor, RtdeClient, ScriptClient,
 };
@@ -104,8 +104,8 @@ impl SensorConfig {
     pub fn robotiq(host: impl Into<String>) -> Self {
         SensorConfig::Robotiq {
             host: host.into(),
-            stream_port: ur_io::robotiq::STREAM_PORT,
-            command_port: ur_io::robotiq::COMMAND_PORT,
+            stream_port: peghole_ur_io::robotiq::STREAM_PORT,
+            command_port: peghole_ur_io::robotiq::COMMAND_PORT,
         }
     }
 
@@ -257,7 +257,7 @@ fn input_names() -> Vec<String> {
 enum StateError {
     /// The payload does not match the recipe.
     #[error(transparent)]
-    Decode(#[from] ur_io::DecodeError),
+    Decode(#[from] peghole_ur_io::DecodeError),
     /// A field decoded to another type than the recipe's.
     #[error("RTDE field {field} has the wrong type")]
     WrongType {
@@ -441,15 +441,17 @@ fn inputs(
     counter: i32,
     xd: [f64; 6],
     a: f64,
-) -> ur_io::rtde::DataPackage {
+) -> peghole_ur_io::rtde::DataPackage {
     let mut values = vec![Value::Int32(mode.code()), Value::Int32(counter)];
     values.extend(xd.iter().map(|v| Value::Double(*v)));
     values.push(Value::Double(a));
     // The recipe is ours (input_names), so the values always fit it.
-    recipe.encode(&values).unwrap_or(ur_io::rtde::DataPackage {
-        recipe_id: Some(recipe.id),
-        payload: Vec::new(),
-    })
+    recipe
+        .encode(&values)
+        .unwrap_or(peghole_ur_io::rtde::DataPackage {
+            recipe_id: Some(recipe.id),
+            payload: Vec::new(),
+        })
 }
 
 impl RobotPlant {
@@ -575,12 +577,16 @@ impl RobotPlant {
                     },
                 ) => {
                     let counts = match counts {
-                        CountsSource::Http { port } => ur_io::fetch_counts_http(host, *port, t)
-                            .await
-                            .map_err(client("Net F/T configuration"))?,
-                        CountsSource::Tcp { port } => ur_io::fetch_counts_tcp(host, *port, t)
-                            .await
-                            .map_err(client("Net F/T READCALINFO"))?,
+                        CountsSource::Http { port } => {
+                            peghole_ur_io::fetch_counts_http(host, *port, t)
+                                .await
+                                .map_err(client("Net F/T configuration"))?
+                        }
+                        CountsSource::Tcp { port } => {
+                            peghole_ur_io::fetch_counts_tcp(host, *port, t)
+                                .await
+                                .map_err(client("Net F/T READCALINFO"))?
+                        }
                         CountsSource::Fixed(cpu) => cpu.clone(),
                     };
                     let ft = NetFtClient::connect(host, *rdt_port, counts)
@@ -678,7 +684,7 @@ impl RobotPlant {
                 if let (Sensor::Rtde(sensor), Some(w)) = (&mut sensor, s.ft_raw_wrench) {
                     sensor.push(w, s.arrival);
                 }
-                if s.runtime_state == ur_io::rtde::runtime_state::PLAYING {
+                if s.runtime_state == peghole_ur_io::rtde::runtime_state::PLAYING {
                     break;
                 }
                 if tokio::time::Instant::now() > deadline {
@@ -891,7 +897,7 @@ impl RobotPlant {
         loop {
             let (reply, arrival) = self.rtde.recv(timeout)?;
             match reply {
-                ur_io::rtde::Reply::Data(d) => {
+                peghole_ur_io::rtde::Reply::Data(d) => {
                     let peer = || self.config.robot_host.clone();
                     return RobotState::decode(&self.output_recipe, &d.payload, arrival).map_err(
                         |e| match e {
@@ -906,7 +912,7 @@ impl RobotPlant {
                         },
                     );
                 }
-                ur_io::rtde::Reply::Text(t) => {
+                peghole_ur_io::rtde::Reply::Text(t) => {
                     tracing::info!(peer = %self.config.robot_host, message = %t.message, "RTDE text message");
                 }
                 other => {
@@ -1020,7 +1026,7 @@ impl Plant for RobotPlant {
             });
         }
         if !self.stopped.load(Ordering::Relaxed)
-            && state.runtime_state != ur_io::rtde::runtime_state::PLAYING
+            && state.runtime_state != peghole_ur_io::rtde::runtime_state::PLAYING
         {
             return Err(PlantError::Fault {
                 source_name: "robot",

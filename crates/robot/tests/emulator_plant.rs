@@ -459,7 +459,7 @@ fn the_default_stall_limit_follows_the_sensors_rate() {
 fn the_e_series_sensor_is_refused_on_a_controller_without_ft_raw_wrench() {
     let e = start_with(EmulatorConfig {
         sensor: SensorKind::Ur,
-        controller_version: Some(ur_io::rtde::ControllerVersion {
+        controller_version: Some(peghole_ur_io::rtde::ControllerVersion {
             major: 5,
             minor: 8,
             bugfix: 0,

@@ -13,8 +13,8 @@
 
 use criterion::{Criterion, Throughput, criterion_group, criterion_main};
 use nalgebra::Vector3;
+use peghole_sim::{Sim, SimConfig};
 use peghole_spatial::Twist;
-use sim::{Sim, SimConfig};
 
 /// 1 mm above the entry + 25 mm + spring take-up, at 5 mm/s.
 const STEPS: u64 = 5500;
@@ -51,7 +51,7 @@ fn bench(c: &mut Criterion) {
 /// comparison in the README.
 fn bench_staves(c: &mut Criterion) {
     let mut config = SimConfig::reference_insertion();
-    config.geometry.bore_contact = sim::BoreContact::Staves;
+    config.geometry.bore_contact = peghole_sim::BoreContact::Staves;
     // Manifold clustering pays off for the stave compound's many adjacent contacts.
     config.solver.contact_clustering = true;
     let mut group = c.benchmark_group("sim/step");

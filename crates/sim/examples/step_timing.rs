@@ -4,8 +4,8 @@
 //! average.
 
 use nalgebra::Vector3;
+use peghole_sim::{Sim, SimConfig};
 use peghole_spatial::Twist;
-use sim::{Sim, SimConfig};
 
 /// Same as the bench: 1 mm above the entry + 25 mm + spring take-up, at 5 mm/s.
 const STEPS: u64 = 5500;
@@ -30,7 +30,7 @@ fn main() {
     let runs: u32 = args.next().and_then(|a| a.parse().ok()).unwrap_or(3);
     let mut config = SimConfig::reference_insertion();
     if args.next().as_deref() == Some("staves") {
-        config.geometry.bore_contact = sim::BoreContact::Staves;
+        config.geometry.bore_contact = peghole_sim::BoreContact::Staves;
         config.solver.contact_clustering = true;
     }
     if let Some(n) = std::env::var("PGS").ok().and_then(|v| v.parse().ok()) {

@@ -102,7 +102,7 @@ pub struct GeometryConfig {
     pub hole_depth_m: f64,
     /// Width (= height) of the 45° chamfer at the hole entry, m; 0 for a sharp rim.
     /// 0.5 mm is a typical machined break-edge and lets a peg that lands up to
-    /// chamfer + (D − d)/2 off-axis slide in (sim-rapier.md §4.4, §11.2).
+    /// chamfer + (D − d)/2 off-axis slide in (docs/contact.md §4.4, §11.2).
     pub chamfer_m: f64,
     /// How the bore's contacts are computed: `exact` (the round, chamfered bore's own contact
     /// generator: no facets, a handful of contacts) or `staves` (a compound of
@@ -110,10 +110,10 @@ pub struct GeometryConfig {
     pub bore_contact: BoreContact,
     /// Number of flat staves approximating the round bore with `bore_contact = "staves"`. The peg can sink
     /// R(1/cos(π/N) − 1) ≈ Rπ²/(2N²) further into a facet corner (3.8 µm at N = 128, 0.95 µm
-    /// at 256, against a 50 µm radial gap; sim-rapier.md §4.2); cost grows linearly with N.
+    /// at 256, against a 50 µm radial gap; docs/contact.md §4.2); cost grows linearly with N.
     pub bore_staves: u32,
     /// Thickness of the floor plate under the bore, m (≥ 3 mm keeps parry's EPA away from
-    /// thin-plate failures, sim-rapier.md §4.3).
+    /// thin-plate failures, docs/contact.md §4.3).
     pub wall_thickness_m: f64,
 }
 
@@ -150,7 +150,7 @@ pub struct ContactConfig {
     pub friction: f64,
     /// Natural frequency of rapier's soft contact, Hz. The contact acts as a spring
     /// k = m_eff·ω² (ω = 2πf), so a force F on effective mass m_eff penetrates
-    /// δ = F/(m_eff·ω²) (sim-rapier.md §3). 2 kHz on the ~1 kg tool gives 0.3 µm at 20 N,
+    /// δ = F/(m_eff·ω²) (docs/contact.md §3). 2 kHz on the ~1 kg tool gives 0.3 µm at 20 N,
     /// far below the 50 µm radial gap, and k ≫ the wrist compliance.
     pub stiffness_frequency_hz: f64,
     /// Damping ratio of the soft contact. rapier's default ζ = 10 is load-bearing: it makes
@@ -168,7 +168,7 @@ impl Default for ContactConfig {
     }
 }
 
-/// Time step and solver settings (sim-rapier.md §2 explains each departure from rapier's
+/// Time step and solver settings (docs/contact.md §2 explains each departure from rapier's
 /// defaults).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
@@ -189,21 +189,21 @@ pub struct SolverConfig {
     /// fell 10–26 % below Whitney's at ℓ/d 0.5–0.9 with 10 sweeps (50–90 % on a 16 mm peg);
     /// the 25 mm peg converged with 15–20 in the cases tried, the 16 mm peg of
     /// `tests/whitney.rs` needs 30–40. The wrist is an explicit force, so the joint-spring
-    /// pitfall of sim-rapier.md §7 does not arise.
+    /// pitfall of docs/contact.md §7 does not arise.
     pub pgs_iterations: u32,
     /// Contact prediction distance, m: contacts closer than this are tracked speculatively.
     /// It must exceed the distance the peg moves in one step (5 µm at 5 mm/s) with margin,
     /// but a value above the 50 µm gap makes every stave around a centred peg a contact.
     pub prediction_distance_m: f64,
     /// rapier's `length_unit`, m: scales its slop, velocity caps and thresholds; 1 cm
-    /// matches a 25 mm part (sim-rapier.md §2).
+    /// matches a 25 mm part (docs/contact.md §2).
     pub length_unit_m: f64,
-    /// Merge manifolds with normals within ~5° before the solver (sim-rapier.md §2). Off by
+    /// Merge manifolds with normals within ~5° before the solver (docs/contact.md §2). Off by
     /// default: the exact bore's contact patch points each carry their own normal and a
     /// warm start matched by position, which clustering would re-match at the prediction
     /// distance (the floor test then settles 5 % off). For `bore_contact = "staves"` it cuts
     /// the adjacent staves' contacts to a few clusters, ~1.3× faster at equal two-point
-    /// accuracy; sim-rapier.md measured it 7–21 % low on force at ℓ/d ≈ 0.9.
+    /// accuracy; docs/contact.md measured it 7–21 % low on force at ℓ/d ≈ 0.9.
     pub contact_clustering: bool,
 }
 
@@ -369,7 +369,7 @@ pub struct InitialConfig {
     /// 0.4 mm lands the peg on the 0.5 mm chamfer (entry needs |ε₀| < 0.05 mm without one).
     pub lateral_error_in_base_m: [f64; 2],
     /// Tilt θ₀ of the peg axis from the hole axis, rad (rotation about the tip). The default
-    /// 1.5° exceeds the wedging-free limit c/μ ≈ 0.76° (sim-rapier.md §11.3): the orientation
+    /// 1.5° exceeds the wedging-free limit c/μ ≈ 0.76° (docs/contact.md §11.3): the orientation
     /// adjustment has work to do.
     pub tilt_rad: f64,
     /// Direction of the tilt axis in the entry plane, rad from its x direction.

@@ -12,14 +12,14 @@
 //! the conditioning of the rows. Without rapier's pipeline around a one-body problem, a step
 //! costs the contact generation and a few 6×6 factorisations.
 //!
-//! The model is rapier 0.36's TGS-soft contact with Coulomb friction (sim-rapier.md §2–3),
+//! The model is rapier 0.36's TGS-soft contact with Coulomb friction (docs/contact.md §2–3),
 //! step for step, per substep h = dt/substeps:
 //! 1. the wrist spring's impulse (held over the step, as rapier's `add_force`) and the last
 //!    relax sweep's friction impulses (rapier's warm start) are applied;
 //! 2. the *biased* solve, normals only (rapier's `friction_in_bias_pass` is off), converged: a
 //!    penetrating point (dist ≤ 0) is rapier's soft constraint at its fixed point,
 //!    `λ = max(0, −(m_eff/cfm)(v_n + b))`, `b = clamp(dist·erp/h, −v_max, 0)` (steady state
-//!    δ = F/(m_eff·ω²), sim-rapier.md §3); a separated (speculative) point is rigid,
+//!    δ = F/(m_eff·ω²), docs/contact.md §3); a separated (speculative) point is rigid,
 //!    `v_n ≥ −dist/h`, here a stiff row `λ = −K·m_eff·(v_n + dist/h)` (K = [`RIGID_GAIN`]);
 //! 3. the pose is integrated with that velocity about the centre of mass;
 //! 4. the *relax* pass (rapier's one stabilisation sweep, kept as one Gauss–Seidel sweep:

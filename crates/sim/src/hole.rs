@@ -1,4 +1,4 @@
-//! The hole block as a compound of N convex staves (sim-rapier.md §4.3) and a floor plate, in
+//! The hole block as a compound of N convex staves (docs/contact.md §4.3) and a floor plate, in
 //! the hole frame {H} (origin at the entry centre, z down the bore axis, material at z > 0).
 //!
 //! Each stave is a prism whose inner profile, in the (radial, axial) plane at its azimuth, is

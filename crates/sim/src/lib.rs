@@ -1,7 +1,7 @@
 //! Peg-in-hole contact simulator: a UR `speedl` plant holding a compliant tool with a
 //! cylindrical peg over a 0.1 mm-clearance blind hole, read through a wrist F/T sensor.
 //!
-//! The model (see `/shared/reference/sim-rapier.md` for the rapier facts it rests on):
+//! The model (see docs/contact.md for the rapier facts it rests on):
 //! - **Robot**: the flange is kinematic and follows a `speedl` model — a pure delay T_d,
 //!   a first-order lag T_R and an acceleration limit (paper Fig. 4).
 //! - **Wrist compliance**: a 6-DoF spring-damper between the flange and a dynamic tool body
@@ -43,7 +43,7 @@
 //! Cost: see the README's measured performance (`benches/step.rs`).
 //!
 //! ```
-//! use sim::{Sim, SimConfig};
+//! use peghole_sim::{Sim, SimConfig};
 //! use peghole_spatial::Twist;
 //! use nalgebra::Vector3;
 //!

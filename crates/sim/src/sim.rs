@@ -166,10 +166,10 @@ impl Sim {
             contact_softness: contact,
             static_contact_softness: contact,
             // Recycled manifolds freeze until the pose drifts by 5 cm × length_unit: a
-            // tilted peg then stalls on the rim (sim-rapier.md §2).
+            // tilted peg then stalls on the rim (docs/contact.md §2).
             contact_recycling: false,
             contact_clustering: s.contact_clustering,
-            // Simplified friction under-reports the insertion force 4× (sim-rapier.md §2).
+            // Simplified friction under-reports the insertion force 4× (docs/contact.md §2).
             friction_model: FrictionModel::Coulomb,
             length_unit: s.length_unit_m,
             normalized_prediction_distance: s.prediction_distance_m / s.length_unit_m,
@@ -221,7 +221,7 @@ impl Sim {
                     to_glam(&principal),
                 ))
                 .gravity_scale(0.0)
-                // A peg creeping at mm/s is below rapier's sleep threshold (sim-rapier.md §8).
+                // A peg creeping at mm/s is below rapier's sleep threshold (docs/contact.md §8).
                 .can_sleep(false),
         );
         // Rapier cylinders are Y-up: turn the axis onto the tool z.

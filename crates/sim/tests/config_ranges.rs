@@ -2,7 +2,7 @@
 //! documented maximum, with an error naming the key (`bore_staves = 1000000000` used to abort
 //! the process on a 72 GB allocation).
 
-use sim::{SimConfig, SimError};
+use peghole_sim::{SimConfig, SimError};
 
 fn refused(edit: impl FnOnce(&mut SimConfig), key: &str) {
     let mut c = SimConfig::default();

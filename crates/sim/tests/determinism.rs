@@ -1,8 +1,8 @@
 //! Same scenario and seed → bit-identical run (rapier `issue_868_same_machine_determinism`).
 
 use nalgebra::Vector3;
+use peghole_sim::{Sim, SimConfig};
 use peghole_spatial::Twist;
-use sim::{Sim, SimConfig};
 
 /// Bits of everything a run reports over the default insertion's first 400 ms: descent onto
 /// the chamfer with a small rotation command, sensor noise on.

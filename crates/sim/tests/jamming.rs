@@ -1,4 +1,4 @@
-//! Compliance centre and jamming (Whitney 1982; sim-rapier.md §11.4, acceptance test 6): a
+//! Compliance centre and jamming (Whitney 1982; docs/contact.md §11.4, acceptance test 6): a
 //! support whose compliance centre sits far above the tip turns the lateral contact force into
 //! a moment that leaves the two-point sliding region — the peg jams at the entrance; with the
 //! centre at the tip (RCC principle) it slides in.

@@ -1,10 +1,10 @@
-//! Resting penetration against the configured contact stiffness (sim-rapier.md §3, acceptance
+//! Resting penetration against the configured contact stiffness (docs/contact.md §3, acceptance
 //! test 1): rapier's soft contact is a spring k = m_eff·ω², so a steady force F penetrates
 //! δ = F/(m_eff·ω²); and δ must stay far below the 50 µm radial gap at the task's largest force.
 
 use nalgebra::Vector3;
+use peghole_sim::{Sim, SimConfig};
 use peghole_spatial::Twist;
-use sim::{Sim, SimConfig};
 
 /// Press the aligned, centred peg onto the hole floor until the axial wrist spring carries
 /// `force_n`, hold still, and return (contact force N, penetration m, contact points).
@@ -52,7 +52,7 @@ fn floor_scene() -> SimConfig {
 }
 
 /// Effective mass of one cap contact point along the axis: 1/(1/m + |r×n|²/I), with r from
-/// the centre of mass to a point on the rim (radius ρ, lateral lever ρ) (sim-rapier.md §3).
+/// the centre of mass to a point on the rim (radius ρ, lateral lever ρ) (docs/contact.md §3).
 fn cap_point_effective_mass(c: &SimConfig) -> f64 {
     let rho = 0.5 * c.geometry.peg_diameter_m;
     let i_lateral = c.tool.principal_inertia_kg_m2[0];
@@ -67,7 +67,7 @@ fn resting_penetration_matches_contact_stiffness() {
         let (force, penetration, points) = press_on_floor(&config, 20.0);
         let omega = 2.0 * std::f64::consts::PI * frequency_hz;
         // rapier solves each contact point as its own soft constraint, k_i = m_eff,i·ω²; the
-        // flat cap gives parry's square feature (4 rim points, sim-rapier.md §4.1), all at the
+        // flat cap gives parry's square feature (4 rim points, docs/contact.md §4.1), all at the
         // same depth, so F = δ·Σk_i.
         assert_eq!(points, 4, "cap-on-floor contact points");
         let stiffness = points as f64 * cap_point_effective_mass(&config) * omega * omega;

@@ -4,8 +4,8 @@
 //! staves of `hole.rs` keep every contact shallow.
 
 use nalgebra::Vector3;
+use peghole_sim::{Sim, SimConfig};
 use peghole_spatial::Twist;
-use sim::{Sim, SimConfig};
 
 #[test]
 fn default_descent_onto_the_chamfer_never_sinks_into_the_wall() {

@@ -2,9 +2,9 @@
 //! (teleports for calibration, commands, nominal frames).
 
 use nalgebra::{Isometry3, Translation3, UnitQuaternion, Vector3};
+use peghole_sim::{Sim, SimConfig, SimError};
 use peghole_spatial::Twist;
 use peghole_spatial::Wrench;
-use sim::{Sim, SimConfig, SimError};
 
 /// Mean of `n` static readings at the current pose.
 fn mean_reading(sim: &mut Sim, n: usize) -> Wrench {

@@ -7,8 +7,8 @@ use std::alloc::{GlobalAlloc, Layout, System};
 use std::sync::atomic::{AtomicUsize, Ordering};
 
 use nalgebra::Vector3;
+use peghole_sim::{Sim, SimConfig};
 use peghole_spatial::Twist;
-use sim::{Sim, SimConfig};
 
 struct Counting;
 

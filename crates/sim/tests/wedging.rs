@@ -1,4 +1,4 @@
-//! Wedging (Whitney 1982; sim-rapier.md §11.3, acceptance test 7). Two-point contact begins at
+//! Wedging (Whitney 1982; docs/contact.md §11.3, acceptance test 7). Two-point contact begins at
 //! ℓ₂ ≈ (D − d)/θ₀. If ℓ₂ < μd, the line joining the rim contact and the tip contact lies
 //! inside both friction cones (it leans ℓ/D from the contact normals), so the two contact forces
 //! can point at each other and hold the peg with nothing applied: it is wedged. The criterion
@@ -6,7 +6,7 @@
 //!
 //!   wedging possible ⇔ θ₀ > (D − d)/(μd), i.e. c = (D − d)/d
 //!
-//! (sim-rapier.md §11.3 writes c = (D − d)/D; the two differ by D/d = 1.004).
+//! (docs/contact.md §11.3 writes c = (D − d)/D; the two differ by D/d = 1.004).
 //!
 //! The test drives the peg into two-point contact with a rotationally stiff support
 //! (500 N·m/rad about the tip, so the contact is squeezed), pushes 0.3 s further, then moves the
@@ -22,8 +22,8 @@
 mod common;
 
 use nalgebra::Vector3;
+use peghole_sim::{Diagnostics, Sim};
 use peghole_spatial::Twist;
-use sim::{Diagnostics, Sim};
 
 use common::{DESCENT_M_PER_S, tip_loads, two_point_insertion_force, whitney_scene};
 

@@ -1,4 +1,4 @@
-//! Two-point contact against Whitney's quasi-static theory (Whitney 1982; sim-rapier.md
+//! Two-point contact against Whitney's quasi-static theory (Whitney 1982; docs/contact.md
 //! §11.4–11.6) over ℓ/d = 0.3–0.9: the geometry ℓ sin θ + d cos θ = D fixes the tilt, and the
 //! insertion force is the two-point sliding equilibrium
 //! ([`common::two_point_insertion_force`]: Whitney's force and moment balance with the exact
@@ -19,7 +19,7 @@
 
 mod common;
 
-use sim::{BoreContact, SimConfig};
+use peghole_sim::{BoreContact, SimConfig};
 
 use common::{
     descend, mean_in_depth_bin, tip_loads, two_point_insertion_force, two_point_tilt,
@@ -64,7 +64,7 @@ fn check_case(
             (centre - BIN_HALF_WIDTH) * peg_d,
             (centre + BIN_HALF_WIDTH) * peg_d,
         );
-        let mean = |f: &dyn Fn(&sim::Diagnostics) -> f64| {
+        let mean = |f: &dyn Fn(&peghole_sim::Diagnostics) -> f64| {
             mean_in_depth_bin(&samples, lo, hi, f).expect("the descent crosses every bin")
         };
         let tilt = mean(&|s| s.tilt_rad);

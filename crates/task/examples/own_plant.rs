@@ -17,9 +17,9 @@
 
 use std::process::ExitCode;
 
-use admittance::AdmittanceConfig;
-use ft_calib::Calibration;
 use nalgebra::{Isometry3, Translation3, UnitQuaternion, Vector3};
+use peghole_admittance::AdmittanceConfig;
+use peghole_ft_calib::Calibration;
 use peghole_spatial::{Twist, Wrench};
 use peghole_task::{
     InsertionSetup, Observation, Phase, Plant, PlantError, RunSink, Severity, TaskConfig,

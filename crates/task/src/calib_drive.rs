@@ -2,7 +2,7 @@
 //! pose still, average the raw readings, and hand the static samples to `ft-calib`.
 //!
 //! This is what `peghole calibrate --robot` runs over the wire, and it runs unchanged on the
-//! simulator. The plan (`ft_calib::plan_poses`) is taken *relative to the orientation the arm
+//! simulator. The plan (`peghole_ft_calib::plan_poses`) is taken *relative to the orientation the arm
 //! starts in*: pose 0 is the start, the others tilt the tool by up to 60° and turn it about its
 //! own axis by up to ±90°, with the flange position held (after an optional straight lift).
 //! Park the arm tool-down, with nothing within a tool length of it in any direction.
@@ -16,8 +16,8 @@
 
 use std::sync::atomic::{AtomicBool, Ordering};
 
-use ft_calib::Sample;
 use nalgebra::{Isometry3, UnitQuaternion, Vector3};
+use peghole_ft_calib::Sample;
 use peghole_spatial::{Twist, Wrench};
 
 use crate::plant::{Observation, Plant, PlantError};
@@ -46,7 +46,7 @@ impl CalibPhase {
 /// How the arm is driven through the plan.
 #[derive(Debug, Clone, PartialEq)]
 pub struct DriveOptions {
-    /// Orientations in the plan (`ft_calib::plan_poses`), the start included.
+    /// Orientations in the plan (`peghole_ft_calib::plan_poses`), the start included.
     pub poses: usize,
     /// Straight lift along {B} +z before the first pose (and back down at the end), m.
     pub lift_m: f64,
@@ -149,7 +149,7 @@ pub enum DriveError {
     Invalid(String),
     /// The pose plan could not be made.
     #[error("pose plan: {0}")]
-    Plan(#[from] ft_calib::CalibError),
+    Plan(#[from] peghole_ft_calib::CalibError),
     /// The plant faulted (stream stall, sensor or robot fault, lost connection, Ctrl-C).
     #[error("{phase}: {source}")]
     Plant {
@@ -206,7 +206,7 @@ const STALE_CYCLES_FACTOR: usize = 10;
 /// One static sample and where it was taken.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct DrivenSample {
-    /// The sample for `ft_calib::fit` (measured orientation, mean raw reading).
+    /// The sample for `peghole_ft_calib::fit` (measured orientation, mean raw reading).
     pub sample: Sample,
     /// The measured flange pose at the middle of the averaging window.
     pub base_from_flange: Isometry3<f64>,
@@ -235,7 +235,7 @@ pub fn targets(
     position: Vector3<f64>,
     poses: usize,
 ) -> Result<Vec<Isometry3<f64>>, DriveError> {
-    let plan = ft_calib::plan_poses(poses)?;
+    let plan = peghole_ft_calib::plan_poses(poses)?;
     let rotations: Vec<UnitQuaternion<f64>> = plan
         .flange_rotation_vectors_in_base
         .iter()

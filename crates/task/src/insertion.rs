@@ -10,7 +10,7 @@
 //!    approach into a stiff contact does. Here the speed is chosen so the overshoot stays small.
 //! 2. **Orientation adjustment** — the admittance controller (paper eq. 22, compliance at the
 //!    peg tip) takes over with F_d = 10 N along +z_tool: contact torques about the tip rotate the
-//!    peg parallel to the hole. Whitney's quasi-static analysis (sim-rapier.md §11) is why the
+//!    peg parallel to the hole. Whitney's quasi-static analysis (docs/contact.md §11) is why the
 //!    compliance centre must be the tip: a centre far above it turns lateral contact forces into a
 //!    moment that leaves the jamming parallelogram.
 //! 3. **Insertion** — the same controller keeps pushing with F_d; the phase only changes name
@@ -25,8 +25,8 @@
 //! nominal hole frame), so it includes the wrist's elastic deflection exactly as it would on the
 //! robot.
 
-use admittance::{AdmittanceController, ControlInput, ControlOutput, Setpoint};
 use nalgebra::{Isometry3, Vector3};
+use peghole_admittance::{AdmittanceController, ControlInput, ControlOutput, Setpoint};
 use peghole_spatial::{Twist, Wrench};
 use serde::{Deserialize, Serialize};
 
@@ -47,7 +47,7 @@ pub struct TaskConfig {
     /// During the approach the tool axis is turned toward the taught hole axis at this rate
     /// (angular velocity = gain × the axis-angle error, rotating about the tip), 1/s; 0
     /// disables it. The paper's approach is position control that leaves "a small pose
-    /// error"; Whitney's wedging condition (sim-rapier.md §11.3) asks for a tilt below
+    /// error"; Whitney's wedging condition (docs/contact.md §11.3) asks for a tilt below
     /// c/μ ≈ 0.76° (μ = 0.3) before two-point contact. 2/s takes a few-degree error below 0.2°
     /// within the ~1 s approach; tilt the task cannot see (a grasp error) is still the
     /// admittance's job.
@@ -366,7 +366,7 @@ pub enum Failure {
         over_force: bool,
     },
     /// The stuck peg is held by a two-point contact: large tip torque and lateral force near
-    /// the entry (Whitney's wedging, sim-rapier.md §11.3). A heuristic label: stuck with the
+    /// the entry (Whitney's wedging, docs/contact.md §11.3). A heuristic label: stuck with the
     /// tip torque above `settled_torque_nm` and the lateral force above
     /// `settled_lateral_force_n`; otherwise a stuck peg is [`Failure::Jammed`].
     #[error(
@@ -1155,12 +1155,13 @@ impl<C: ContactController> Task<C> {
     }
 }
 
-fn controller_abort(fault: &admittance::Fault) -> Failure {
+fn controller_abort(fault: &peghole_admittance::Fault) -> Failure {
     Failure::ControllerAbort {
         detail: fault.to_string(),
         over_force: matches!(
             fault,
-            admittance::Fault::ForceLimit { .. } | admittance::Fault::TorqueLimit { .. }
+            peghole_admittance::Fault::ForceLimit { .. }
+                | peghole_admittance::Fault::TorqueLimit { .. }
         ),
     }
 }
@@ -1200,7 +1201,7 @@ mod tests {
             let fault = self
                 .fail_after_steps
                 .is_some_and(|n| self.steps > n)
-                .then_some(admittance::Fault::ForceLimit {
+                .then_some(peghole_admittance::Fault::ForceLimit {
                     force_n: 120.0,
                     limit_n: 100.0,
                 });

@@ -3,18 +3,18 @@
 //!
 //! The model: a [`Plant`] delivers one [`Observation`] per control cycle (flange pose, raw F/T
 //! reading) and takes a `speedl` [`Twist`](peghole_spatial::Twist). The loop ([`run_task`],
-//! [`run_insertion`]) compensates the raw reading with an `ft_calib::Calibration` (paper
+//! [`run_insertion`]) compensates the raw reading with an `peghole_ft_calib::Calibration` (paper
 //! eqs. 20–21), steps the [`Task`] — approach at a fixed speed, then the paper's admittance
 //! controller through orientation adjustment and insertion — sends the command and reports the
 //! cycle to a [`RunSink`]. The same code drives the rapier simulator, the wire-level emulator
 //! and a real UR arm; the task never knows which. [`calib_drive`] drives any plant through a
-//! pose plan and returns static samples for `ft_calib::fit`.
+//! pose plan and returns static samples for `peghole_ft_calib::fit`.
 //!
 //! Synchronous and single-threaded: no async runtime, no simulator, no sockets. The loop reads
 //! the wall clock only to report how long it ran.
 //!
 //! ```
-//! use admittance::{AdmittanceConfig, AdmittanceController};
+//! use peghole_admittance::{AdmittanceConfig, AdmittanceController};
 //! use nalgebra::{Isometry3, Translation3, UnitQuaternion, Vector3};
 //! use peghole_spatial::Wrench;
 //! use peghole_task::{Observation, Phase, Task, TaskConfig, TaskGeometry};

@@ -10,9 +10,9 @@
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::Instant;
 
-use admittance::{AdmittanceConfig, AdmittanceController};
-use ft_calib::{Calibration, Wrench};
 use nalgebra::Isometry3;
+use peghole_admittance::{AdmittanceConfig, AdmittanceController};
+use peghole_ft_calib::{Calibration, Wrench};
 use serde::Serialize;
 
 use crate::insertion::{
@@ -139,7 +139,7 @@ pub struct RunError {
 pub enum InsertionError {
     /// The controller configuration was refused (e.g. for this plant's period).
     #[error("building the controller: {0}")]
-    Controller(#[from] admittance::ConfigError),
+    Controller(#[from] peghole_admittance::ConfigError),
     /// The loop stopped on a plant error (the arm has been stopped).
     #[error(transparent)]
     Run(#[from] RunError),

@@ -1,5 +1,5 @@
 //! Dashboard server (TCP 29999): one text line per command, one line per reply
-//! (protocols.md §3, ur_rtde `src/dashboard_client.cpp`).
+//! (docs/protocols.md §3, ur_rtde `src/dashboard_client.cpp`).
 
 use crate::error::DecodeError;
 
@@ -101,7 +101,7 @@ impl DashboardCommand {
 /// without a newline is refused instead of buffered.
 pub const MAX_LINE_LEN: usize = 4096;
 
-/// `robot_mode` (RTDE) and the dashboard `robotmode` reply (protocols.md §1.6).
+/// `robot_mode` (RTDE) and the dashboard `robotmode` reply (docs/protocols.md §1.6).
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum RobotMode {
     /// −1.
@@ -174,7 +174,7 @@ impl RobotMode {
     }
 }
 
-/// `safety_mode` (RTDE) and the dashboard `safetymode` reply (protocols.md §1.6).
+/// `safety_mode` (RTDE) and the dashboard `safetymode` reply (docs/protocols.md §1.6).
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum SafetyMode {
     /// 1: the only mode in which a run may continue.

@@ -26,7 +26,7 @@
 //! All binary fields are big-endian (RTDE guide; Net F/T manual).
 //!
 //! ```
-//! use ur_io::rtde::{ProtocolVersion, Request};
+//! use peghole_ur_io::rtde::{ProtocolVersion, Request};
 //!
 //! // A v2 protocol request, byte for byte as URCL's test expects it.
 //! let mut bytes = Vec::new();

@@ -2,7 +2,7 @@
 //! configuration page, sans-I/O.
 //!
 //! Sources: ATI Net F/T manual 9620-05, RDT chapter; netft-cpp `protocol.cpp`, `status.cpp`,
-//! `xml_config.cpp` (protocols.md §6–7). All integers are big-endian.
+//! `xml_config.cpp` (docs/protocols.md §6–7). All integers are big-endian.
 
 use crate::error::DecodeError;
 use crate::rtde::Reader;
@@ -253,7 +253,7 @@ impl RdtRecord {
     }
 }
 
-/// Counts per force and torque unit, and the units (protocols.md §7).
+/// Counts per force and torque unit, and the units (docs/protocols.md §7).
 #[derive(Debug, Clone, PartialEq)]
 pub struct CountsPerUnit {
     /// Counts per force unit (`cfgcpf`), > 0.
@@ -683,7 +683,7 @@ mod tests {
 
     #[test]
     fn golden_requests() {
-        // protocols.md §6.1: start infinite and bias.
+        // docs/protocols.md §6.1: start infinite and bias.
         let start = [0x12, 0x34, 0x00, 0x02, 0, 0, 0, 0];
         let r = RdtRequest::decode(&start).expect("start decodes");
         assert_eq!(
@@ -808,7 +808,7 @@ mod tests {
         };
         let cpu = parse_netftapi2(&render_netftapi2(&page)).expect("own page parses");
         assert_eq!(cpu, CountsPerUnit::si(1e6, 1e6));
-        // Real sample, Gamma SI-330-30 firmware 2.2.59 (protocols.md §7.1), in lbf.
+        // Real sample, Gamma SI-330-30 firmware 2.2.59 (docs/protocols.md §7.1), in lbf.
         let real = "<netft><cfgcpf>1000000</cfgcpf><cfgcpt>1000000</cfgcpt><scfgfu>lbf</scfgfu><scfgtu>lbf-in</scfgtu></netft>";
         let c = parse_netftapi2(real).expect("real sample parses");
         assert!((c.to_si(&[1_000_000, 0, 0, 0, 0, 0])[0] - 4.448_221_615_260_5).abs() < 1e-12);

@@ -1,7 +1,7 @@
 //! The primary/secondary client interface (TCP 30001/30002): the messages a controller pushes
 //! to every client, sans-I/O.
 //!
-//! Two messages are modelled (protocols.md §5), the subset urx reads:
+//! Two messages are modelled (docs/protocols.md §5), the subset urx reads:
 //! - the **version message** (type 20, robot-message type 3), sent once on connect;
 //! - the **robot state** (type 16) at 10 Hz, with the robot-mode (0), joint (1),
 //!   cartesian-info (4) and masterboard (3) sub-packages in their CB3.2+/e-Series layouts.
@@ -517,7 +517,7 @@ mod tests {
     fn robot_state_has_urx_sizes_and_round_trips() {
         let mut out = Vec::new();
         state().encode(&mut out);
-        // 5 + robot mode 46 + joints 251 + cartesian 101 + masterboard 68 (protocols.md §5).
+        // 5 + robot mode 46 + joints 251 + cartesian 101 + masterboard 68 (docs/protocols.md §5).
         assert_eq!(out.len(), 5 + 46 + 251 + 101 + 68);
         assert_eq!(&out[..5], &[0, 0, 1, 215, 16], "size 471, type 16");
         // The robot-mode sub-package: size 46, type 0, then the µs timestamp.

@@ -15,7 +15,7 @@
 //! is documented, so none is expected.
 //!
 //! ```
-//! use ur_io::robotiq::{TupleFramer, encode_tuple};
+//! use peghole_ur_io::robotiq::{TupleFramer, encode_tuple};
 //!
 //! let mut bytes = Vec::new();
 //! encode_tuple(&[1.0, -2.5, 9.81, 0.01, -0.02, 0.0], &mut bytes);

@@ -540,7 +540,7 @@ fn names_to_text(names: &[String]) -> String {
 }
 
 /// Splits a comma-separated list, dropping empty items: ur_rtde ends every list with a comma
-/// (`src/rtde.cpp:137,156`, protocols.md §1.7 rule 1).
+/// (`src/rtde.cpp:137,156`, docs/protocols.md §1.7 rule 1).
 fn split_names(bytes: &[u8], what: &'static str) -> Result<Vec<String>, DecodeError> {
     let text = std::str::from_utf8(bytes).map_err(|e| DecodeError::BadText {
         what,
@@ -828,7 +828,7 @@ impl Reply {
     }
 
     /// Appends the whole package (header included). Type lists never end with a comma
-    /// (`rtde.py` would parse the empty item as a type, protocols.md §1.7 rule 1).
+    /// (`rtde.py` would parse the empty item as a type, docs/protocols.md §1.7 rule 1).
     pub fn encode(&self, out: &mut Vec<u8>) {
         use package_type as t;
         match self {
@@ -1085,7 +1085,7 @@ mod tests {
         r
     }
 
-    // Golden vectors: protocols.md §1.3, from URCL tests/test_rtde_*.cpp.
+    // Golden vectors: docs/protocols.md §1.3, from URCL tests/test_rtde_*.cpp.
     #[test]
     fn golden_protocol_version() {
         let r = roundtrip_request(&hex("00 05 56 00 02"), ProtocolVersion::V1);

@@ -1,5 +1,5 @@
 //! RTDE variable names and their types (the subset of URCL `src/rtde/data_package.cpp`
-//! `g_type_list` that peghole, ur_rtde and `rtde.py` use; protocols.md §1.5).
+//! `g_type_list` that peghole, ur_rtde and `rtde.py` use; docs/protocols.md §1.5).
 
 use crate::rtde::DataType;
 

@@ -1,7 +1,7 @@
 //! URScript for the script ports (30001–30003): peghole's velocity-streaming control program,
 //! one-line `speedl`/`stopl`, and a parser for both (the emulator's side).
 //!
-//! The control program follows protocols.md §2.3 pattern 2: it is uploaded once, then loops
+//! The control program follows docs/protocols.md §2.3 pattern 2: it is uploaded once, then loops
 //! `speedl(xd, a, t=T)` with `xd` read from RTDE input registers, so a new setpoint takes
 //! effect within one period T. `rtde_set_watchdog` on the mode register stops the program
 //! (and so the arm) when the PC stops sending, which is the controller-side half of the stall
@@ -159,7 +159,7 @@ pub fn stopl_line(a: f64) -> String {
     format!("stopl({})\n", fmt_f64(a))
 }
 
-/// What a received script is (protocols.md §2.4).
+/// What a received script is (docs/protocols.md §2.4).
 #[derive(Debug, Clone, PartialEq)]
 pub enum Program {
     /// peghole's control program, recognised by its marker, with its parameters.

@@ -17,7 +17,7 @@
 //!
 //! ```
 //! use std::time::Instant;
-//! use ur_io::sensor::{FtReading, SensorError, SensorInfo, WristSensor};
+//! use peghole_ur_io::sensor::{FtReading, SensorError, SensorInfo, WristSensor};
 //!
 //! /// A sensor read by the user's own driver, here a stand-in that always reads 1 kg hanging
 //! /// along +z.

@@ -1,9 +1,9 @@
 //! Property tests of the sans-I/O codecs: encode → decode is the identity, and arbitrary
 //! bytes never panic a decoder.
 
+use peghole_ur_io::netft::{FtStatus, RdtCommand, RdtRecord, RdtRequest};
+use peghole_ur_io::rtde::{DataType, ProtocolVersion, Recipe, Reply, Request, Value};
 use proptest::prelude::*;
-use ur_io::netft::{FtStatus, RdtCommand, RdtRecord, RdtRequest};
-use ur_io::rtde::{DataType, ProtocolVersion, Recipe, Reply, Request, Value};
 
 fn name() -> impl Strategy<Value = String> {
     "[a-z_][a-z0-9_]{0,30}"
@@ -104,7 +104,7 @@ proptest! {
         }
         let _ = RdtRecord::decode_datagram(&bytes);
         let _ = RdtRequest::decode(&bytes);
-        let _ = ur_io::script::classify(&String::from_utf8_lossy(&bytes));
+        let _ = peghole_ur_io::script::classify(&String::from_utf8_lossy(&bytes));
         let recipe = Recipe { id: 1, fields: vec![("x".into(), DataType::Vector6d)] };
         let _ = recipe.decode(&bytes);
     }

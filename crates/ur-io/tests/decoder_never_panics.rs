@@ -2,17 +2,17 @@
 //! interface, READCALINFO, the `/netftapi2.xml` page and its HTTP reply, dashboard replies.
 //! Arbitrary bytes, and valid messages with bytes flipped, give `Ok` or an error.
 
-use proptest::prelude::*;
-use ur_io::dashboard::{DashboardCommand, RobotMode, SafetyMode, reply_is_true};
-use ur_io::netft::{
+use peghole_ur_io::dashboard::{DashboardCommand, RobotMode, SafetyMode, reply_is_true};
+use peghole_ur_io::netft::{
     CalInfo, FtStatus, NetFtPage, parse_http_reply, parse_netftapi2, render_netftapi2,
 };
-use ur_io::primary::{JointData, RobotState, VersionMessage};
+use peghole_ur_io::primary::{JointData, RobotState, VersionMessage};
+use proptest::prelude::*;
 
 fn valid_state() -> Vec<u8> {
     let mut out = Vec::new();
     RobotState {
-        mode: ur_io::primary::RobotModeData {
+        mode: peghole_ur_io::primary::RobotModeData {
             timestamp_us: 1,
             connected: true,
             real_robot_enabled: true,

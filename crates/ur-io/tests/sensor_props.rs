@@ -5,11 +5,11 @@
 
 use std::time::Instant;
 
-use proptest::prelude::*;
-use ur_io::robotiq::{
+use peghole_ur_io::robotiq::{
     MAX_ABS_FORCE_N, MAX_ABS_TORQUE_NM, MAX_TUPLE_LEN, TupleFramer, decode_tuple, encode_tuple,
 };
-use ur_io::sensor::{RtdeFtSensor, WristSensor};
+use peghole_ur_io::sensor::{RtdeFtSensor, WristSensor};
+use proptest::prelude::*;
 
 fn plausible(w: &[f64; 6]) -> bool {
     w.iter().enumerate().all(|(k, v)| {

@@ -10,7 +10,7 @@
 //!   into `K`, so `K` there is really a damper (N·s/m); its step error is `B/(B + K)`, eq. (26).
 //! - [`Model::Spring`] (default): the environment is a spring, velocity integrates to position,
 //!   `s(Ms + B)(T_R s + 1)(T_d s + 1)(T_F s + 1) + K_env` (`K_env` in N/m); step error 0. See
-//!   ERRATA ("Closed loop").
+//!   docs/method.md ("Closed loop").
 //!
 //! Both polynomials model the delay as a first-order lag, as the paper does; the Routh array and
 //! `k_env_max` refer to them. The margins keep the delay exact, `e^{−T_d s}`, on the open loop

@@ -3,8 +3,8 @@
 //! and synthetic sets that exercise every model, the robust pass and a tilted base.
 
 use super::{Rng, full_truth, samples};
-use ft_calib::{Calibration, FitOptions, Model, Sample, Wrench};
 use nalgebra::{UnitQuaternion, Vector3};
+use peghole_ft_calib::{Calibration, FitOptions, Model, Sample, Wrench};
 
 /// Reads one of the Axia80 fixtures (trusted test data: a plain split is enough).
 pub fn axia80(name: &str) -> Vec<Sample> {

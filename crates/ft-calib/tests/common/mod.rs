@@ -2,8 +2,8 @@
 
 #![allow(dead_code)] // each test binary uses part of this module
 
-use ft_calib::{Calibration, CalibrationParts, ModelKind, Sample, Wrench};
 use nalgebra::{Unit, UnitQuaternion, Vector3};
+use peghole_ft_calib::{Calibration, CalibrationParts, ModelKind, Sample, Wrench};
 
 pub mod datasets;
 

@@ -1,13 +1,13 @@
 //! Shared scenes for the fidelity tests: a passive wrist (no controller) driven down at
-//! constant speed, as in sim-rapier.md §11.6.
+//! constant speed, as in docs/contact.md §11.6.
 
 #![allow(dead_code)]
 
 use nalgebra::Vector3;
+use peghole_sim::{Diagnostics, Sim, SimConfig};
 use peghole_spatial::Twist;
-use sim::{Diagnostics, Sim, SimConfig};
 
-/// Flange descent speed, m/s (sim-rapier.md §11.6).
+/// Flange descent speed, m/s (docs/contact.md §11.6).
 pub const DESCENT_M_PER_S: f64 = 0.005;
 
 /// The Whitney scene: chamferless hole (the theory has no chamfer), wrist compliance
@@ -57,7 +57,7 @@ pub fn descend(config: &SimConfig, duration_s: f64) -> Vec<Diagnostics> {
         .collect()
 }
 
-/// The Whitney tip loads from the compliance wrench on the tool (sim-rapier.md §11.4 signs):
+/// The Whitney tip loads from the compliance wrench on the tool (docs/contact.md §11.4 signs):
 /// (F_z pushing in, F_x toward the wall touched at the tip (+y), M pressing the peg side
 /// into the rim (+x torque about the tip)).
 pub fn tip_loads(d: &Diagnostics) -> (f64, f64, f64) {
@@ -65,12 +65,12 @@ pub fn tip_loads(d: &Diagnostics) -> (f64, f64, f64) {
     (-w.force.z, w.force.y, w.torque.x)
 }
 
-/// Two-point contact tilt from the geometry ℓ sin θ + d cos θ = D (sim-rapier.md §11.4).
+/// Two-point contact tilt from the geometry ℓ sin θ + d cos θ = D (docs/contact.md §11.4).
 pub fn two_point_tilt(depth_m: f64, peg_d: f64, hole_d: f64) -> f64 {
     (hole_d / (depth_m * depth_m + peg_d * peg_d).sqrt()).asin() - peg_d.atan2(depth_m)
 }
 
-/// Whitney's two-point sliding equilibrium (1982; sim-rapier.md §11.4) without the small-angle
+/// Whitney's two-point sliding equilibrium (1982; docs/contact.md §11.4) without the small-angle
 /// approximation: the insertion force F_z that, with the measured lateral force `fx` and moment
 /// `m` at the tip (signs of [`tip_loads`]), slides a peg tilted by `tilt` in two-point contact
 /// at depth `depth` (tip centre below the entry).
@@ -106,7 +106,7 @@ pub fn two_point_insertion_force(
 }
 
 /// Whitney's small-angle two-point insertion force F_z = μ[F_x(1 + μd/ℓ) + 2M/ℓ]
-/// (sim-rapier.md §11.4), printed beside the exact form.
+/// (docs/contact.md §11.4), printed beside the exact form.
 pub fn whitney_small_angle(fx: f64, m: f64, depth: f64, friction: f64, peg_d: f64) -> f64 {
     friction * (fx * (1.0 + friction * peg_d / depth) + 2.0 * m / depth)
 }

@@ -8,7 +8,7 @@ use tokio::net::TcpStream;
 use super::{ClientError, connect_tcp, timed};
 
 /// A connection to a script port. It stays open after a send (closing at once can lose the
-/// program on a real controller, protocols.md §2.1); state pushed by the controller on this
+/// program on a real controller, docs/protocols.md §2.1); state pushed by the controller on this
 /// port is never read, the controller drops it for a slow reader.
 #[derive(Debug)]
 pub struct ScriptClient {
