@@ -1,8 +1,14 @@
 #!/bin/bash
 # A peghole Monte Carlo sweep as a Slurm job array: one array task per shard.
 #
-#   sbatch deploy/slurm/sweep.sbatch                      # 4 shards of 40 runs (the defaults below)
-#   sbatch --array=0-99 --export=ALL,N=100000 deploy/slurm/sweep.sbatch
+#   sbatch deploy/slurm/sweep.sbatch                      # 4 shards of 40 runs, 1 CPU each
+#   sbatch --array=0-99 --cpus-per-task=8 --export=ALL,N=100000 deploy/slurm/sweep.sbatch
+#
+# A task asks for one CPU, which every node has; a task runs its runs on as many threads as it
+# was given CPUs. For more per task pass --cpus-per-task=C with C at most the CPUs of one node
+# of the partition (`sinfo -o '%P %c'`): a larger request is never scheduled and waits with the
+# reason PartitionConfig (`squeue -o '%i %T %r'`). Check a request before submitting it with
+# `sbatch --test-only --cpus-per-task=C deploy/slurm/sweep.sbatch` (docs/cluster.md).
 #
 # Each task runs the runs whose index is K-1 modulo N (K, N from the array: `--shard auto`, see
 # docs/cluster.md) and writes one JSON line per run to $OUT_DIR/shard-<task>.jsonl. The array
@@ -19,7 +25,7 @@
 #
 #SBATCH --job-name=peghole-sweep
 #SBATCH --array=0-3
-#SBATCH --cpus-per-task=4
+#SBATCH --cpus-per-task=1
 #SBATCH --mem-per-cpu=512M
 #SBATCH --time=01:00:00
 #SBATCH --output=peghole-sweep-%A_%a.log
@@ -39,8 +45,8 @@ SWEEP_ID=${SWEEP_ID:-${SLURM_ARRAY_JOB_ID}}
 OUT_DIR=${OUT_DIR:-sweep-${SWEEP_ID}}
 mkdir -p "$OUT_DIR"
 
-# peghole runs its share on every CPU it may use (rayon sizes its pool from the CPU set Slurm
-# gives the task); say so explicitly where cgroups do not confine it.
+# One worker thread per CPU the task was given: rayon would otherwise size its pool from every
+# CPU it sees, which is the whole node where Slurm does not confine the task to its CPU set.
 export RAYON_NUM_THREADS=${SLURM_CPUS_PER_TASK:-1}
 
 # (`${a[@]+"${a[@]}"}`: an empty array under `set -u` in bash before 4.4.)
