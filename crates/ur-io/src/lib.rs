@@ -38,6 +38,7 @@
 //! );
 //! ```
 
+mod bytes;
 mod client;
 pub mod dashboard;
 mod error;

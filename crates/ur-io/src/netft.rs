@@ -4,8 +4,8 @@
 //! Sources: ATI Net F/T manual 9620-05, RDT chapter; netft-cpp `protocol.cpp`, `status.cpp`,
 //! `xml_config.cpp` (docs/protocols.md §6–7). All integers are big-endian.
 
+use crate::bytes::{Reader, exact_len};
 use crate::error::DecodeError;
-use crate::rtde::Reader;
 
 /// The fixed first field of every RDT request.
 pub const RDT_HEADER: u16 = 0x1234;
@@ -80,25 +80,8 @@ pub struct RdtRequest {
 impl RdtRequest {
     /// Decodes one datagram, which must be exactly 8 bytes.
     pub fn decode(bytes: &[u8]) -> Result<RdtRequest, DecodeError> {
-        if bytes.len() < REQUEST_LEN {
-            return Err(DecodeError::Truncated {
-                what: "RDT request",
-                expected: REQUEST_LEN,
-                got: bytes.len(),
-            });
-        }
-        if bytes.len() > REQUEST_LEN {
-            return Err(DecodeError::WrongLength {
-                what: "RDT request",
-                expected: REQUEST_LEN,
-                got: bytes.len(),
-            });
-        }
-        let mut r = Reader {
-            bytes,
-            pos: 0,
-            what: "RDT request",
-        };
+        exact_len("RDT request", bytes, REQUEST_LEN)?;
+        let mut r = Reader::new(bytes, "RDT request");
         let header = r.u16()?;
         if header != RDT_HEADER {
             return Err(DecodeError::BadHeader {
@@ -193,25 +176,8 @@ pub struct RdtRecord {
 impl RdtRecord {
     /// Decodes exactly one record.
     pub fn decode(bytes: &[u8]) -> Result<RdtRecord, DecodeError> {
-        if bytes.len() < RECORD_LEN {
-            return Err(DecodeError::Truncated {
-                what: "RDT record",
-                expected: RECORD_LEN,
-                got: bytes.len(),
-            });
-        }
-        if bytes.len() > RECORD_LEN {
-            return Err(DecodeError::WrongLength {
-                what: "RDT record",
-                expected: RECORD_LEN,
-                got: bytes.len(),
-            });
-        }
-        let mut r = Reader {
-            bytes,
-            pos: 0,
-            what: "RDT record",
-        };
+        exact_len("RDT record", bytes, RECORD_LEN)?;
+        let mut r = Reader::new(bytes, "RDT record");
         let rdt_sequence = r.u32()?;
         let ft_sequence = r.u32()?;
         let status = FtStatus(r.u32()?);
@@ -512,26 +478,8 @@ pub fn encode_readcalinfo(out: &mut Vec<u8>) {
 impl CalInfo {
     /// Decodes the 24-byte reply.
     pub fn decode(bytes: &[u8]) -> Result<CalInfo, DecodeError> {
-        if bytes.len() != CALINFO_REPLY_LEN {
-            return Err(if bytes.len() < CALINFO_REPLY_LEN {
-                DecodeError::Truncated {
-                    what: "READCALINFO reply",
-                    expected: CALINFO_REPLY_LEN,
-                    got: bytes.len(),
-                }
-            } else {
-                DecodeError::WrongLength {
-                    what: "READCALINFO reply",
-                    expected: CALINFO_REPLY_LEN,
-                    got: bytes.len(),
-                }
-            });
-        }
-        let mut r = Reader {
-            bytes,
-            pos: 0,
-            what: "READCALINFO reply",
-        };
+        exact_len("READCALINFO reply", bytes, CALINFO_REPLY_LEN)?;
+        let mut r = Reader::new(bytes, "READCALINFO reply");
         let header = r.u16()?;
         if header != RDT_HEADER {
             return Err(DecodeError::BadHeader {

@@ -10,8 +10,8 @@
 //! `u8 type`. urx tells the software version from the robot-mode sub-package's size, 46 bytes
 //! meaning 3.2 or later, so that is the size encoded here.
 
+use crate::bytes::Reader;
 use crate::error::DecodeError;
-use crate::rtde::Reader;
 
 /// Package types.
 pub mod package_type {
@@ -196,11 +196,7 @@ impl VersionMessage {
             package_type::ROBOT_MESSAGE,
             "primary version message",
         )?;
-        let mut r = Reader {
-            bytes: body,
-            pos: 0,
-            what: "primary version message",
-        };
+        let mut r = Reader::new(body, "primary version message");
         let timestamp_ms = r.u64()?;
         let source = r.u8()? as i8;
         let kind = r.u8()?;
@@ -211,13 +207,13 @@ impl VersionMessage {
             });
         }
         let n = usize::from(r.u8()?);
-        let project_name = text(r.take(n)?, "primary version message")?;
+        let project_name = r.string(n)?;
         let major = r.u8()?;
         let minor = r.u8()?;
         let bugfix = r.u32()? as i32;
         let build = r.u32()? as i32;
         let rest = r.remaining();
-        let build_date = text(r.take(rest)?, "primary version message")?;
+        let build_date = r.string(rest)?;
         Ok(Self {
             timestamp_ms,
             source,
@@ -318,11 +314,7 @@ impl RobotState {
             let (sub, rest) = next_sub(body)?;
             body = rest;
             let kind = sub[4];
-            let mut r = Reader {
-                bytes: &sub[5..],
-                pos: 0,
-                what: WHAT,
-            };
+            let mut r = Reader::new(&sub[5..], WHAT);
             match kind {
                 sub_type::ROBOT_MODE => {
                     let timestamp_us = r.u64()?;
@@ -464,13 +456,6 @@ fn next_sub(bytes: &[u8]) -> Result<(&[u8], &[u8]), DecodeError> {
         });
     }
     Ok(bytes.split_at(size))
-}
-
-fn text(b: &[u8], what: &'static str) -> Result<String, DecodeError> {
-    String::from_utf8(b.to_vec()).map_err(|e| DecodeError::BadText {
-        what,
-        detail: e.to_string(),
-    })
 }
 
 #[cfg(test)]
