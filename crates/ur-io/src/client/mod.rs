@@ -2,15 +2,16 @@
 
 mod dashboard;
 mod netft;
+mod robotiq;
 mod rtde;
 mod script;
 mod sensor;
 
 pub use dashboard::DashboardClient;
-pub use netft::{NetFtClient, NetFtSample, fetch_counts_http, fetch_counts_tcp};
+pub use netft::{NetFtClient, NetFtSample, NetFtSensor, fetch_counts_http, fetch_counts_tcp};
+pub use robotiq::RobotiqSensor;
 pub use rtde::{BlockingRtdeReader, BlockingRtdeWriter, RtdeClient, RtdeReader, RtdeWriter};
 pub use script::ScriptClient;
-pub use sensor::{NetFtSensor, RobotiqSensor};
 
 use std::time::Duration;
 

@@ -1,16 +1,20 @@
 //! Net F/T client: RDT streaming over UDP, counts per unit over HTTP or TCP 49151.
 
-use std::time::Duration;
+use std::net::SocketAddr;
+use std::sync::Arc;
+use std::time::{Duration, Instant};
 
 use tokio::io::{AsyncReadExt, AsyncWriteExt};
 use tokio::net::{TcpStream, UdpSocket};
 
+use super::sensor::{SensorStream, SharedState, lock};
 use super::{ClientError, timed};
 use crate::netft::{
     CALINFO_REPLY_LEN, CalInfo, ConfigError, CountsPerUnit, FtStatus, MAX_HTTP_REPLY_LEN,
     RdtCommand, RdtRecord, RdtRequest, SequenceEvent, SequenceTracker, encode_readcalinfo,
     parse_http_reply,
 };
+use crate::sensor::{FtReading, SensorError, SensorInfo, StreamCounts, WristSensor};
 
 /// Malformed datagrams in a row before the stream counts as broken (pynetft uses 10 too).
 const MAX_MALFORMED_IN_A_ROW: u32 = 10;
@@ -288,4 +292,110 @@ pub async fn fetch_counts_tcp(
     })?;
     info.counts_per_unit()
         .map_err(|source| ClientError::Config { peer, source })
+}
+
+/// An ATI Net F/T box as a [`WristSensor`]: RDT records converted to SI with the box's counts
+/// per unit, at the box's configured RDT rate (up to 7 kHz), in the transducer frame.
+#[derive(Debug)]
+pub struct NetFtSensor {
+    peer: String,
+    target: SocketAddr,
+    rate_hz: f64,
+    stream: SensorStream,
+}
+
+impl NetFtSensor {
+    /// Kind name in errors.
+    pub const KIND: &'static str = "netft";
+
+    /// Starts `client`'s stream, waits up to `timeout` for its first record and keeps reading
+    /// on the current tokio runtime. `rate_hz` is the box's configured RDT output rate (it is
+    /// not on the wire; the emulator and peghole's default setup use 500 Hz).
+    pub async fn start(
+        mut client: NetFtClient,
+        rate_hz: f64,
+        timeout: Duration,
+    ) -> Result<Self, ClientError> {
+        let peer = client.peer().to_string();
+        let target = client.peer_addr();
+        client.start_streaming().await?;
+        let first = client.recv(timeout).await?;
+        let shared = SharedState::default();
+        lock(&shared).accept(first.wrench_raw_in_sensor, Instant::now());
+        let reader = {
+            let shared = shared.clone();
+            async move {
+                loop {
+                    let r = client.recv(Duration::from_secs(1)).await;
+                    let mut s = lock(&shared);
+                    let seq = client.sequence();
+                    s.counts = StreamCounts {
+                        lost: seq.lost,
+                        reordered: seq.reordered,
+                        malformed: client.malformed,
+                    };
+                    match r {
+                        Ok(sample) => s.accept(sample.wrench_raw_in_sensor, Instant::now()),
+                        // Silence is judged by the caller from the reading's age.
+                        Err(ClientError::Timeout { .. }) => {}
+                        Err(e) => return e,
+                    }
+                }
+            }
+        };
+        Ok(Self {
+            peer,
+            target,
+            rate_hz,
+            stream: SensorStream::spawn(Self::KIND, shared, reader),
+        })
+    }
+}
+
+impl WristSensor for NetFtSensor {
+    fn info(&self) -> SensorInfo {
+        SensorInfo {
+            kind: Self::KIND,
+            peer: self.peer.clone(),
+            frame: "the transducer's tool-side frame (ATI drawing; origin on the tool adapter face)",
+            nominal_rate_hz: self.rate_hz,
+        }
+    }
+
+    fn latest(&mut self) -> Result<FtReading, SensorError> {
+        self.stream.latest()
+    }
+
+    /// RDT command 0x0042, set software bias, from a socket of its own (the box takes
+    /// commands from any port; there is no reply).
+    fn bias(&mut self) -> Result<(), SensorError> {
+        let fail = |e: std::io::Error, what| SensorError::Client {
+            sensor: Self::KIND,
+            source: Arc::new(ClientError::Io {
+                peer: self.peer.clone(),
+                what,
+                source: e,
+            }),
+        };
+        let local: SocketAddr = if self.target.is_ipv4() {
+            ([0, 0, 0, 0], 0).into()
+        } else {
+            ([0u16; 8], 0).into()
+        };
+        let socket = std::net::UdpSocket::bind(local).map_err(|e| fail(e, "UDP bind"))?;
+        let mut out = Vec::with_capacity(8);
+        RdtRequest {
+            command: RdtCommand::SetSoftwareBias,
+            sample_count: 0,
+        }
+        .encode(&mut out);
+        socket
+            .send_to(&out, self.target)
+            .map_err(|e| fail(e, "RDT bias request"))?;
+        Ok(())
+    }
+
+    fn counts(&self) -> StreamCounts {
+        self.stream.counts()
+    }
 }
