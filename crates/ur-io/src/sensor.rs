@@ -103,7 +103,7 @@ pub enum SensorError {
         what: &'static str,
     },
     /// The stream or a command failed at the client level (socket, decoding, a fault status).
-    #[error("{sensor}: {source}")]
+    #[error("{sensor}: client failed")]
     Client {
         /// The sensor kind.
         sensor: &'static str,

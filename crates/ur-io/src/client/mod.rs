@@ -26,13 +26,13 @@ use crate::rtde::RecipeError;
 #[non_exhaustive]
 pub enum ClientError {
     /// A socket operation failed.
-    #[error("{peer}: {what}: {source}")]
+    #[error("{peer}: {what}")]
     Io {
         /// The peer address.
         peer: String,
-        /// The operation.
+        /// The operation ("UDP bind", "RTDE write").
         what: &'static str,
-        /// The error.
+        /// What the operating system reported.
         #[source]
         source: std::io::Error,
     },
@@ -53,20 +53,20 @@ pub enum ClientError {
         peer: String,
     },
     /// The peer sent bytes that do not decode.
-    #[error("{peer}: {source}")]
+    #[error("{peer}: malformed message")]
     Decode {
         /// The peer address.
         peer: String,
-        /// The decoding error.
+        /// What is wrong with the bytes, naming the message.
         #[source]
         source: DecodeError,
     },
-    /// A recipe was refused (names the variable).
-    #[error("{peer}: {source}")]
+    /// A recipe was refused (the source names the variable).
+    #[error("{peer}: RTDE recipe refused")]
     Recipe {
         /// The peer address.
         peer: String,
-        /// Why.
+        /// Why, naming the variable.
         #[source]
         source: RecipeError,
     },
@@ -79,11 +79,11 @@ pub enum ClientError {
         detail: String,
     },
     /// The sensor's configuration gives no usable counts per unit.
-    #[error("{peer}: {source}")]
+    #[error("{peer}: no usable counts per unit")]
     Config {
         /// The peer address.
         peer: String,
-        /// Why.
+        /// What in the configuration is unusable.
         #[source]
         source: ConfigError,
     },

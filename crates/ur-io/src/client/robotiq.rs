@@ -220,6 +220,19 @@ mod tests {
             .expect("runtime")
     }
 
+    /// The error and its sources, joined as anyhow's `{:#}` prints them: each Display says
+    /// only its own part, so what a test looks for may sit anywhere in the chain.
+    fn chain(e: &dyn std::error::Error) -> String {
+        let mut text = e.to_string();
+        let mut cause = e.source();
+        while let Some(c) = cause {
+            text.push_str(": ");
+            text.push_str(&c.to_string());
+            cause = c.source();
+        }
+        text
+    }
+
     /// Polls `f` until it returns `Some`, up to 5 s (a loaded machine stalls for 100s of ms).
     async fn poll<T>(mut f: impl FnMut() -> Option<T>) -> T {
         let deadline = Instant::now() + Duration::from_secs(5);
@@ -304,7 +317,7 @@ mod tests {
                 .expect("first tuple");
             started.store(true, std::sync::atomic::Ordering::SeqCst);
             let _keep_open = server.await.expect("server");
-            let e = poll(|| sensor.latest().err()).await.to_string();
+            let e = chain(&poll(|| sensor.latest().err()).await);
             assert!(e.starts_with("robotiq: ") && e.contains("field 1"), "{e}");
             assert_eq!(sensor.counts().malformed, 3);
             drop(s);
@@ -327,7 +340,7 @@ mod tests {
                 .await
                 .expect("first tuple");
             server.await.expect("server");
-            let e = poll(|| sensor.latest().err()).await.to_string();
+            let e = chain(&poll(|| sensor.latest().err()).await);
             assert!(e.contains("robotiq") && e.contains("closed"), "{e}");
         });
     }
