@@ -22,10 +22,8 @@
 //! calibration (`calibration.json`) are attachments written at the start. Message log times
 //! are `RunMeta::time_offset_ns + time_s`.
 //!
-//! Measured (`cargo bench -p peghole-log`, release, 2-core x86 VM shared with other builds,
-//! load average ≈ 9): `push` p50 0.04 µs, p99 0.5 µs, p99.9 1.3 µs, max 4.8 µs at 10 kHz with
-//! the logger running, nothing dropped; the writer sustains ≈ 69 k cycles/s on one thread
-//! (3.4× the 20 kHz target), ≈ 400 B of file per cycle.
+//! `cargo bench -p peghole-log` measures the control thread's cost of `push` and the rate
+//! the writer sustains on one thread (the figures are in the README).
 //!
 //! [`read`] opens a log again: channel counts, duration, drops, a cycle-contiguity check, and
 //! the cycle records and calibration samples; a killed writer's file opens as truncated, with
