@@ -17,7 +17,8 @@ use peghole_ur_io::netft::{
 };
 
 use super::pacing::{LagLog, Pacer, max_burst, warn_lag};
-use super::{EmulatorError, LAG_REPORT_INTERVAL, LAG_WARN_LATE, Shared, Ticker, spawn_thread};
+use super::server::{Shared, spawn_thread};
+use super::{EmulatorError, LAG_REPORT_INTERVAL, LAG_WARN_LATE, Ticker};
 
 /// Live state of the box.
 #[derive(Debug, Clone, Default)]

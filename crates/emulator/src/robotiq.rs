@@ -25,8 +25,9 @@ use tokio::net::{TcpListener, TcpStream};
 
 use super::netft_server::SplitMix64;
 use super::pacing::{LagLog, Pacer, max_burst, warn_lag};
+use super::server::Shared;
 use super::tcp_servers::accept_with_backoff;
-use super::{LAG_REPORT_INTERVAL, LAG_WARN_LATE, Shared, Ticker};
+use super::{LAG_REPORT_INTERVAL, LAG_WARN_LATE, Ticker};
 
 /// Tuples per second on the stream port (the FT 300 streams at 100 Hz, manual §4.4.2).
 pub const ROBOTIQ_RATE_HZ: u32 = 100;

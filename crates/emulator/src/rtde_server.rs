@@ -15,7 +15,7 @@ use peghole_ur_io::rtde::{
 };
 use tokio::net::{TcpListener, TcpStream};
 
-use super::Shared;
+use super::server::Shared;
 
 pub(crate) async fn serve(listener: TcpListener, shared: Arc<Shared>) {
     loop {

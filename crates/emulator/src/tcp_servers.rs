@@ -13,7 +13,8 @@ use peghole_ur_io::read_line_capped;
 use tokio::io::{AsyncReadExt, AsyncWriteExt, BufReader};
 use tokio::net::{TcpListener, TcpStream};
 
-use super::{Shared, Snapshot};
+use super::Snapshot;
+use super::server::Shared;
 
 /// The longest script the script ports hold, bytes: a program (`def` … `end`) or a line
 /// still waiting for its newline. ur_rtde's `rtde_control` script, the longest a client
