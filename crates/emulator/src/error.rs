@@ -15,7 +15,7 @@ pub enum EmulatorError {
         host: IpAddr,
     },
     /// A port could not be bound.
-    #[error("cannot bind {service} on {addr}: {source}")]
+    #[error("cannot bind {service} on {addr}")]
     Bind {
         /// Which service.
         service: &'static str,
@@ -35,4 +35,24 @@ pub enum EmulatorError {
         /// The accepted range, as text.
         range: &'static str,
     },
+}
+
+#[cfg(test)]
+mod tests {
+    use std::error::Error as _;
+
+    use super::*;
+
+    #[test]
+    fn bind_names_the_service_and_leaves_the_cause_to_its_source() {
+        let e = EmulatorError::Bind {
+            service: "RTDE",
+            addr: SocketAddr::from(([127, 0, 0, 1], 30004)),
+            source: std::io::Error::new(std::io::ErrorKind::AddrInUse, "address in use"),
+        };
+        // anyhow's `{:#}` appends the source: the message must not say it a second time.
+        assert_eq!(e.to_string(), "cannot bind RTDE on 127.0.0.1:30004");
+        let source = e.source().map(ToString::to_string);
+        assert_eq!(source.as_deref(), Some("address in use"));
+    }
 }
