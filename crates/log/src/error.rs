@@ -182,3 +182,43 @@ pub enum RecoverError {
         source: mcap::McapError,
     },
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// anyhow's `{:#}` appends each source: a message that also said it would print it twice.
+    #[test]
+    fn messages_leave_their_cause_to_the_source() {
+        let cause = || std::io::Error::other("disk on fire");
+        let path = PathBuf::from("run.mcap");
+        let errors: [&dyn std::error::Error; 4] = [
+            &ReadError::Io {
+                path: path.clone(),
+                source: cause(),
+            },
+            &LogError::Create {
+                path: path.clone(),
+                source: cause(),
+            },
+            &RecoverError::Write {
+                path: path.clone(),
+                source: cause(),
+            },
+            &RecoverError::Read(ReadError::Corrupt {
+                path,
+                source: mcap::McapError::BadFooter,
+            }),
+        ];
+        for e in errors {
+            let mut source = e.source();
+            while let Some(s) = source {
+                assert!(
+                    !e.to_string().contains(&s.to_string()),
+                    "{e} repeats its source {s}"
+                );
+                source = s.source();
+            }
+        }
+    }
+}
