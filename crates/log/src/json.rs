@@ -1,6 +1,6 @@
 //! Our own records as JSON + jsonschema: the per-cycle record on `/control/cycle` and the
 //! calibration samples on `/calib/sample`. JSON rather than a derived protobuf because field
-//! names are the schema: old files stay readable when fields are added (reference §4).
+//! names are the schema: old files stay readable when fields are added (docs/logging.md §4).
 
 use serde::{Deserialize, Serialize};
 use serde_json::{Value, json};

@@ -21,7 +21,7 @@ use crate::record::{CalibSample, CycleRecord, Level, LogSummary, RunMeta};
 use crate::writer::{CHUNK_MAX_S, Event, LogWriter};
 
 /// Queue capacity in events: 8 s of cycles at 1 kHz, far more than the worst chunk-close
-/// stall of the writer (~4 ms, reference §2) or a scheduling hiccup of the logger thread.
+/// stall of the writer (~4 ms, docs/logging.md §2) or a scheduling hiccup of the logger thread.
 pub const QUEUE_CAPACITY: usize = 8192;
 
 /// How long the logger thread sleeps when the queue is empty. At 1 kHz 5 ms is 5 events, 0.06 %

@@ -58,7 +58,7 @@ pub const CHUNK_MAX_S: f64 = 1.0;
 pub const CHUNK_MAX_BYTES: u64 = 1 << 20;
 
 /// Rate of `/tf` and `/scene`, Hz: smooth to the eye, and 1/33 of the data of a per-cycle
-/// scene at 1 kHz (reference §5: "10–30 Hz — never per cycle").
+/// scene at 1 kHz (docs/logging.md §5: "10–30 Hz — never per cycle").
 pub const VIEW_RATE_HZ: f64 = 30.0;
 
 /// One thing to log, in the order the control thread produced it.
@@ -184,7 +184,7 @@ impl<W: Write> LogWriter<W> {
     /// attachments, flushed (so a killed run still has them).
     pub fn new(w: W, meta: &RunMeta) -> Result<Self, LogError> {
         let opts = WriteOptions::new()
-            // zstd: Foxglove reads it, and JSON compresses to ~24 % (lz4 ~35 %, reference §2).
+            // zstd: Foxglove reads it, and JSON compresses to ~24 % (lz4 ~35 %, docs/logging.md §2).
             .compression(Some(Compression::Zstd))
             // Compress inline in the logger thread: helper threads would compete with the
             // control loop for the cores.
