@@ -1,0 +1,261 @@
+//! What the task is given: its thresholds and speeds ([`TaskConfig`], the `[task]` table of a
+//! scenario file, with the reasons for each default) and where things are in the cell
+//! ([`TaskGeometry`]).
+
+use nalgebra::Isometry3;
+use serde::{Deserialize, Serialize};
+
+/// Thresholds and speeds of the insertion task (the `[task]` table of a scenario file).
+///
+/// The defaults are chosen for the paper's setup (peg Ø 25.0 mm into a 25.1 mm, 30 mm deep bore,
+/// wooden, μ ≈ 0.3) driven by a UR `speedl` loop with tens of ms of lag; each field says why.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct TaskConfig {
+    /// Approach speed of the tip along the hole axis, m/s. 5 mm/s: after the contact is detected
+    /// the robot keeps moving for its lag, delay and the detection filter (≈ 40 ms all told), so
+    /// the overshoot is about k_wrist · v · 0.04 s ≈ 1 N with the default 5·10³ N/m wrist (4 N
+    /// at 2·10⁴) — below the 10 N the controller then holds, instead of the paper's 76 N spike.
+    pub approach_speed_m_per_s: f64,
+    /// During the approach the tool axis is turned toward the taught hole axis at this rate
+    /// (angular velocity = gain × the axis-angle error, rotating about the tip), 1/s; 0
+    /// disables it. The paper's approach is position control that leaves "a small pose
+    /// error"; Whitney's wedging condition (docs/contact.md §11.3) asks for a tilt below
+    /// c/μ ≈ 0.76° (μ = 0.3) before two-point contact. 2/s takes a few-degree error below 0.2°
+    /// within the ~1 s approach; tilt the task cannot see (a grasp error) is still the
+    /// admittance's job.
+    pub approach_align_gain_per_s: f64,
+    /// Contact is declared when the low-passed contact force magnitude at the tip exceeds this,
+    /// N. 3 N: an order of magnitude above the calibration residual and sensor noise of an
+    /// ATI Mini45-class sensor (≈ 0.1 N), and well below F_d = 10 N.
+    pub contact_force_n: f64,
+    /// Cycles in a row above `contact_force_n` before contact is declared. 3 cycles reject a
+    /// single noise spike while adding at most 3 ms (1 kHz) to 6 ms (500 Hz) of reaction time.
+    pub contact_confirm_cycles: u32,
+    /// The approach fails if the tip travels this far along the hole axis without contact, m.
+    /// 50 mm: a few times the expected stand-off; more means the hole is not where it was taught.
+    pub approach_max_travel_m: f64,
+    /// Time constant of the task's own low-pass filter on the tip wrench used for contact and
+    /// settling decisions, s. 10 ms: suppresses sensor noise yet reacts within a few cycles.
+    pub detect_filter_s: f64,
+    /// Orientation adjustment has settled when the tip torque magnitude stays below this, N·m.
+    /// 0.05 N·m is a 2 N lateral force 25 mm away: the peg no longer presses against the rim.
+    pub settled_torque_nm: f64,
+    /// … and the lateral (x, y in the tool frame) force stays below this, N.
+    pub settled_lateral_force_n: f64,
+    /// … for this long, s. 0.2 s is several time constants of the rotational admittance
+    /// (M/B = 0.1/6 ≈ 17 ms) so a transient pass through zero is not mistaken for alignment.
+    pub settled_hold_s: f64,
+    /// Orientation adjustment also ends once the tip is this far past the contact depth, m:
+    /// a peg that is sliding in has been aligned by the contact itself (Whitney two-point
+    /// contact fixes θ = cD/ℓ). 2 mm is past the two-point onset for tilts ≳ 3°.
+    pub insertion_progress_m: f64,
+    /// On contact, `F_d` ramps linearly from `contact_force_n` to the controller's full value
+    /// over this time, s. Switching straight to the paper's 10 N makes the admittance (free
+    /// speed F_d/B = 62.5 mm/s) slam the tip down the chamfer; its lateral speed then carries
+    /// it across the hole axis, past the 0.05 mm radial clearance, onto the opposite bore edge,
+    /// where it sits on its face and never enters. 0.5 s is several admittance time constants
+    /// (M/B = 6 ms) and robot lags (T_R + T_d ≈ 12 ms) long, so the peg slides over the chamfer
+    /// quasi-statically.
+    pub force_ramp_s: f64,
+    /// Target depth of the tip below the hole entry, m. 25 mm of the 30 mm bore: deep enough to
+    /// be a completed fit, short of the bottom so bottoming out is not needed to succeed.
+    pub target_depth_m: f64,
+    /// A jam is declared when the depth grows by less than `jam_min_progress_m` within this
+    /// window, s. 2 s: at the free sliding speed F_d/B_d = 62.5 mm/s a sliding peg advances
+    /// millimetres per second even against friction.
+    pub jam_window_s: f64,
+    /// Minimum depth progress per `jam_window_s`, m. 0.5 mm.
+    pub jam_min_progress_m: f64,
+    /// The whole task fails after this long, s. 60 s: a full search (below) plus ten times a
+    /// nominal insertion.
+    pub timeout_s: f64,
+    /// How far from the taught hole entry plane the cell may disagree with `[cell]`, m. A run
+    /// whose tip starts more than this below the taught entry is refused (the hole is not
+    /// where it was taught, or the tool is not the one described), and a surface met more than
+    /// this above the entry ends the run: the depth would otherwise count the wrist's
+    /// compression as insertion. 2 mm covers a fixture's tolerance stack and a hand-taught
+    /// entry; more is a cell geometry error.
+    pub entry_tolerance_m: f64,
+    /// Radius of the hole search around the point where the tip met the surface, m; 0 turns
+    /// the search off. 3 mm: a few times the error of a hand-taught hole.
+    pub search_radius_m: f64,
+    /// Distance between the turns of the search spiral, m. The peg drops in only where its
+    /// axis passes within the radial clearance (plus the chamfer) of the hole's, so the pitch
+    /// must be at most the diametral clearance plus twice the chamfer: 0.1 mm for the paper's
+    /// 0.1 mm fit with no chamfer.
+    pub search_pitch_m: f64,
+    /// Speed of the tip along the search spiral, m/s. 13 mm/s covers the 3 mm disc at 0.1 mm
+    /// pitch (283 mm of path) in 22 s. Slower lets a compliant tip hook its edge on the rim,
+    /// faster skips the drop; the value was chosen by simulated sweeps (README, "Measured
+    /// performance": measured figures, not a test's).
+    pub search_speed_m_per_s: f64,
+    /// The search gives up after this long, s.
+    pub search_timeout_s: f64,
+    /// Contact force along the tool axis while searching, N (the controller's `F_d` is scaled
+    /// to it; full `F_d` again once the tip drops in). 3 N, the contact threshold: a third of
+    /// the insertion force cuts the friction that drags a compliant tip behind the spiral and
+    /// the force that hooks the peg's edge on the rim, and still seats the peg once it is over
+    /// the hole (`tests/cli_insert.rs` inserts from 1, 2 and 2.5 mm off a hole with no
+    /// chamfer at the defaults).
+    pub search_force_n: f64,
+    /// The search has found the hole when the tip sinks this far below the surface it slides
+    /// on, m. 0.3 mm: well above the changes of the wrist's compression as friction varies, and
+    /// below a chamfer's depth.
+    pub search_drop_m: f64,
+    /// A run that reaches the target depth without ever touching anything checks that it is in
+    /// a bore: it moves the tip sideways at `verify_speed_m_per_s` until the wall pushes back
+    /// with `contact_force_n`, for at most this far, m. 2 mm is the clearance plus the
+    /// deflection of a soft wrist at the contact force; no wall within it means there is no
+    /// hole where the cell says.
+    pub verify_travel_m: f64,
+    /// Sideways speed of that check, m/s. 2 mm/s.
+    pub verify_speed_m_per_s: f64,
+}
+
+impl Default for TaskConfig {
+    fn default() -> Self {
+        Self {
+            approach_speed_m_per_s: 0.005,
+            approach_align_gain_per_s: 2.0,
+            contact_force_n: 3.0,
+            contact_confirm_cycles: 3,
+            approach_max_travel_m: 0.05,
+            detect_filter_s: 0.01,
+            settled_torque_nm: 0.05,
+            settled_lateral_force_n: 2.0,
+            settled_hold_s: 0.2,
+            insertion_progress_m: 0.002,
+            force_ramp_s: 0.5,
+            target_depth_m: 0.025,
+            jam_window_s: 2.0,
+            jam_min_progress_m: 0.0005,
+            timeout_s: 60.0,
+            entry_tolerance_m: 0.002,
+            search_radius_m: 0.003,
+            search_pitch_m: 0.0001,
+            search_speed_m_per_s: 0.013,
+            search_timeout_s: 40.0,
+            search_force_n: 3.0,
+            search_drop_m: 0.0003,
+            verify_travel_m: 0.002,
+            verify_speed_m_per_s: 0.002,
+        }
+    }
+}
+
+/// A task configuration value that cannot be used.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+#[non_exhaustive]
+pub enum TaskConfigError {
+    /// A key that must be finite and positive is not.
+    #[error("task.{key} must be finite and > 0, got {value}")]
+    NotPositive {
+        /// The scenario key (under `[task]`).
+        key: &'static str,
+        /// The value given.
+        value: f64,
+    },
+    /// A key that must be finite and ≥ 0 is not.
+    #[error("task.{key} must be finite and >= 0, got {value}")]
+    Negative {
+        /// The scenario key (under `[task]`).
+        key: &'static str,
+        /// The value given.
+        value: f64,
+    },
+    /// `contact_confirm_cycles` is 0.
+    #[error("task.contact_confirm_cycles must be at least 1, got 0")]
+    ZeroConfirmCycles,
+}
+
+impl TaskConfig {
+    /// Checks every key; the error names the first bad one.
+    pub fn validate(&self) -> Result<(), TaskConfigError> {
+        let positive = [
+            ("approach_speed_m_per_s", self.approach_speed_m_per_s),
+            ("contact_force_n", self.contact_force_n),
+            ("approach_max_travel_m", self.approach_max_travel_m),
+            ("detect_filter_s", self.detect_filter_s),
+            ("settled_torque_nm", self.settled_torque_nm),
+            ("settled_lateral_force_n", self.settled_lateral_force_n),
+            ("settled_hold_s", self.settled_hold_s),
+            ("insertion_progress_m", self.insertion_progress_m),
+            ("force_ramp_s", self.force_ramp_s),
+            ("target_depth_m", self.target_depth_m),
+            ("jam_window_s", self.jam_window_s),
+            ("jam_min_progress_m", self.jam_min_progress_m),
+            ("timeout_s", self.timeout_s),
+            ("entry_tolerance_m", self.entry_tolerance_m),
+            ("search_pitch_m", self.search_pitch_m),
+            ("search_speed_m_per_s", self.search_speed_m_per_s),
+            ("search_timeout_s", self.search_timeout_s),
+            ("search_force_n", self.search_force_n),
+            ("search_drop_m", self.search_drop_m),
+            ("verify_travel_m", self.verify_travel_m),
+            ("verify_speed_m_per_s", self.verify_speed_m_per_s),
+        ];
+        for (key, value) in [
+            ("approach_align_gain_per_s", self.approach_align_gain_per_s),
+            ("search_radius_m", self.search_radius_m),
+        ] {
+            if !(value.is_finite() && value >= 0.0) {
+                return Err(TaskConfigError::Negative { key, value });
+            }
+        }
+        for (key, value) in positive {
+            if !(value.is_finite() && value > 0.0) {
+                return Err(TaskConfigError::NotPositive { key, value });
+            }
+        }
+        if self.contact_confirm_cycles == 0 {
+            return Err(TaskConfigError::ZeroConfirmCycles);
+        }
+        Ok(())
+    }
+}
+
+/// Where things are, as the task believes: fixed for one run.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct TaskGeometry {
+    /// The hole frame in the base frame: origin at the centre of the hole entry, z along the
+    /// bore axis pointing into the hole. On a robot this is the taught hole pose.
+    pub base_from_hole: Isometry3<f64>,
+    /// The tool frame {T} (peg tip, z out of the flange into the hole) in the flange frame.
+    pub flange_from_tip: Isometry3<f64>,
+    /// The sensor frame {S} in the flange frame (mounting rotation θ and offset).
+    pub flange_from_sensor: Isometry3<f64>,
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn defaults_validate_and_bad_keys_are_named() {
+        TaskConfig::default()
+            .validate()
+            .expect("defaults are valid");
+        let bad = TaskConfig {
+            jam_window_s: -1.0,
+            ..TaskConfig::default()
+        };
+        let err = bad.validate().expect_err("negative window");
+        assert!(err.to_string().contains("task.jam_window_s"), "{err}");
+        let nan = TaskConfig {
+            contact_force_n: f64::NAN,
+            ..TaskConfig::default()
+        };
+        assert!(
+            nan.validate()
+                .unwrap_err()
+                .to_string()
+                .contains("contact_force_n")
+        );
+        let zero = TaskConfig {
+            contact_confirm_cycles: 0,
+            ..TaskConfig::default()
+        };
+        assert_eq!(zero.validate(), Err(TaskConfigError::ZeroConfirmCycles));
+    }
+}

@@ -1,0 +1,236 @@
+//! The hole search: the tip settled on the surface beside the hole, so it slides along an
+//! Archimedean spiral `r = b·φ` (b = pitch/2π) about the point where it met the surface, in the
+//! taught hole's entry plane, while the admittance controller keeps a lighter `F_d` along the
+//! tool axis and complies in rotation. The peg drops in only where its axis passes within the
+//! radial clearance (plus the chamfer) of the hole's, which is what bounds the pitch
+//! (`TaskConfig::search_pitch_m`). The search ends when the tip sinks `search_drop_m` below the
+//! surface it slides on, or fails when the spiral leaves `search_radius_m` or runs out of time.
+
+use nalgebra::Vector3;
+use peghole_admittance::Setpoint;
+use peghole_spatial::{Twist, Wrench};
+
+use super::{ContactController, Failure, Phase, Task, TaskOutput};
+use crate::plant::Observation;
+
+/// The state of the hole search: an Archimedean spiral `r = b·φ` (b = pitch/2π) about the
+/// point where the tip met the surface, in the taught hole's entry plane.
+#[derive(Debug, Clone, Copy)]
+pub(super) struct Search {
+    /// Spiral centre, in the taught hole frame (x, y), m.
+    pub(super) centre_in_hole: Vector3<f64>,
+    /// Spiral angle φ, rad.
+    pub(super) angle_rad: f64,
+    /// Depth of the surface the tip slides on, m (at full contact force).
+    pub(super) surface_depth_m: f64,
+    /// Time of the previous search cycle, s.
+    pub(super) last_s: f64,
+    /// Since when the spiral has been held because the tip started to sink, s.
+    pub(super) paused_since_s: Option<f64>,
+}
+
+impl<C: ContactController> Task<C> {
+    /// One cycle of the hole search: the admittance controller keeps `F_d` along the tool
+    /// axis and complies in rotation; the tip's position in the entry plane follows the spiral
+    /// (feed-forward along it plus a proportional pull onto it). The search ends when the tip
+    /// sinks `search_drop_m` below the surface it slides on — the hole — and the orientation
+    /// adjustment takes over again; or when the spiral leaves `search_radius_m`.
+    pub(super) fn search(
+        &mut self,
+        now_s: f64,
+        depth_m: f64,
+        obs: &Observation,
+        wrench_ext_in_sensor: &Wrench,
+    ) -> TaskOutput {
+        /// Pull of the tip onto the spiral, 1/s: corrects the flange's tracking error within a
+        /// few tens of ms without fighting the wrist's compliance.
+        const TRACK_GAIN_PER_S: f64 = 20.0;
+        let control = match self.step_controller(obs, wrench_ext_in_sensor) {
+            Ok(control) => control,
+            Err(failure) => return self.fail(failure, depth_m),
+        };
+        let mut search = self
+            .search
+            .expect("invariant: the search phase starts with its state");
+        let dt_s = (now_s - search.last_s).max(0.0);
+        search.last_s = now_s;
+        self.search_time_s += dt_s;
+
+        // The wrist relaxes to the lighter search force: the surface is the highest the tip
+        // has been since.
+        search.surface_depth_m = search.surface_depth_m.min(depth_m);
+        self.reference_depth_m = search.surface_depth_m;
+        if depth_m - search.surface_depth_m > self.config.search_drop_m {
+            // Dropped in: back to the paper's phases at full force, depth counted from the
+            // surface.
+            if let Some(full) = self.full_setpoint {
+                self.controller.set_setpoint(full);
+            }
+            self.reference_depth_m = search.surface_depth_m;
+            self.search = Some(search);
+            self.phase = Phase::OrientationAdjustment;
+            self.contact_depth_m = search.surface_depth_m;
+            self.progress_time_s = now_s;
+            self.progress_depth_m = depth_m;
+            self.settled_since_s = None;
+            return self.output(control.twist_cmd_in_base, depth_m);
+        }
+
+        let b = self.config.search_pitch_m / std::f64::consts::TAU;
+        // A tip that starts to sink is over the hole: hold still and let it drop (moving on
+        // would drag its edge back out over the rim), for up to `settled_hold_s`.
+        let dipping = depth_m - search.surface_depth_m > self.config.search_drop_m / 3.0;
+        let paused = match (dipping, search.paused_since_s) {
+            (false, _) => {
+                search.paused_since_s = None;
+                false
+            }
+            (true, None) => {
+                search.paused_since_s = Some(now_s);
+                true
+            }
+            (true, Some(since)) => now_s - since < self.config.settled_hold_s,
+        };
+        // Arc length ds = b·√(1 + φ²)·dφ, at constant speed along the path.
+        let phi = search.angle_rad;
+        let speed = if paused {
+            0.0
+        } else {
+            self.config.search_speed_m_per_s
+        };
+        search.angle_rad += speed * dt_s / (b * (1.0 + phi * phi).sqrt());
+        let phi = search.angle_rad;
+        let radius_m = b * phi;
+        self.search = Some(search);
+        if radius_m > self.config.search_radius_m
+            || self.search_time_s > self.config.search_timeout_s
+        {
+            return self.fail(
+                Failure::HoleNotFound {
+                    searched_radius_m: radius_m.min(self.config.search_radius_m),
+                    radius_m: self.config.search_radius_m,
+                    search_time_s: self.search_time_s,
+                },
+                depth_m,
+            );
+        }
+        let (sin, cos) = phi.sin_cos();
+        let target = search.centre_in_hole + Vector3::new(radius_m * cos, radius_m * sin, 0.0);
+        let tangent = Vector3::new(cos - phi * sin, sin + phi * cos, 0.0).normalize();
+        let here = self.tip_in_hole(&obs.base_from_flange).translation.vector;
+        let lateral = tangent * speed + (target - here) * TRACK_GAIN_PER_S;
+
+        // The controller's tip velocity, with its entry-plane components replaced.
+        let adm = control.twist_cmd_in_base;
+        let r = obs.base_from_flange.rotation * self.geometry.flange_from_tip.translation.vector;
+        let hole_rotation = self.geometry.base_from_hole.rotation;
+        let tip_in_hole = hole_rotation.inverse() * (adm.linear + adm.angular.cross(&r));
+        let tip_cmd_in_hole = Vector3::new(lateral.x, lateral.y, tip_in_hole.z);
+        let linear = hole_rotation * tip_cmd_in_hole - adm.angular.cross(&r);
+        self.output(Twist::new(linear, adm.angular), depth_m)
+    }
+
+    pub(super) fn start_search(&mut self, now_s: f64, depth_m: f64, obs: &Observation) {
+        let here = self.tip_in_hole(&obs.base_from_flange).translation.vector;
+        let search = self.search.get_or_insert(Search {
+            centre_in_hole: Vector3::new(here.x, here.y, 0.0),
+            angle_rad: 0.0,
+            surface_depth_m: depth_m,
+            last_s: now_s,
+            paused_since_s: None,
+        });
+        // Resumed after a false drop: same spiral, the surface as it is now.
+        search.surface_depth_m = depth_m;
+        search.last_s = now_s;
+        // Slide at a lighter push: less friction to drag the tip off the spiral, less force to
+        // hook its edge on the rim.
+        if let Some(full) = self.full_setpoint {
+            let magnitude = full.wrench_desired().to_vector6().norm();
+            if magnitude > self.config.search_force_n {
+                let v =
+                    full.wrench_desired().to_vector6() * (self.config.search_force_n / magnitude);
+                if let Ok(sp) = Setpoint::new(Wrench::from_vector6(&v), full.twist_desired()) {
+                    self.controller.set_setpoint(sp);
+                }
+            }
+        }
+        // The wrist is compressed by F_d on the surface: insertion counts from here.
+        self.reference_depth_m = depth_m;
+        self.phase = Phase::Search;
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::insertion::test_support::*;
+    use crate::insertion::{Outcome, TaskConfig};
+
+    #[test]
+    fn a_peg_beside_the_hole_searches_drops_in_and_inserts() {
+        let g = geometry();
+        let config = TaskConfig::default();
+        let mut task = Task::new(config.clone(), g, controller_pushing(0.01));
+        let mut plant = SurfacePlant::new(g, -0.001);
+        plant.hole_xy_m = [0.0010, -0.0006];
+        let outputs = plant.run(&mut task, 200_000);
+        let seen = phases(&outputs);
+        assert_eq!(
+            seen,
+            [
+                Phase::Approach,
+                Phase::OrientationAdjustment,
+                Phase::Search,
+                Phase::OrientationAdjustment,
+                Phase::Insertion,
+                Phase::Done
+            ],
+            "{:?}",
+            task.failure()
+        );
+        assert_eq!(task.outcome(), Some(Outcome::Inserted));
+        // The spiral reached the hole's radius at the configured speed and pitch: its path
+        // to radius r is about π r² / pitch long.
+        let r = (1.0e-3f64.powi(2) + 0.6e-3f64.powi(2)).sqrt();
+        let path_s =
+            std::f64::consts::PI * r * r / config.search_pitch_m / config.search_speed_m_per_s;
+        let t = task.search_time_s();
+        assert!(t > 0.5 * path_s && t < 1.5 * path_s, "{t} s vs {path_s} s");
+        let last = outputs.last().expect("ran");
+        assert!(last.inserted_m >= config.target_depth_m);
+        // The tip ends in the bore: on its axis or against its wall (the fake clamps it there).
+        let tip = plant.tip_in_hole();
+        assert!(
+            plant.off_axis(&tip).norm() <= plant.hole_radius_m * (1.0 + 1e-6),
+            "{tip:?}"
+        );
+    }
+
+    #[test]
+    fn no_hole_within_the_search_radius_is_hole_not_found() {
+        let g = geometry();
+        let config = TaskConfig {
+            search_radius_m: 0.0005,
+            ..TaskConfig::default()
+        };
+        let mut task = Task::new(config.clone(), g, controller_pushing(0.01));
+        let mut plant = SurfacePlant::new(g, -0.001);
+        plant.hole_xy_m = [0.005, 0.0];
+        let outputs = plant.run(&mut task, 200_000);
+        let last = outputs.last().expect("ran");
+        let Some(Failure::HoleNotFound {
+            searched_radius_m,
+            search_time_s,
+            ..
+        }) = last.failure.clone()
+        else {
+            panic!("expected HoleNotFound, got {:?}", last.failure);
+        };
+        assert!((searched_radius_m - 0.0005).abs() < 1e-12);
+        assert!(search_time_s > 0.0 && (search_time_s - task.search_time_s()).abs() < 1e-12);
+        assert_eq!(task.outcome(), Some(Outcome::HoleNotFound));
+        assert_eq!(last.twist_cmd_in_base, Twist::zero());
+        // A compressed wrist on the surface is not insertion depth.
+        assert!(last.inserted_m.abs() < 1e-3, "{}", last.inserted_m);
+    }
+}
