@@ -53,7 +53,7 @@ impl<C: ContactController> Task<C> {
         });
         self.wrench_ext_at_control = control.wrench_ext_at_control;
         match &control.fault {
-            Some(fault) => Err(controller_abort(fault)),
+            Some(fault) => Err(Failure::ControllerAbort { fault: *fault }),
             None => Ok(control),
         }
     }
@@ -162,22 +162,12 @@ impl<C: ContactController> Task<C> {
     }
 }
 
-fn controller_abort(fault: &peghole_admittance::Fault) -> Failure {
-    Failure::ControllerAbort {
-        detail: fault.to_string(),
-        over_force: matches!(
-            fault,
-            peghole_admittance::Fault::ForceLimit { .. }
-                | peghole_admittance::Fault::TorqueLimit { .. }
-        ),
-    }
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
     use crate::insertion::test_support::*;
     use crate::insertion::{Outcome, TaskConfig};
+    use peghole_admittance::Fault;
     use peghole_spatial::Twist;
 
     #[test]
@@ -329,7 +319,21 @@ mod tests {
         let outputs = run(&mut task, &mut plant, 1_000);
         let last = outputs.last().expect("ran");
         assert!(
-            matches!(&last.failure, Some(Failure::ControllerAbort { detail, over_force: true }) if detail.contains("abort limit 100.0 N"))
+            matches!(
+                &last.failure,
+                Some(Failure::ControllerAbort {
+                    fault: Fault::ForceLimit { .. }
+                })
+            ),
+            "{:?}",
+            last.failure
+        );
+        assert_eq!(task.outcome(), Some(Outcome::OverForceAbort));
+        // The message carries the controller's fault, as `--json`'s `failure` shows it.
+        let message = last.failure.as_ref().map(ToString::to_string);
+        assert_eq!(
+            message.as_deref(),
+            Some("controller abort: force 120.0 N exceeds the abort limit 100.0 N")
         );
         assert_eq!(last.twist_cmd_in_base, Twist::zero());
         // Once failed, the task stays failed and commands zero.

@@ -1,6 +1,7 @@
 //! What the task reports: the [`TaskOutput`] of every step, the [`Failure`] that ended a run
 //! and its one-word [`Outcome`].
 
+use peghole_admittance::Fault;
 use peghole_spatial::{Twist, Wrench};
 use serde::{Deserialize, Serialize};
 
@@ -41,12 +42,13 @@ pub enum Failure {
         limit_s: f64,
     },
     /// The admittance controller latched a fault (force/torque abort limit, non-finite input).
-    #[error("controller abort: {detail}")]
+    ///
+    /// The fault is part of this failure's message, not its `source()`: a failure is reported
+    /// on its own (`--json`'s `failure`, the log's phase line), where a cause would be lost.
+    #[error("controller abort: {fault}")]
     ControllerAbort {
-        /// The controller's description of the fault.
-        detail: String,
-        /// True for the force or torque abort limit, false for a non-finite input.
-        over_force: bool,
+        /// The controller's latched fault.
+        fault: Fault,
     },
     /// The stuck peg is held by a two-point contact: large tip torque and lateral force near
     /// the entry (Whitney's wedging, docs/contact.md §11.3). A heuristic label: stuck with the
@@ -129,13 +131,11 @@ impl Failure {
                 Phase::Approach | Phase::Search | Phase::Verify => Outcome::HoleNotFound,
                 _ => Outcome::Jammed,
             },
-            Failure::ControllerAbort { over_force, .. } => {
-                if *over_force {
-                    Outcome::OverForceAbort
-                } else {
-                    Outcome::Fault
-                }
-            }
+            Failure::ControllerAbort { fault } => match fault {
+                Fault::ForceLimit { .. } | Fault::TorqueLimit { .. } => Outcome::OverForceAbort,
+                // A non-finite input, or a fault a later controller adds.
+                _ => Outcome::Fault,
+            },
             Failure::StartsBelowEntry { .. } => Outcome::Fault,
         }
     }
