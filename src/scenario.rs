@@ -33,7 +33,10 @@ use peghole_ft_calib::Calibration;
 use peghole_sim::SimConfig;
 use serde::{Deserialize, Serialize};
 
-use peghole_task::{InsertionSetup, TaskConfig, TaskConfigError, TaskGeometry};
+use peghole_task::{
+    CellFrames, CompliancePoint, InsertionError, InsertionSetup, TaskConfig, TaskConfigError,
+    TaskGeometry,
+};
 
 /// A pose as a scenario file writes it: a translation and a rotation vector (axis × angle),
 /// as a UR pendant shows `[x, y, z, rx, ry, rz]`.
@@ -326,51 +329,61 @@ impl Scenario {
         Ok(())
     }
 
-    /// The controller configuration for a run: the scenario's, with the sensor frame from
-    /// `[cell]`'s origin and the calibration's identified `R_SW`, and the compliance point at
-    /// `[cell]`'s peg tip unless `[controller].flange_from_control` was moved off the built-in
-    /// tip (a robot run must not keep the built-in tool's tip when the cell has another).
-    pub fn controller_config(&self, calibration: &Calibration) -> AdmittanceConfig {
-        let flange_from_control =
-            if self.controller.flange_from_control == default_controller().flange_from_control {
-                self.cell.flange_from_tip()
-            } else {
-                self.controller.flange_from_control
-            };
-        AdmittanceConfig {
-            flange_from_sensor: self.flange_from_sensor(calibration),
-            flange_from_control,
-            ..self.controller.clone()
+    /// The cell as the task believes it, all from `[cell]`: the taught hole pose (any
+    /// orientation), the peg tip and the sensor origin.
+    pub fn cell_frames(&self) -> CellFrames {
+        CellFrames {
+            base_from_hole: self.cell.base_from_hole(),
+            flange_from_tip: self.cell.flange_from_tip(),
+            sensor_origin_in_flange_m: Vector3::from(self.cell.sensor_origin_in_flange_m),
         }
     }
 
-    /// The sensor frame in the flange frame as a run uses it: `[cell]`'s sensor origin and the
-    /// calibration's mounting rotation (`flange_from_sensor = R_SWᵀ`).
-    pub fn flange_from_sensor(&self, calibration: &Calibration) -> Isometry3<f64> {
-        Isometry3::from_parts(
-            Translation3::from(Vector3::from(self.cell.sensor_origin_in_flange_m)),
-            calibration.sensor_from_wrist().inverse(),
+    /// The compliance point at `[cell]`'s peg tip unless `[controller].flange_from_control` was
+    /// moved off the built-in tip (a robot run must not keep the built-in tool's tip when the
+    /// cell has another). The file format has no "unset" for that key, hence the comparison.
+    fn compliance_point(&self) -> CompliancePoint {
+        if self.controller.flange_from_control == default_controller().flange_from_control {
+            CompliancePoint::Tip
+        } else {
+            CompliancePoint::InFlange(self.controller.flange_from_control)
+        }
+    }
+
+    /// The controller configuration for a run: the scenario's, with the frames
+    /// [`CellFrames::controller_config`] derives from `[cell]` and the calibration.
+    pub fn controller_config(&self, calibration: &Calibration) -> AdmittanceConfig {
+        self.cell_frames().controller_config(
+            self.controller.clone(),
+            self.compliance_point(),
+            calibration,
         )
     }
 
-    /// The geometry the task works with, all from `[cell]`: the taught hole pose (any
-    /// orientation), the peg tip, and the sensor origin with the calibrated mounting rotation.
+    /// The sensor frame in the flange frame as a run uses it (see
+    /// [`CellFrames::flange_from_sensor`]).
+    pub fn flange_from_sensor(&self, calibration: &Calibration) -> Isometry3<f64> {
+        self.cell_frames().flange_from_sensor(calibration)
+    }
+
+    /// The geometry the task works with (see [`CellFrames::task_geometry`]).
     pub fn task_geometry(&self, calibration: &Calibration) -> TaskGeometry {
-        TaskGeometry {
-            base_from_hole: self.cell.base_from_hole(),
-            flange_from_tip: self.cell.flange_from_tip(),
-            flange_from_sensor: self.flange_from_sensor(calibration),
-        }
+        self.cell_frames().task_geometry(calibration)
     }
 
     /// Everything [`peghole_task::run_insertion`] needs for this scenario, with the sensor
-    /// mounting from `calibration`.
-    pub fn insertion_setup(&self, calibration: &Calibration) -> InsertionSetup {
-        InsertionSetup {
-            task: self.task.clone(),
-            geometry: self.task_geometry(calibration),
-            controller: self.controller_config(calibration),
-        }
+    /// mounting from `calibration`, checked by [`InsertionSetup::new`].
+    pub fn insertion_setup(
+        &self,
+        calibration: &Calibration,
+    ) -> Result<InsertionSetup, InsertionError> {
+        Ok(InsertionSetup::new(
+            self.task.clone(),
+            &self.cell_frames(),
+            self.controller.clone(),
+            self.compliance_point(),
+            calibration,
+        )?)
     }
 
     /// The scenario as a TOML document that [`Scenario::from_toml_str`] reads back.

@@ -151,7 +151,7 @@ pub fn run_sim_insertion(
     interrupt: Option<&AtomicBool>,
 ) -> Result<SimRun, SimRunError> {
     let mut plant = SimPlant::new(&scenario.sim_config(), seed)?;
-    let setup = scenario.insertion_setup(calibration);
+    let setup = scenario.insertion_setup(calibration)?;
     let report = run_insertion(&mut plant, &setup, calibration, &mut log.clone(), interrupt)?;
     Ok(SimRun {
         report,

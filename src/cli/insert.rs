@@ -442,7 +442,7 @@ fn run_robot(
             config.sensor.describe()
         )
     })?;
-    let setup = scenario.insertion_setup(calibration);
+    let setup = scenario.insertion_setup(calibration)?;
     let report = run_insertion(
         &mut plant,
         &setup,

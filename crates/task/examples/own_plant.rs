@@ -17,13 +17,10 @@
 
 use std::process::ExitCode;
 
-use nalgebra::{Isometry3, Translation3, UnitQuaternion, Vector3};
-use peghole_admittance::AdmittanceConfig;
-use peghole_ft_calib::Calibration;
-use peghole_spatial::{Twist, Wrench};
+use peghole_task::nalgebra::{Isometry3, Translation3, UnitQuaternion, Vector3};
 use peghole_task::{
-    InsertionSetup, Observation, Phase, Plant, PlantError, RunSink, Severity, TaskConfig,
-    TaskGeometry, run_insertion,
+    AdmittanceConfig, Calibration, CellFrames, CompliancePoint, InsertionSetup, Observation, Phase,
+    Plant, PlantError, RunSink, Severity, TaskConfig, TaskGeometry, Twist, Wrench, run_insertion,
 };
 
 /// Control period, s: a UR e-Series runs RTDE at 500 Hz.
@@ -117,7 +114,14 @@ fn main() -> ExitCode {
         Ok(true) => ExitCode::SUCCESS,
         Ok(false) => ExitCode::from(2),
         Err(e) => {
-            eprintln!("error: {e}");
+            // Each error in the chain once: what failed, then why.
+            let mut message = e.to_string();
+            let mut cause = e.source();
+            while let Some(c) = cause {
+                message.push_str(&format!(": {c}"));
+                cause = c.source();
+            }
+            eprintln!("error: {message}");
             ExitCode::FAILURE
         }
     }
@@ -127,10 +131,10 @@ fn run() -> Result<bool, Box<dyn std::error::Error>> {
     // The hole entry 0.3 m in front of the base, its axis pointing down; the flange points
     // down too, the peg tip 0.1 m beyond it, the sensor at the flange.
     let down = UnitQuaternion::from_axis_angle(&Vector3::x_axis(), std::f64::consts::PI);
-    let geometry = TaskGeometry {
+    let cell = CellFrames {
         base_from_hole: Isometry3::from_parts(Translation3::new(0.3, 0.0, 0.0), down),
         flange_from_tip: Isometry3::translation(0.0, 0.0, 0.1),
-        flange_from_sensor: Isometry3::identity(),
+        sensor_origin_in_flange_m: Vector3::zeros(),
     };
     // A 1 kg tool whose centre of mass is 5 cm down the sensor axis, a little bias; in a real
     // cell this comes from `peghole calibrate`.
@@ -140,23 +144,22 @@ fn run() -> Result<bool, Box<dyn std::error::Error>> {
         Vector3::new(0.0, 0.0, 0.05),
         0.0,
     )?;
-    let setup = InsertionSetup {
-        task: TaskConfig::default(),
-        geometry,
-        controller: AdmittanceConfig {
-            flange_from_sensor: geometry.flange_from_sensor,
-            flange_from_control: geometry.flange_from_tip, // compliance at the peg tip
-            ..AdmittanceConfig::default()
-        },
-    };
-    setup.task.validate()?;
+    // The sensor frame (origin from the cell, rotation from the calibration) and the compliance
+    // point at the peg tip are derived here, and the configuration is checked once.
+    let setup = InsertionSetup::new(
+        TaskConfig::default(),
+        &cell,
+        AdmittanceConfig::default(),
+        CompliancePoint::Tip,
+        &calibration,
+    )?;
 
     // Start with the tip 10 mm above the entry.
     let mut plant = FrictionBore {
         time_s: 0.0,
         base_from_flange: Isometry3::from_parts(Translation3::new(0.3, 0.0, 0.11), down),
         twist_in_base: Twist::zero(),
-        geometry,
+        geometry: *setup.geometry(),
         sensor_truth: calibration.clone(),
     };
     let report = run_insertion(&mut plant, &setup, &calibration, &mut PrintPhases, None)?;

@@ -2,22 +2,30 @@
 //! machine, the control loop and the calibration driver.
 //!
 //! The model: a [`Plant`] delivers one [`Observation`] per control cycle (flange pose, raw F/T
-//! reading) and takes a `speedl` [`Twist`](peghole_spatial::Twist). The loop ([`run_task`],
-//! [`run_insertion`]) compensates the raw reading with an `peghole_ft_calib::Calibration` (paper
-//! eqs. 20–21), steps the [`Task`] — approach at a fixed speed, then the paper's admittance
-//! controller through orientation adjustment and insertion — sends the command and reports the
-//! cycle to a [`RunSink`]. The same code drives the rapier simulator, the wire-level emulator
-//! and a real UR arm; the task never knows which. [`calib_drive`] drives any plant through a
-//! pose plan and returns static samples for `peghole_ft_calib::fit`.
+//! reading) and takes a `speedl` [`Twist`]. The loop ([`run_task`], [`run_insertion`])
+//! compensates the raw reading with a [`Calibration`] (paper eqs. 20–21), steps the [`Task`] —
+//! approach at a fixed speed, then the paper's admittance controller through orientation
+//! adjustment and insertion, with a hole search beside the hole and a bore check when nothing
+//! was touched (five working [`Phase`]s) — sends the command and reports the cycle to a
+//! [`RunSink`]. [`InsertionSetup::new`] derives the frames a run works in from the taught cell
+//! ([`CellFrames`]) and the calibration, and checks the configuration once. The same code
+//! drives the rapier simulator, the wire-level emulator and a real UR arm; the task never knows
+//! which. [`calib_drive`] drives any plant through a pose plan and returns static samples for
+//! `peghole_ft_calib::fit`.
+//!
+//! The types of the other peghole crates that appear in this crate's signatures
+//! ([`AdmittanceConfig`], [`Fault`], [`Calibration`], [`Wrench`], …) and [`nalgebra`] are
+//! re-exported here: an embedder needs no direct dependency to name them.
 //!
 //! Synchronous and single-threaded: no async runtime, no simulator, no sockets. The loop reads
 //! the wall clock only to report how long it ran.
 //!
 //! ```
-//! use peghole_admittance::{AdmittanceConfig, AdmittanceController};
 //! use nalgebra::{Isometry3, Translation3, UnitQuaternion, Vector3};
-//! use peghole_spatial::Wrench;
-//! use peghole_task::{Observation, Phase, Task, TaskConfig, TaskGeometry};
+//! use peghole_task::{
+//!     AdmittanceConfig, AdmittanceController, Observation, Phase, Task, TaskConfig, TaskGeometry,
+//!     Wrench,
+//! };
 //!
 //! // A hole whose entry is at the base origin, its axis pointing down (z into the hole); the
 //! // flange points down too, with the peg tip 0.1 m beyond it.
@@ -54,6 +62,7 @@ pub mod calib_drive;
 mod insertion;
 mod plant;
 mod run;
+mod setup;
 
 pub use insertion::{
     ContactController, Failure, Outcome, Phase, Task, TaskConfig, TaskConfigError, TaskGeometry,
@@ -61,6 +70,18 @@ pub use insertion::{
 };
 pub use plant::{BoxError, Observation, Plant, PlantError};
 pub use run::{
-    CycleView, InsertionError, InsertionSetup, PhaseSpan, RunError, RunReport, RunSink, Severity,
-    run_insertion, run_task,
+    CycleView, InsertionError, PhaseSpan, RunError, RunReport, RunSink, Severity, run_insertion,
+    run_task,
 };
+pub use setup::{CellFrames, CompliancePoint, InsertionSetup, SetupError};
+
+// The types of other peghole crates that appear in this crate's public signatures, so an
+// embedder can name them without depending on those crates directly.
+/// The linear algebra of every pose and vector in this crate's signatures.
+pub use nalgebra;
+pub use peghole_admittance::{
+    AdmittanceConfig, AdmittanceController, ConfigError, ControlInput, ControlOutput, Fault,
+    Setpoint,
+};
+pub use peghole_ft_calib::{Calibration, Sample};
+pub use peghole_spatial::{Twist, Wrench};

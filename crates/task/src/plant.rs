@@ -62,7 +62,8 @@ pub enum PlantError {
     Fault {
         /// "robot", "sim", or the sensor's kind ("netft", "ur-ft", "robotiq").
         source_name: &'static str,
-        /// What was reported, in the device's terms.
+        /// What was reported, in the device's terms; not the text of `cause`, which an error
+        /// chain (`{:#}`) prints after it.
         detail: String,
         /// The error behind the report, when there is one (a decoding error on the sensor
         /// stream); `None` for a state the device reported itself (a safety mode).
@@ -70,7 +71,7 @@ pub enum PlantError {
         cause: Option<BoxError>,
     },
     /// A connection failed or closed.
-    #[error("connection to {peer} lost: {source}")]
+    #[error("connection to {peer} lost")]
     Disconnected {
         /// Which peer.
         peer: String,
@@ -81,11 +82,32 @@ pub enum PlantError {
     /// The user interrupted the run (Ctrl-C).
     #[error("interrupted by the user")]
     Interrupted,
+    /// The plant broke the [`Plant::period_s`] contract: the run loop found a period that is
+    /// not finite and positive, or not the one the run started with.
+    #[error(
+        "the plant's control period {period_s} s is unusable (it must be finite, > 0 and \
+         constant{})",
+        first_period_s.map(|first| format!("; the run started at {first} s")).unwrap_or_default()
+    )]
+    InvalidPeriod {
+        /// The period the plant returned, s.
+        period_s: f64,
+        /// The period at the start of the run, s, when it was valid and has since changed.
+        first_period_s: Option<f64>,
+    },
 }
 
 /// Something that moves the arm and reads the sensor, one control cycle at a time.
 pub trait Plant {
-    /// Control period, s (0.001 for the simulator at 1 kHz, 0.002 for an e-Series at 500 Hz).
+    /// The control period, s: the plant time between two observations (0.001 for the
+    /// simulator at 1 kHz, 0.002 for an e-Series at 500 Hz).
+    ///
+    /// The contract: finite, > 0, and the same value for the whole run. The admittance
+    /// controller is discretised at this period when a run starts (zero-order hold, paper
+    /// eq. 22), so a period that changes would run it at the wrong rate. The run loop reads it
+    /// every cycle and stops the arm with [`PlantError::InvalidPeriod`] if the contract is
+    /// broken. It is the nominal period, not a measured one: jitter in the plant's own clock
+    /// shows in [`Observation::time_s`], not here.
     fn period_s(&self) -> f64;
     /// Waits for (or, in simulation, advances to) the next control cycle and returns its data.
     fn observe(&mut self) -> Result<Observation, PlantError>;

@@ -11,14 +11,13 @@ use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::Instant;
 
 use nalgebra::Isometry3;
-use peghole_admittance::{AdmittanceConfig, AdmittanceController};
+use peghole_admittance::AdmittanceController;
 use peghole_ft_calib::{Calibration, Wrench};
 use serde::Serialize;
 
-use crate::insertion::{
-    ContactController, Failure, Outcome, Phase, Task, TaskConfig, TaskGeometry, TaskOutput,
-};
+use crate::insertion::{ContactController, Failure, Outcome, Phase, Task, TaskOutput};
 use crate::plant::{Observation, Plant, PlantError};
+use crate::setup::{InsertionSetup, SetupError};
 
 /// How urgent a [`RunSink`] message is.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -60,22 +59,11 @@ pub trait RunSink {
 
 impl RunSink for () {}
 
-/// What an insertion runs with: the task's thresholds, the cell as the task believes it, and the
-/// controller (gains, limits, `F_d`, frames).
-#[derive(Debug, Clone, PartialEq)]
-pub struct InsertionSetup {
-    /// Phase thresholds, speeds and limits; must have passed [`TaskConfig::validate`].
-    pub task: TaskConfig,
-    /// The taught hole, the tip and the sensor mounting.
-    pub geometry: TaskGeometry,
-    /// The admittance controller's configuration (checked when the controller is built).
-    pub controller: AdmittanceConfig,
-}
-
 /// One phase's time span, s of plant time.
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct PhaseSpan {
-    /// `approach`, `orientation_adjustment`, `insertion`, `done`, `failed`.
+    /// The phase's [`Phase::name`]: `approach`, `orientation_adjustment`, `insertion`,
+    /// `search`, `verify`, `done` or `failed`.
     pub name: &'static str,
     /// Plant time of the phase's first cycle, s.
     pub start_s: f64,
@@ -137,8 +125,12 @@ pub struct RunError {
 #[derive(Debug, thiserror::Error)]
 #[non_exhaustive]
 pub enum InsertionError {
-    /// The controller configuration was refused (e.g. for this plant's period).
-    #[error("building the controller: {0}")]
+    /// The setup was refused before anything ran (for a caller that builds the
+    /// [`InsertionSetup`] and runs it in one go).
+    #[error("the insertion setup was refused")]
+    Setup(#[from] SetupError),
+    /// The controller configuration was refused for this plant's period.
+    #[error("building the controller")]
     Controller(#[from] peghole_admittance::ConfigError),
     /// The loop stopped on a plant error (the arm has been stopped).
     #[error(transparent)]
@@ -147,6 +139,10 @@ pub enum InsertionError {
 
 /// Runs an insertion on any plant: the paper's admittance controller at the plant's period, the
 /// task with `setup`'s thresholds and geometry, compensation by `calibration`.
+///
+/// `setup` was checked when it was built; what is left to check needs the plant: its period
+/// (the [`Plant::period_s`] contract: a plant that breaks it ends the run with
+/// [`PlantError::InvalidPeriod`], the arm stopped) and the controller at that period.
 pub fn run_insertion<P: Plant + ?Sized>(
     plant: &mut P,
     setup: &InsertionSetup,
@@ -154,9 +150,35 @@ pub fn run_insertion<P: Plant + ?Sized>(
     sink: &mut dyn RunSink,
     interrupt: Option<&AtomicBool>,
 ) -> Result<RunReport, InsertionError> {
-    let controller = AdmittanceController::new(setup.controller.clone(), plant.period_s())?;
-    let mut task = Task::new(setup.task.clone(), setup.geometry, controller);
+    let period_s = plant.period_s();
+    if let Err(source) = check_period(period_s, None) {
+        // Nothing has moved, but the arm is stopped on every exit path all the same.
+        let _secondary = plant.stop();
+        sink.stopped(&source);
+        return Err(RunError {
+            source,
+            report: Box::new(LoopState::new().report(None)),
+        }
+        .into());
+    }
+    let controller = AdmittanceController::new(setup.controller().clone(), period_s)?;
+    let mut task = Task::new(setup.task().clone(), *setup.geometry(), controller);
     Ok(run_task(plant, calibration, &mut task, sink, interrupt)?)
+}
+
+/// The [`Plant::period_s`] contract: finite, positive, and the value it had at the start of the
+/// run (`first_s`), bit for bit (a plant's period is a constant, not a measurement).
+fn check_period(period_s: f64, first_s: Option<f64>) -> Result<(), PlantError> {
+    let valid = period_s.is_finite() && period_s > 0.0;
+    let constant = first_s.is_none_or(|first| first.to_bits() == period_s.to_bits());
+    if valid && constant {
+        Ok(())
+    } else {
+        Err(PlantError::InvalidPeriod {
+            period_s,
+            first_period_s: first_s,
+        })
+    }
 }
 
 /// Runs the task on `plant` until it is done or failed, or the plant fails.
@@ -174,7 +196,7 @@ pub fn run_task<P: Plant + ?Sized, C: ContactController>(
     let result = cycles(plant, calibration, task, sink, interrupt, &mut state);
     // Stop on every path; a stop that fails after a failure is secondary, report the first.
     let stop = plant.stop();
-    let report = state.report(task);
+    let report = state.report(Some(&TaskEnd::of(task)));
     match (result, stop) {
         (Ok(()), Ok(())) => Ok(report),
         (Err(source), _) | (Ok(()), Err(source)) => {
@@ -195,10 +217,15 @@ fn cycles<P: Plant + ?Sized, C: ContactController>(
     interrupt: Option<&AtomicBool>,
     state: &mut LoopState,
 ) -> Result<(), PlantError> {
+    let period_s = plant.period_s();
+    check_period(period_s, None)?;
     loop {
         if interrupt.is_some_and(|flag| flag.load(Ordering::Relaxed)) {
             return Err(PlantError::Interrupted);
         }
+        // The controller was discretised at the first period: a plant whose period changes
+        // would run it at the wrong rate, unnoticed.
+        check_period(plant.period_s(), Some(period_s))?;
         let obs = plant.observe()?;
         let wrench_ext_in_sensor =
             calibration.compensate(&obs.wrench_raw_in_sensor, &obs.base_from_flange.rotation);
@@ -316,17 +343,18 @@ impl LoopState {
         });
     }
 
-    fn report<C: ContactController>(&mut self, task: &Task<C>) -> RunReport {
+    /// The report; `task` is `None` for a run that stopped before its first cycle.
+    fn report(&mut self, task: Option<&TaskEnd>) -> RunReport {
         if let Some(span) = self.phases.last_mut() {
             // The last phase lasts until the cycle after its last one.
             span.end_s = self.last_time_s + self.period_estimate_s;
         }
         RunReport {
-            success: task.phase() == Phase::Done,
-            outcome: task.outcome().unwrap_or(Outcome::Fault),
-            failure: task.failure().cloned(),
-            search_time_s: task.search_time_s(),
-            surface_depth_m: task.surface_depth_m(),
+            success: task.is_some_and(|t| t.phase == Phase::Done),
+            outcome: task.and_then(|t| t.outcome).unwrap_or(Outcome::Fault),
+            failure: task.and_then(|t| t.failure.clone()),
+            search_time_s: task.map_or(0.0, |t| t.search_time_s),
+            surface_depth_m: task.and_then(|t| t.surface_depth_m),
             phases: self.phases.clone(),
             steps: self.steps,
             plant_time_s: self.last_time_s - self.first_time_s.unwrap_or(self.last_time_s),
@@ -339,5 +367,143 @@ impl LoopState {
             final_tip_depth_m: self.final_tip_depth_m,
             final_base_from_flange: self.final_base_from_flange,
         }
+    }
+}
+
+/// What the report takes from the task at the end of a run.
+struct TaskEnd {
+    phase: Phase,
+    outcome: Option<Outcome>,
+    failure: Option<Failure>,
+    search_time_s: f64,
+    surface_depth_m: Option<f64>,
+}
+
+impl TaskEnd {
+    fn of<C: ContactController>(task: &Task<C>) -> Self {
+        Self {
+            phase: task.phase(),
+            outcome: task.outcome(),
+            failure: task.failure().cloned(),
+            search_time_s: task.search_time_s(),
+            surface_depth_m: task.surface_depth_m(),
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use nalgebra::Vector3;
+    use peghole_spatial::Twist;
+
+    use super::*;
+    use crate::setup::{CellFrames, CompliancePoint};
+    use crate::{AdmittanceConfig, TaskConfig};
+
+    /// A plant that holds still in free space, with a period script.
+    struct Still {
+        cycles: u32,
+        period_s: Box<dyn Fn(u32) -> f64>,
+        stopped: bool,
+        /// The sensor reads the tool's weight and bias only: nothing touches it.
+        sensor_truth: Calibration,
+    }
+
+    impl Plant for Still {
+        fn period_s(&self) -> f64 {
+            (self.period_s)(self.cycles)
+        }
+        fn observe(&mut self) -> Result<Observation, PlantError> {
+            self.cycles += 1;
+            Ok(Observation {
+                time_s: f64::from(self.cycles) * 0.002,
+                base_from_flange: Isometry3::translation(0.0, 0.0, 0.5),
+                wrench_raw_in_sensor: self
+                    .sensor_truth
+                    .predicted_raw_in_sensor(&Isometry3::identity().rotation),
+                wrench_age_s: 0.0,
+            })
+        }
+        fn command(&mut self, _twist_cmd_in_base: &Twist) -> Result<(), PlantError> {
+            Ok(())
+        }
+        fn stop(&mut self) -> Result<(), PlantError> {
+            self.stopped = true;
+            Ok(())
+        }
+    }
+
+    fn run(period_s: impl Fn(u32) -> f64 + 'static) -> (Result<RunReport, InsertionError>, Still) {
+        let calibration = Calibration::paper(Wrench::zero(), 10.0, Vector3::zeros(), 0.0)
+            .expect("valid calibration");
+        let cell = CellFrames {
+            // The hole axis points down, its entry 0.6 m below the tip: an approach.
+            base_from_hole: Isometry3::rotation(Vector3::x() * std::f64::consts::PI),
+            flange_from_tip: Isometry3::translation(0.0, 0.0, 0.1),
+            sensor_origin_in_flange_m: Vector3::zeros(),
+        };
+        let setup = InsertionSetup::new(
+            TaskConfig::default(),
+            &cell,
+            AdmittanceConfig::default(),
+            CompliancePoint::Tip,
+            &calibration,
+        )
+        .expect("valid setup");
+        let mut plant = Still {
+            cycles: 0,
+            period_s: Box::new(period_s),
+            stopped: false,
+            sensor_truth: calibration.clone(),
+        };
+        let result = run_insertion(&mut plant, &setup, &calibration, &mut (), None);
+        (result, plant)
+    }
+
+    #[test]
+    fn a_period_that_is_not_finite_and_positive_stops_before_the_first_cycle() {
+        for bad in [f64::NAN, 0.0, -0.002, f64::INFINITY] {
+            let (result, plant) = run(move |_| bad);
+            let Err(InsertionError::Run(err)) = result else {
+                panic!("{bad}: expected a run error, got {result:?}");
+            };
+            assert!(
+                matches!(
+                    err.source,
+                    PlantError::InvalidPeriod {
+                        first_period_s: None,
+                        ..
+                    }
+                ),
+                "{bad}: {:?}",
+                err.source
+            );
+            assert_eq!(plant.cycles, 0, "{bad}: nothing observed");
+            assert!(plant.stopped, "{bad}: the arm is stopped");
+            assert_eq!(err.report.outcome, Outcome::Fault);
+        }
+    }
+
+    #[test]
+    fn a_period_that_changes_during_the_run_stops_it() {
+        let (result, plant) = run(|cycle| if cycle < 10 { 0.002 } else { 0.001 });
+        let Err(InsertionError::Run(err)) = result else {
+            panic!("expected a run error, got {result:?}");
+        };
+        let PlantError::InvalidPeriod {
+            period_s,
+            first_period_s,
+        } = err.source
+        else {
+            panic!("expected InvalidPeriod, got {:?}", err.source);
+        };
+        assert_eq!((period_s, first_period_s), (0.001, Some(0.002)));
+        assert_eq!(err.report.steps, 10, "ten cycles at the first period");
+        assert!(plant.stopped);
+        assert!(
+            err.source
+                .to_string()
+                .contains("the run started at 0.002 s")
+        );
     }
 }
