@@ -148,10 +148,10 @@ pub enum DriveError {
     #[error("{0}")]
     Invalid(String),
     /// The pose plan could not be made.
-    #[error("pose plan: {0}")]
+    #[error("making the pose plan")]
     Plan(#[from] peghole_ft_calib::CalibError),
     /// The plant faulted (stream stall, sensor or robot fault, lost connection, Ctrl-C).
-    #[error("{phase}: {source}")]
+    #[error("{phase}")]
     Plant {
         /// What the run was doing ("pose 3 of 24: move", …).
         phase: String,
