@@ -67,7 +67,7 @@ impl RunSink for LogSink {
 
     fn stopped(&mut self, error: &PlantError) {
         if let Some(h) = &self.handle {
-            h.log(Level::Error, format!("run stopped: {error}"));
+            h.log(Level::Error, format!("run stopped: {error:#}"));
         }
     }
 }
