@@ -1,4 +1,4 @@
-//! The crate layout's promises (docs/ARCHITECTURE.md, README "Workspace"): what each library
+//! The crate layout's promises (docs/ARCHITECTURE.md, README "Workspace, and which crate to embed"): what each library
 //! crate pulls in as a normal dependency. An embedder who takes `peghole-task` must not get a
 //! CLI, an async runtime or a physics engine with it.
 

@@ -185,7 +185,7 @@ fn robot_calibration_refuses_bad_drive_flags_before_connecting() {
 /// `calibrate --robot` then `insert --robot` against an emulator serving `sensor`, read with
 /// `--ft ft` (plus `ft_extra` flags); checks the identification (mass within 1 %, centroid
 /// within 2 mm of the emulated tool's truth) and that the insertion succeeds with every cycle
-/// logged. Prints the errors (the README quotes them).
+/// logged. Prints the errors (docs/benchmarks.md quotes them).
 fn calibrate_and_insert_with(host: &str, sensor: &str, ft: &str, ft_extra: &[&str]) {
     let dir = tempfile::tempdir().expect("tempdir");
     let cal = dir.path().join("cal.json");

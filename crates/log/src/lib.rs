@@ -23,7 +23,7 @@
 //! are `RunMeta::time_offset_ns + time_s`.
 //!
 //! `cargo bench -p peghole-log` measures the control thread's cost of `push` and the rate
-//! the writer sustains on one thread (the figures are in the README).
+//! the writer sustains on one thread (the figures are in docs/benchmarks.md).
 //!
 //! [`read`] opens a log again: channel counts, duration, drops, a cycle-contiguity check, and
 //! the cycle records and calibration samples; a killed writer's file opens as truncated, with

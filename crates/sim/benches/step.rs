@@ -48,7 +48,7 @@ fn bench(c: &mut Criterion) {
 }
 
 /// The same insertion through the 128-stave compound (`bore_contact = "staves"`), for the
-/// comparison in the README.
+/// comparison in docs/benchmarks.md.
 fn bench_staves(c: &mut Criterion) {
     let mut config = SimConfig::reference_insertion();
     config.geometry.bore_contact = peghole_sim::BoreContact::Staves;

@@ -40,7 +40,7 @@
 //! PGS solver (the staves) the two-point contact needs 40 sweeps per substep
 //! ([`SolverConfig::pgs_iterations`]); the exact bore's direct solve has no sweep count. A
 //! step on the exact bore allocates nothing once warmed up (`step_allocations.rs`).
-//! Cost: see the README's measured performance (`benches/step.rs`).
+//! Cost: see docs/benchmarks.md (`benches/step.rs`).
 //!
 //! ```
 //! use peghole_sim::{Sim, SimConfig};

@@ -87,8 +87,8 @@ pub struct TaskConfig {
     pub search_pitch_m: f64,
     /// Speed of the tip along the search spiral, m/s. 13 mm/s covers the 3 mm disc at 0.1 mm
     /// pitch (283 mm of path) in 22 s. Slower lets a compliant tip hook its edge on the rim,
-    /// faster skips the drop; the value was chosen by simulated sweeps (README, "Measured
-    /// performance": measured figures, not a test's).
+    /// faster skips the drop; the value was chosen by simulated sweeps (docs/benchmarks.md: measured
+    /// figures, not a test's).
     pub search_speed_m_per_s: f64,
     /// The search gives up after this long, s.
     pub search_timeout_s: f64,
