@@ -13,12 +13,15 @@
 #[non_exhaustive]
 pub enum RealtimeError {
     /// The priority is outside 1..=99.
-    #[error("real-time priority {0} is outside 1..=99")]
-    Range(i32),
+    #[error("real-time priority {priority} is outside 1..=99")]
+    Range {
+        /// The priority asked for.
+        priority: i32,
+    },
     /// The kernel refused (usually: no permission).
     #[error(
-        "SCHED_FIFO priority {priority} refused: {source} (needs CAP_SYS_NICE, root, or an \
-         rtprio limit of at least {priority} in /etc/security/limits.conf)"
+        "SCHED_FIFO priority {priority} refused (needs CAP_SYS_NICE, root, or an rtprio limit \
+         of at least {priority} in /etc/security/limits.conf)"
     )]
     Refused {
         /// The priority asked for.
@@ -28,8 +31,12 @@ pub enum RealtimeError {
         source: std::io::Error,
     },
     /// The thread's current policy could not be read (to restore it later).
-    #[error("could not read the thread's scheduling policy: {0}")]
-    Query(#[source] std::io::Error),
+    #[error("could not read the thread's scheduling policy")]
+    Query {
+        /// The OS error.
+        #[source]
+        source: std::io::Error,
+    },
     /// Not available on this platform.
     #[error("real-time scheduling is implemented for Linux only")]
     Unsupported,
@@ -55,7 +62,7 @@ impl PreviousScheduling {
 /// returns what it had before.
 pub fn set_current_thread_fifo(priority: i32) -> Result<PreviousScheduling, RealtimeError> {
     if !(1..=99).contains(&priority) {
-        return Err(RealtimeError::Range(priority));
+        return Err(RealtimeError::Range { priority });
     }
     let previous = current()?;
     set_policy(FIFO, priority)?;
@@ -78,7 +85,9 @@ fn current() -> Result<PreviousScheduling, RealtimeError> {
         )
     };
     if policy < 0 || rc != 0 {
-        return Err(RealtimeError::Query(std::io::Error::last_os_error()));
+        return Err(RealtimeError::Query {
+            source: std::io::Error::last_os_error(),
+        });
     }
     Ok(PreviousScheduling {
         policy,
@@ -121,7 +130,10 @@ mod tests {
     fn priorities_outside_the_fifo_range_are_refused_before_the_kernel() {
         for p in [0, 100, -1] {
             let err = set_current_thread_fifo(p).expect_err("out of range");
-            assert!(matches!(err, RealtimeError::Range(q) if q == p), "{err}");
+            assert!(
+                matches!(err, RealtimeError::Range { priority } if priority == p),
+                "{err}"
+            );
         }
     }
 
