@@ -18,9 +18,8 @@
 //!
 //! ```
 //! use peghole_emulator::{Emulator, EmulatorConfig, KinematicArm, Ports};
-//! use peghole_robot::{CountsSource, RobotConfig, RobotPlant, SensorConfig};
-//! use peghole_spatial::Twist;
-//! use peghole_task::Plant;
+//! // The Plant seam's types come re-exported: no direct dependency on peghole-task needed.
+//! use peghole_robot::{CountsSource, Plant, RobotConfig, RobotPlant, SensorConfig, Twist};
 //!
 //! // A real cell is `RobotConfig::new("192.168.1.10", SensorConfig::net_ft("192.168.1.1"))`
 //! // with the standard ports; here the emulator stands in for both on loopback.
@@ -60,10 +59,21 @@ mod plant;
 mod realtime;
 
 pub use host_stall::{StallCause, classify_stall};
-pub use peghole_task::{Observation, Plant, PlantError};
-pub use peghole_ur_io::sensor::{FtReading, SensorError, SensorInfo, StreamCounts, WristSensor};
 pub use plant::{
     ConnectError, CountsSource, LatencyHistogram, LoopStats, RobotConfig, RobotPlant, SensorConfig,
     ft_stall_limit_s,
 };
 pub use realtime::{PreviousScheduling, RealtimeError, set_current_thread_fifo};
+
+// The other crates' types in this crate's public signatures, so an embedder can name them
+// without depending on those crates: the Plant seam and what crosses it,
+pub use peghole_spatial::{Twist, Wrench};
+pub use peghole_task::{BoxError, Observation, Plant, PlantError};
+// the sensor seam,
+pub use peghole_ur_io::sensor::{FtReading, SensorError, SensorInfo, StreamCounts, WristSensor};
+// and the controller's side: settings, the version, the modes and errors connect reports.
+pub use peghole_ur_io::ClientError;
+pub use peghole_ur_io::dashboard::{RobotMode, SafetyMode};
+pub use peghole_ur_io::netft::CountsPerUnit;
+pub use peghole_ur_io::rtde::ControllerVersion;
+pub use peghole_ur_io::script::ControlProgramParams;
