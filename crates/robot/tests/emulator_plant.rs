@@ -58,6 +58,19 @@ fn config_for(e: &Emulator) -> RobotConfig {
     c
 }
 
+/// The error and its causes, joined as anyhow's `{:#}` joins them: the messages leave their
+/// causes to the chain.
+fn chain(e: &dyn std::error::Error) -> String {
+    let mut message = e.to_string();
+    let mut cause = e.source();
+    while let Some(c) = cause {
+        message.push_str(": ");
+        message.push_str(&c.to_string());
+        cause = c.source();
+    }
+    message
+}
+
 /// Polls `condition` until it holds, failing after `limit` with `what` (a loaded machine
 /// stalls for hundreds of ms, so no fixed sleep decides a test).
 fn poll_until(limit: Duration, what: &str, mut condition: impl FnMut() -> bool) {
@@ -283,7 +296,7 @@ fn a_failed_connect_with_rt_priority_leaves_the_thread_as_it_was() {
     .join()
     .expect("thread");
     assert_ne!(policy, libc::SCHED_FIFO, "still SCHED_FIFO after: {err}");
-    let msg = err.to_string();
+    let msg = chain(&err);
     assert!(
         msg.contains("dashboard") || msg.contains("CAP_SYS_NICE"),
         "{msg}"
@@ -481,7 +494,14 @@ fn the_e_series_sensor_is_refused_on_a_controller_without_ft_raw_wrench() {
         assert!(msg.contains(needle), "{needle:?} missing: {msg}");
     }
     assert!(
-        matches!(err, peghole_robot::ConnectError::SensorUnavailable(_)),
+        matches!(
+            err,
+            peghole_robot::ConnectError::SensorUnavailable {
+                sensor: "ur-ft",
+                cause: None,
+                ..
+            }
+        ),
         "{err}"
     );
 }
@@ -515,8 +535,8 @@ fn a_garbled_sensor_stream_stops_the_arm_naming_the_sensor() {
         };
         // The fault may already show at connect (the first reading) or in the loop.
         let err = match RobotPlant::connect(c) {
-            Err(e) => e.to_string(),
-            Ok(mut plant) => run_until_error(&mut plant).to_string(),
+            Err(e) => chain(&e),
+            Ok(mut plant) => chain(&run_until_error(&mut plant)),
         };
         let name = if kind == SensorKind::Ur {
             "ur-ft"
@@ -528,4 +548,38 @@ fn a_garbled_sensor_stream_stops_the_arm_naming_the_sensor() {
             "{kind:?}: {err}"
         );
     }
+}
+
+/// Connects, runs a few cycles, stops and drops a plant from inside a caller's tokio runtime:
+/// the plant blocks on a runtime of its own, which must not panic there ("Cannot start a
+/// runtime from within a runtime", or dropping a runtime in an async context).
+async fn connect_run_stop_and_drop_inside_a_runtime() {
+    // The emulator's own runtime may not be shut down (waiting) in async context either, so
+    // it starts and stops on a thread of its own: only the plant is under test here.
+    let e = std::thread::spawn(|| start(FaultPlan::default()))
+        .join()
+        .expect("emulator thread");
+    let mut plant = RobotPlant::connect(config_for(&e)).expect("connects inside a runtime");
+    run(&mut plant, 20, &Twist::zero()).expect("runs");
+    plant.stop().expect("stops inside a runtime");
+    drop(plant);
+    // Dropped without a stop first: Drop stops it, on the same path.
+    let mut plant = RobotPlant::connect(config_for(&e)).expect("connects again");
+    run(&mut plant, 5, &Twist::zero()).expect("runs");
+    drop(plant);
+    // The caller's runtime still works afterwards.
+    tokio::task::yield_now().await;
+    std::thread::spawn(move || e.shutdown())
+        .join()
+        .expect("emulator thread");
+}
+
+#[tokio::test(flavor = "current_thread")]
+async fn the_plant_connects_stops_and_drops_inside_a_current_thread_runtime() {
+    connect_run_stop_and_drop_inside_a_runtime().await;
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn the_plant_connects_stops_and_drops_inside_a_multi_thread_runtime() {
+    connect_run_stop_and_drop_inside_a_runtime().await;
 }
