@@ -484,11 +484,20 @@ impl Plant for RobotPlant {
                     cause: None,
                 });
             }
+            // A client failure's detail is its cause (printed by the error chain); a fault the
+            // device reported itself is the detail, with no cause behind it.
+            Err(SensorError::Client { source, .. }) => {
+                return Err(PlantError::Fault {
+                    source_name: kind,
+                    detail: "reading failed".to_owned(),
+                    cause: Some(Box::new(source)),
+                });
+            }
             Err(e) => {
                 return Err(PlantError::Fault {
                     source_name: kind,
                     detail: e.to_string(),
-                    cause: Some(Box::new(e)),
+                    cause: None,
                 });
             }
         };
