@@ -252,7 +252,7 @@ fn mcap_logs() -> Vec<Vec<u8>> {
 }
 
 fn scenario() -> Vec<Vec<u8>> {
-    let default = peghole::scenario::Scenario::default()
+    let default = peghole_scenario::Scenario::default()
         .to_toml()
         .expect("the default scenario prints");
     vec![

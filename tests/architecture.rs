@@ -97,3 +97,25 @@ fn the_robot_path_has_no_simulator_and_the_io_crate_no_simulator() {
     );
     assert_none_of("peghole-ur-io", &["rapier3d-f64", "peghole-sim"]);
 }
+
+#[test]
+fn the_scenario_crate_sits_above_sim_and_task_with_no_cli_runtime_or_robot_io() {
+    // The one crate that joins the simulator and the task (which never depend on each other):
+    // what an embedder or the Python package needs to run a scenario, and nothing of the CLI.
+    let deps = normal_dependencies("peghole-scenario");
+    for needed in ["peghole-sim", "peghole-task"] {
+        assert!(deps.contains(needed), "peghole-scenario lacks {needed}");
+    }
+    assert_none_of(
+        "peghole-scenario",
+        &[
+            "clap",
+            "tokio",
+            "plotters",
+            "indicatif",
+            "peghole-ur-io",
+            "peghole-robot",
+        ],
+    );
+    assert_none_of("peghole-sim", &["peghole-task", "peghole-scenario"]);
+}

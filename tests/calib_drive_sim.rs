@@ -3,8 +3,8 @@
 use std::sync::atomic::AtomicBool;
 
 use nalgebra::{Isometry3, UnitQuaternion, Vector3};
-use peghole::sim_plant::SimPlant;
 use peghole_ft_calib::Sample;
+use peghole_scenario::SimPlant;
 use peghole_sim::{Sim, SimConfig};
 use peghole_spatial::{Twist, Wrench};
 use peghole_task::calib_drive::{

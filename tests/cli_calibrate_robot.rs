@@ -7,8 +7,8 @@
 //! succeeds with every cycle logged. `--ft ur` on a 5.8 controller is refused, saying why.
 
 use assert_cmd::Command;
-use peghole::calib_sim::truth_calibration;
-use peghole::scenario::Scenario;
+use peghole_scenario::Scenario;
+use peghole_scenario::truth_calibration;
 
 mod robot_rig;
 

@@ -9,7 +9,7 @@ use std::time::Duration;
 
 mod signal_rig;
 
-use peghole::scenario::Scenario;
+use peghole_scenario::Scenario;
 use signal_rig::{
     Run, insert_command, log_info_ok, log_lines, start_emulator, write_scenario,
     write_sim_calibration,

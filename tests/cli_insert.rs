@@ -5,7 +5,7 @@
 use std::path::Path;
 
 use assert_cmd::Command;
-use peghole::scenario::Scenario;
+use peghole_scenario::Scenario;
 use serde_json::Value;
 
 fn peghole() -> Command {

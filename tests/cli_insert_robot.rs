@@ -3,7 +3,7 @@
 //! default insertion and logs every cycle; without a calibration it refuses to start.
 
 use assert_cmd::Command;
-use peghole::scenario::Scenario;
+use peghole_scenario::Scenario;
 
 mod robot_rig;
 

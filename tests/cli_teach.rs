@@ -8,7 +8,7 @@ use std::process::Command;
 use std::time::Duration;
 
 use nalgebra::{Isometry3, Translation3, UnitQuaternion, Vector3};
-use peghole::scenario::Scenario;
+use peghole_scenario::Scenario;
 
 mod robot_rig;
 

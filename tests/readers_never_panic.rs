@@ -14,7 +14,7 @@ mod cli;
 
 use std::panic::{AssertUnwindSafe, catch_unwind};
 
-use peghole::scenario::Scenario;
+use peghole_scenario::Scenario;
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 

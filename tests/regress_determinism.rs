@@ -1,11 +1,11 @@
 //! Same scenario and seed → a bit-identical run, calibration included (the promise of
 //! `peghole insert --sim --seed N`); a different seed changes the sensor noise and so the run.
 
-use peghole::calib_sim::{self, CalibSimOptions};
-use peghole::scenario::Scenario;
-use peghole::sim_plant::run_sim_insertion;
 use peghole_ft_calib::FitOptions;
 use peghole_log::LogSink;
+use peghole_scenario::Scenario;
+use peghole_scenario::run_sim_insertion;
+use peghole_scenario::{CalibSimOptions, calib_sim};
 use peghole_spatial::pose_array;
 
 fn run(seed: u64) -> ([u64; 7], u64, u64) {
@@ -20,8 +20,8 @@ fn run(seed: u64) -> ([u64; 7], u64, u64) {
     .expect("calibrates")
     .report
     .calibration;
-    let run =
-        run_sim_insertion(&scenario, seed, &calibration, &LogSink::default(), None).expect("runs");
+    let run = run_sim_insertion(&scenario, seed, &calibration, &mut LogSink::default(), None)
+        .expect("runs");
     let pose = pose_array(&run.report.final_base_from_flange).map(f64::to_bits);
     (pose, run.report.steps, run.report.max_force_n.to_bits())
 }

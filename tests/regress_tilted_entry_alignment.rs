@@ -10,11 +10,11 @@
 //! rather than standing on it — but against about three times the contact force and 40 %
 //! slower. This pins the alignment default by what it buys: a low-force, quick entry.
 
-use peghole::calib_sim::{self, CalibSimOptions};
-use peghole::scenario::Scenario;
-use peghole::sim_plant::run_sim_insertion;
 use peghole_ft_calib::FitOptions;
 use peghole_log::LogSink;
+use peghole_scenario::Scenario;
+use peghole_scenario::run_sim_insertion;
+use peghole_scenario::{CalibSimOptions, calib_sim};
 
 #[test]
 fn approach_alignment_makes_the_tilted_entry_gentle() {
@@ -30,7 +30,8 @@ fn approach_alignment_makes_the_tilted_entry_gentle() {
     .report
     .calibration;
 
-    let ok = run_sim_insertion(&aligned, 3, &calibration, &LogSink::default(), None).expect("runs");
+    let ok =
+        run_sim_insertion(&aligned, 3, &calibration, &mut LogSink::default(), None).expect("runs");
     assert!(ok.report.success, "{:?}", ok.report.failure);
     let c_over_mu = 0.1 / 25.1 / aligned.sim.contact.friction;
     assert!(ok.diagnostics.tilt_rad < c_over_mu, "{:?}", ok.diagnostics);
@@ -46,8 +47,8 @@ fn approach_alignment_makes_the_tilted_entry_gentle() {
         unaligned.sim.initial.tilt_rad > c_over_mu,
         "the case needs θ₀ > c/μ"
     );
-    let hard =
-        run_sim_insertion(&unaligned, 3, &calibration, &LogSink::default(), None).expect("runs");
+    let hard = run_sim_insertion(&unaligned, 3, &calibration, &mut LogSink::default(), None)
+        .expect("runs");
     println!(
         "aligned: peak {:.2} N in {:.2} s; unaligned: success {}, peak {:.2} N in {:.2} s",
         ok.report.max_force_n,

@@ -19,7 +19,7 @@ use peghole_log::Logger;
 
 use crate::cli::calibrate_sources as sources;
 use crate::cli::insert::RobotPorts;
-use peghole::scenario::Scenario;
+use peghole_scenario::Scenario;
 use peghole_task::calib_drive::DriveOptions;
 
 /// Flags of `peghole calibrate`.

@@ -13,9 +13,9 @@ use peghole_log::{CycleRecord, Level, LogHandle, Logger};
 use peghole_sim::Sim;
 use peghole_spatial::Twist;
 
-use peghole::calib_sim::{self, CalibSimOptions};
-use peghole::scenario::Scenario;
 use peghole_robot::{RobotConfig, RobotPlant};
+use peghole_scenario::Scenario;
+use peghole_scenario::{CalibSimOptions, calib_sim};
 use peghole_spatial::pose_array;
 use peghole_task::Observation;
 use peghole_task::calib_drive::{self, CalibPhase, DriveObserver, DriveOptions, DrivenSample};

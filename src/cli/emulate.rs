@@ -9,11 +9,11 @@ use std::time::Duration;
 
 use anyhow::Context;
 
-use peghole::scenario::Scenario;
 use peghole_emulator::{
     ArmPhysics, Emulator, EmulatorConfig, FaultPlan, KinematicArm, LagStats, NetFtSettings,
     Personality, Ports, RTDE_STALL_EVERY_RANGE_S, RTDE_STALL_RANGE_S, SensorKind, SimArm,
 };
+use peghole_scenario::Scenario;
 use peghole_ur_io::rtde::ControllerVersion;
 
 /// The wrist sensor the emulated cell carries.

@@ -15,11 +15,11 @@ use peghole_log::{LogSummary, Logger, RunMeta, SceneGeometry};
 use serde::Serialize;
 
 use nalgebra::{Isometry3, Vector3};
-use peghole::calib_sim::{self, CalibSimOptions};
-use peghole::scenario::Scenario;
-use peghole::sim_plant::run_sim_insertion;
 use peghole_log::LogSink;
 use peghole_robot::{CountsSource, RobotConfig, RobotPlant, SensorConfig};
+use peghole_scenario::Scenario;
+use peghole_scenario::run_sim_insertion;
+use peghole_scenario::{CalibSimOptions, calib_sim};
 use peghole_spatial::pose_array;
 use peghole_task::TaskGeometry;
 use peghole_task::{Phase, PhaseSpan, RunReport, run_insertion};
@@ -153,7 +153,7 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
             &scenario,
             args.seed,
             calibration.get(),
-            &sink,
+            &mut sink.clone(),
             Some(stop.flag()),
         )
         .map(|run| (run.report, Some(run.diagnostics)))

@@ -31,10 +31,10 @@ use rand_chacha::ChaCha8Rng;
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
-use peghole::calib_sim::{self, CalibSimOptions};
-use peghole::scenario::Scenario;
-use peghole::sim_plant::run_sim_insertion;
 use peghole_log::LogSink;
+use peghole_scenario::Scenario;
+use peghole_scenario::run_sim_insertion;
+use peghole_scenario::{CalibSimOptions, calib_sim};
 
 /// Flags of `peghole sweep`.
 #[derive(Debug, clap::Args)]
@@ -521,8 +521,9 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
         .map(|&index| {
             let seed = args.seed.wrapping_add(index as u64);
             let (scenario, lateral, tilt, friction) = draw(&base, &args, seed);
-            let run = run_sim_insertion(&scenario, seed, &calibration, &LogSink::default(), None)
-                .with_context(|| format!("sweep run {index} (seed {seed})"))?;
+            let run =
+                run_sim_insertion(&scenario, seed, &calibration, &mut LogSink::default(), None)
+                    .with_context(|| format!("sweep run {index} (seed {seed})"))?;
             progress.inc(1);
             let r = &run.report;
             let result = RunResult {

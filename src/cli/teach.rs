@@ -17,7 +17,7 @@ use anyhow::{Context, bail};
 use nalgebra::{Isometry3, Quaternion, UnitQuaternion, Vector3, Vector4};
 use serde::Serialize;
 
-use peghole::scenario::{CellConfig, PoseSpec, Scenario};
+use peghole_scenario::{CellConfig, PoseSpec, Scenario};
 use peghole_spatial::ur_pose_to_isometry;
 use peghole_ur_io::RtdeClient;
 

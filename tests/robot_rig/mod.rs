@@ -9,9 +9,9 @@ use std::io::{BufRead, BufReader};
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Stdio};
 
-use peghole::calib_sim::{self, CalibSimOptions};
-use peghole::scenario::Scenario;
 use peghole_ft_calib::FitOptions;
+use peghole_scenario::Scenario;
+use peghole_scenario::{CalibSimOptions, calib_sim};
 
 /// Stall and watchdog limits for `insert --robot` on a shared CI machine. The defaults (5 RTDE
 /// cycles, 10 ms F/T, a 50 Hz controller watchdog) suit a real robot but trip on scheduling
@@ -49,7 +49,7 @@ pub fn write_sim_calibration(scenario: &Scenario, dir: &Path) -> PathBuf {
 pub fn write_cell(scenario: &Scenario, dir: &Path) -> PathBuf {
     #[derive(serde::Serialize)]
     struct CellFile<'a> {
-        cell: &'a peghole::scenario::CellConfig,
+        cell: &'a peghole_scenario::CellConfig,
     }
     let path = dir.join("cell.toml");
     let text = toml::to_string_pretty(&CellFile {

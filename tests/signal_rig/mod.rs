@@ -18,7 +18,7 @@ use std::sync::{Arc, Mutex};
 use std::thread::JoinHandle;
 use std::time::{Duration, Instant};
 
-use peghole::scenario::Scenario;
+use peghole_scenario::Scenario;
 use peghole_spatial::ur_pose_to_isometry;
 use peghole_ur_io::RtdeClient;
 

@@ -12,12 +12,11 @@ use peghole_ft_calib::Calibration;
 use peghole_sim::{Diagnostics, Sim, SimConfig, SimError};
 use peghole_spatial::Twist;
 
-use peghole_log::LogSink;
 use peghole_task::{
-    InsertionError, Observation, Plant, PlantError, RunReport, TaskGeometry, run_insertion,
+    InsertionError, Observation, Plant, PlantError, RunReport, RunSink, TaskGeometry, run_insertion,
 };
 
-use crate::scenario::Scenario;
+use crate::Scenario;
 
 /// A [`Plant`] backed by [`peghole_sim::Sim`].
 pub struct SimPlant {
@@ -135,24 +134,25 @@ pub struct SimRun {
 #[non_exhaustive]
 pub enum SimRunError {
     /// The cell could not be built.
-    #[error("building the simulated cell: {0}")]
+    #[error("building the simulated cell")]
     Sim(#[from] SimError),
     /// The controller was refused, or the loop stopped on a plant error (e.g. Ctrl-C).
     #[error(transparent)]
     Insertion(#[from] InsertionError),
 }
 
-/// Runs the scenario's insertion in a fresh simulated cell (see [`run_insertion`]).
+/// Runs the scenario's insertion in a fresh simulated cell (see [`run_insertion`]), reporting
+/// each cycle to `sink` (peghole-log's `LogSink` writes the MCAP run log).
 pub fn run_sim_insertion(
     scenario: &Scenario,
     seed: u64,
     calibration: &Calibration,
-    log: &LogSink,
+    sink: &mut dyn RunSink,
     interrupt: Option<&AtomicBool>,
 ) -> Result<SimRun, SimRunError> {
     let mut plant = SimPlant::new(&scenario.sim_config(), seed)?;
     let setup = scenario.insertion_setup(calibration);
-    let report = run_insertion(&mut plant, &setup, calibration, &mut log.clone(), interrupt)?;
+    let report = run_insertion(&mut plant, &setup, calibration, sink, interrupt)?;
     Ok(SimRun {
         report,
         diagnostics: plant.sim().diagnostics(),

@@ -60,10 +60,10 @@ pub struct SimCalibration {
 #[non_exhaustive]
 pub enum CalibSimError {
     /// The pose plan could not be made, or the fit failed.
-    #[error("calibration: {0}")]
+    #[error("calibration")]
     Calib(#[from] peghole_ft_calib::CalibError),
     /// The simulator refused a pose.
-    #[error("simulated calibration pose {index}: {source}")]
+    #[error("simulated calibration pose {index}")]
     Pose {
         /// Index in the plan.
         index: usize,

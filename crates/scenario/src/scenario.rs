@@ -15,14 +15,17 @@
 //! centre at the peg tip); `peghole insert --sim --print-scenario` prints it as a valid file.
 //!
 //! ```
-//! use peghole::scenario::Scenario;
+//! use peghole_scenario::Scenario;
 //!
 //! let text = Scenario::default().to_toml().unwrap();
 //! let back = Scenario::from_toml_str(&text).unwrap();
 //! assert_eq!(back.task, Scenario::default().task);
 //!
 //! let err = Scenario::from_toml_str("[sim.geometry]\npeg_diameter_m = 0.0252\n").unwrap_err();
-//! assert!(err.to_string().contains("geometry.hole_diameter_m"));
+//! // The section is the error, the key its source (`{:#}` in anyhow prints both).
+//! assert_eq!(err.to_string(), "invalid [sim] section");
+//! let cause = std::error::Error::source(&err).unwrap().to_string();
+//! assert!(cause.contains("geometry.hole_diameter_m"));
 //! ```
 
 use std::path::{Path, PathBuf};
@@ -207,7 +210,7 @@ fn default_controller() -> AdmittanceConfig {
 #[non_exhaustive]
 pub enum ScenarioError {
     /// The file could not be read.
-    #[error("cannot read scenario {path}: {source}")]
+    #[error("cannot read scenario {path}")]
     Io {
         /// The file.
         path: PathBuf,
@@ -224,13 +227,13 @@ pub enum ScenarioError {
         message: String,
     },
     /// A `[sim]` value is out of range.
-    #[error("invalid [sim] section: {0}")]
+    #[error("invalid [sim] section")]
     Sim(#[from] peghole_sim::SimError),
     /// A `[controller]` value is out of range.
-    #[error("invalid [controller] section: {0}")]
+    #[error("invalid [controller] section")]
     Controller(#[from] peghole_admittance::ConfigError),
     /// A `[task]` value is out of range.
-    #[error("invalid [task] section: {0}")]
+    #[error("invalid [task] section")]
     Task(#[from] TaskConfigError),
     /// A `[cell]` value is unusable.
     #[error("invalid [cell] section: {key}: {problem}")]
@@ -252,7 +255,7 @@ pub enum ScenarioError {
         hole_depth_m: f64,
     },
     /// The scenario could not be written as TOML.
-    #[error("cannot write the scenario as TOML: {0}")]
+    #[error("cannot write the scenario as TOML")]
     Serialize(#[from] toml::ser::Error),
 }
 
@@ -426,6 +429,18 @@ impl Scenario {
 mod tests {
     use super::*;
 
+    /// The error and its causes joined with ": ", as anyhow's `{:#}` prints them.
+    fn chain(e: &dyn std::error::Error) -> String {
+        let mut message = e.to_string();
+        let mut cause = e.source();
+        while let Some(c) = cause {
+            message.push_str(": ");
+            message.push_str(&c.to_string());
+            cause = c.source();
+        }
+        message
+    }
+
     #[test]
     fn default_is_valid_and_mirrors_the_paper() {
         let s = Scenario::default();
@@ -490,7 +505,7 @@ mod tests {
             ("[sim.geometry]\npeg_diam_m = 0.02\n", "peg_diam_m"),
             ("[bogus]\nx = 1\n", "bogus"),
         ] {
-            let err = Scenario::from_toml_str(text).expect_err(text).to_string();
+            let err = chain(&Scenario::from_toml_str(text).expect_err(text));
             assert!(err.contains(key), "{err}");
         }
     }
@@ -522,7 +537,7 @@ mod tests {
             ),
         ];
         for (text, key) in cases {
-            let err = Scenario::from_toml_str(text).expect_err(text).to_string();
+            let err = chain(&Scenario::from_toml_str(text).expect_err(text));
             assert!(err.contains(key), "{text}: {err}");
         }
     }
