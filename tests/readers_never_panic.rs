@@ -1,16 +1,12 @@
 //! Never-panic properties of the two text readers of the binary (issue #15, item 1): the
-//! scenario TOML reader (`Scenario::from_toml_str`, behind `--scenario` and `--cell`) and the
-//! calibration samples CSV reader (`read_samples_csv`, behind `calibrate --samples`; private to
-//! the binary, so its module is compiled in here unmodified). Each property runs 2000 seeded
+//! scenario TOML reader (`peghole_scenario::Scenario::from_toml_str`, behind `--scenario` and
+//! `--cell`) and the calibration samples CSV reader (`peghole_ft_calib::read_samples_csv`,
+//! behind `calibrate --samples`, which adds the file's name to its errors). Each property runs 2000 seeded
 //! random inputs: mutations of a valid file (numbers swapped for extreme or non-numbers, lines
 //! dropped, duplicated or cut, bytes inserted) and raw byte strings. A panic fails the test
 //! naming the case and the input; every error must name what it is about.
 //!
 //! `fuzz/` has the coverage-guided versions of both (`scenario`, `samples_csv`).
-
-#[allow(dead_code, unused_imports)]
-#[path = "../src/cli/mod.rs"]
-mod cli;
 
 use std::panic::{AssertUnwindSafe, catch_unwind};
 
@@ -138,7 +134,7 @@ fn the_scenario_reader_never_panics_and_what_it_accepts_is_valid() {
 }
 
 #[test]
-fn the_samples_csv_reader_never_panics_and_errors_name_the_file() {
+fn the_samples_csv_reader_never_panics_and_errors_say_where() {
     let mut valid = String::from("tcp_x,tcp_y,tcp_z,tcp_rx,tcp_ry,tcp_rz,fx,fy,fz,tx,ty,tz\n");
     for i in 0..12 {
         let a = f64::from(i) * 0.4;
@@ -150,11 +146,8 @@ fn the_samples_csv_reader_never_panics_and_errors_name_the_file() {
             -14.0 * a.cos()
         ));
     }
-    let dir = tempfile::tempdir().unwrap();
-    let path = dir.path().join("samples.csv");
     for_each_case(16, &valid, |input| {
-        std::fs::write(&path, input).unwrap();
-        match cli::calibrate::read_samples_csv(&path) {
+        match peghole_ft_calib::read_samples_csv(input) {
             Ok(samples) => {
                 // Every non-blank line after the header is one sample.
                 let rows = input
@@ -165,8 +158,9 @@ fn the_samples_csv_reader_never_panics_and_errors_name_the_file() {
                 assert_eq!(samples.len(), rows);
             }
             Err(e) => {
-                let msg = format!("{e:#}");
-                assert!(msg.contains("samples.csv"), "{msg}");
+                // A line, or the header's columns: where in the file to look.
+                let msg = e.to_string();
+                assert!(msg.contains("line ") || msg.contains("header"), "{msg}");
             }
         }
     });

@@ -11,9 +11,9 @@ use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 
 use anyhow::{Context, bail};
-use nalgebra::{UnitQuaternion, Vector3};
+use nalgebra::UnitQuaternion;
 use peghole_ft_calib::{
-    Calibration, CalibrationReport, FitOptions, Model, Sample, SampleSet, Wrench,
+    Calibration, CalibrationReport, FitOptions, Model, Sample, SampleSet, SamplesCsvError,
 };
 use peghole_log::Logger;
 
@@ -239,7 +239,7 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
     }
     let report = match args.source()? {
         Source::SamplesCsv(path) => {
-            let samples = read_samples_csv(&path)?;
+            let samples = read_samples_file(&path)?;
             peghole_ft_calib::fit_set(&samples, &args.fit_options())
         }
         Source::Log(path) => {
@@ -590,145 +590,24 @@ fn print_plan(n: usize, json: bool) -> anyhow::Result<()> {
 /// Outlier rows the readable report lists before it says "and N more".
 const REPORT_MAX_OUTLIER_ROWS: usize = 40;
 
-/// Columns read from the samples CSV, in `Sample` order.
-const COLUMNS: [&str; 9] = [
-    "tcp_rx", "tcp_ry", "tcp_rz", "fx", "fy", "fz", "tx", "ty", "tz",
-];
-
-/// Longest line a samples CSV may have: a row of the 12 columns is about 300 bytes, and a wide
-/// export with extra columns stays far below this. A longer line is refused before it is
-/// held in memory (issue #15: every line reader has a maximum).
-pub const MAX_CSV_LINE_BYTES: usize = 1 << 20;
-
-/// Reads one line (with its `\n`) into `buf`, at most [`MAX_CSV_LINE_BYTES`]; 0 at the end.
-fn read_csv_line(
-    input: &mut impl std::io::BufRead,
-    buf: &mut Vec<u8>,
-    line: usize,
-) -> anyhow::Result<usize> {
-    use std::io::{BufRead as _, Read as _};
-    let read = input
-        .take(MAX_CSV_LINE_BYTES as u64 + 1)
-        .read_until(b'\n', buf)
-        .with_context(|| format!("line {line}: cannot read"))?;
-    if buf.len() > MAX_CSV_LINE_BYTES {
-        bail!(
-            "line {line} is longer than {} MiB: not a samples CSV",
-            MAX_CSV_LINE_BYTES >> 20
-        );
-    }
-    Ok(read)
-}
-
-/// Reads a samples CSV, streaming: each row goes straight into the fit's [`SampleSet`] (120
-/// bytes a row), so nothing else grows with the file. Errors name the data row (0-based, as
-/// outliers are reported), the file line, the column and the value.
-///
-/// The header is parsed by the `csv` crate (quoted names allowed). The data rows are numbers
-/// only, so they are split here: a line at a time (at most [`MAX_CSV_LINE_BYTES`]) out of a
-/// 1 MiB buffer, fields at commas, each trimmed of whitespace and of one pair of enclosing
-/// quotes; a row whose field count differs from the header's is an error; blank lines are
-/// skipped; each field is parsed from its bytes by `fast-float2` (no UTF-8 pass; `str::parse`
-/// and its UTF-8 check were a third of the `perf` samples of `calibrate --model paper
-/// --no-robust` on a 100 000-row file). The `csv` crate's general record machinery (quoting state machine,
-/// per-field trimming and UTF-8 checks) was two thirds of it before that (issue 14).
-pub fn read_samples_csv(path: &Path) -> anyhow::Result<SampleSet> {
+/// Opens `--samples FILE.csv` and reads it with [`peghole_ft_calib::read_samples_csv`]; the
+/// error names the file first (`FILE: data row 4 (line 6), column …`).
+pub fn read_samples_file(path: &Path) -> anyhow::Result<SampleSet> {
     let file = std::fs::File::open(path)
         .with_context(|| format!("cannot read samples file {}", path.display()))?;
-    let mut input = std::io::BufReader::with_capacity(1 << 20, file);
-    let mut line_bytes = Vec::new();
-    read_csv_line(&mut input, &mut line_bytes, 1)
-        .with_context(|| format!("cannot read samples file {}", path.display()))?;
-    let headers = csv::ReaderBuilder::new()
-        .has_headers(false)
-        .trim(csv::Trim::All)
-        .from_reader(line_bytes.as_slice())
-        .byte_records()
-        .next()
-        .transpose()
-        .with_context(|| format!("cannot read the header row of {}", path.display()))?
-        .unwrap_or_default();
-    let mut index = [0usize; 9];
-    for (slot, name) in index.iter_mut().zip(COLUMNS) {
-        *slot = headers
-            .iter()
-            .position(|h| h == name.as_bytes())
-            .with_context(|| {
-                format!(
-                    "{}: missing column `{name}` (header has: {})",
-                    path.display(),
-                    headers
-                        .iter()
-                        .map(String::from_utf8_lossy)
-                        .collect::<Vec<_>>()
-                        .join(",")
-                )
-            })?;
-    }
-    // Column of the file → slot in `v` (or none: a column the fit does not read).
-    let mut slot_of_column = vec![None; headers.len()];
-    for (slot, &col) in index.iter().enumerate() {
-        slot_of_column[col] = Some(slot);
-    }
-    let mut samples = SampleSet::default();
-    let mut row = 0usize;
-    let mut line = 1usize;
-    loop {
-        line_bytes.clear();
-        let read = read_csv_line(&mut input, &mut line_bytes, line + 1)
-            .with_context(|| format!("{}: data row {row}", path.display()))?;
-        if read == 0 {
-            break;
-        }
-        line += 1;
-        let text = line_bytes.trim_ascii();
-        if text.is_empty() {
-            continue;
-        }
-        let mut v = [0.0_f64; 9];
-        let mut fields = 0usize;
-        for (col, field) in text.split(|&b| b == b',').enumerate() {
-            fields += 1;
-            let Some(&Some(slot)) = slot_of_column.get(col) else {
-                continue;
-            };
-            let mut field = field.trim_ascii();
-            if let [b'"', inner @ .., b'"'] = field {
-                field = inner.trim_ascii();
+    // 1 MiB: few reads for a file of 10⁶ rows.
+    let input = std::io::BufReader::with_capacity(1 << 20, file);
+    peghole_ft_calib::read_samples_csv(input).map_err(|e| {
+        let place = match &e {
+            // The first line could not be read at all: the file, not a row, is at fault.
+            SamplesCsvError::Read { row: None, .. }
+            | SamplesCsvError::LineTooLong { row: None, .. } => {
+                format!("cannot read samples file {}", path.display())
             }
-            let field_error = |what: &str| {
-                anyhow::anyhow!(
-                    "{}: data row {row} (line {line}), column `{}`: {:?} is {what}",
-                    path.display(),
-                    COLUMNS[slot],
-                    String::from_utf8_lossy(field)
-                )
-            };
-            let parsed: f64 = fast_float2::parse(field).map_err(|_| field_error("not a number"))?;
-            if !parsed.is_finite() {
-                return Err(field_error("not finite"));
-            }
-            v[slot] = parsed;
-        }
-        if fields != headers.len() {
-            bail!(
-                "{}: data row {row} (line {line}): malformed CSV: {fields} fields, the header \
-                 has {}",
-                path.display(),
-                headers.len()
-            );
-        }
-        samples
-            .push(&Sample {
-                base_from_flange_rotation: UnitQuaternion::from_scaled_axis(Vector3::new(
-                    v[0], v[1], v[2],
-                )),
-                wrench_raw_in_sensor: Wrench::from_array([v[3], v[4], v[5], v[6], v[7], v[8]]),
-            })
-            .with_context(|| format!("{}: data row {row} (line {line})", path.display()))?;
-        row += 1;
-    }
-    Ok(samples)
+            _ => path.display().to_string(),
+        };
+        anyhow::Error::new(e).context(place)
+    })
 }
 
 /// Writes `bytes` to `path` through a temporary file in the same directory and a rename, so

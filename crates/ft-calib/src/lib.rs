@@ -84,6 +84,7 @@ mod lstsq;
 mod outlier;
 mod paper;
 mod plan;
+mod samples_csv;
 mod stats;
 
 pub use calibration::{Calibration, CalibrationParts, ModelKind, STANDARD_GRAVITY_M_PER_S2};
@@ -94,3 +95,6 @@ pub use fit::{
 };
 pub use peghole_spatial::Wrench;
 pub use plan::{PLAN_MAX_TILT_RAD, PLAN_MAX_YAW_RAD, PLAN_MIN_POSES, PosePlan, plan_poses};
+pub use samples_csv::{
+    SAMPLES_CSV_COLUMNS, SAMPLES_CSV_MAX_LINE_BYTES, SamplesCsvError, read_samples_csv,
+};
