@@ -42,61 +42,12 @@ fn main() -> ExitCode {
     }
 }
 
-/// The error, once, naming the stop signal if one came (its handler turned it into this error).
+/// The error and its causes, each once (`{:#}`: every error's message leaves its source to the
+/// chain), naming the stop signal if one came (its handler turned it into this error).
 /// Written without `eprintln!`, which panics when stderr is gone (a closed terminal's SIGHUP).
 fn print_error(e: &anyhow::Error) {
     let signal = cli::signals::received()
         .map(|name| format!(" ({name} received)"))
         .unwrap_or_default();
-    let _ = writeln!(std::io::stderr(), "error: {}{signal}", chain_message(e));
-}
-
-/// The error and its causes joined with ": ", a cause left out when the message before it
-/// already ends with it (an error that shows its source in its own message and also returns
-/// it from `source()`, as `"{phase}: {source}"` variants do, would otherwise print twice).
-fn chain_message(e: &anyhow::Error) -> String {
-    let mut message = e.to_string();
-    for cause in e.chain().skip(1) {
-        let cause = cause.to_string();
-        if !message.ends_with(&cause) {
-            message.push_str(": ");
-            message.push_str(&cause);
-        }
-    }
-    message
-}
-
-#[cfg(test)]
-mod tests {
-    use super::chain_message;
-
-    #[derive(Debug, thiserror::Error)]
-    #[error("stream stalled")]
-    struct Stall;
-
-    /// Shows its source in its message and returns it as its source.
-    #[derive(Debug, thiserror::Error)]
-    #[error("lift: {source}")]
-    struct Phase {
-        source: Stall,
-    }
-
-    /// Returns its source without showing it.
-    #[derive(Debug, thiserror::Error)]
-    #[error("cannot read cal.json")]
-    struct Read {
-        #[source]
-        cause: Stall,
-    }
-
-    #[test]
-    fn each_cause_prints_once() {
-        let e = anyhow::Error::new(Phase { source: Stall }).context("calibration aborted");
-        assert_eq!(
-            chain_message(&e),
-            "calibration aborted: lift: stream stalled"
-        );
-        let e = anyhow::Error::new(Read { cause: Stall });
-        assert_eq!(chain_message(&e), "cannot read cal.json: stream stalled");
-    }
+    let _ = writeln!(std::io::stderr(), "error: {e:#}{signal}");
 }
