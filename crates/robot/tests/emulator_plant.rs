@@ -196,10 +196,19 @@ fn saturation_bit_is_a_fault() {
     run(&mut plant, 20, &Twist::zero()).expect("healthy");
     e.faults().ft_saturated.store(true, Ordering::SeqCst);
     let err = run_until_error(&mut plant);
+    // The status bits are the client's report, so they come in the error chain, once.
+    let message = chain(&err);
     assert!(
-        matches!(&err, PlantError::Fault { source_name: "netft", detail, .. } if detail.contains("saturation")),
-        "{err}"
+        matches!(
+            &err,
+            PlantError::Fault {
+                source_name: "netft",
+                ..
+            }
+        ) && message.contains("saturation"),
+        "{message}"
     );
+    assert_eq!(message.matches("saturation").count(), 1, "{message}");
 }
 
 #[test]
