@@ -61,6 +61,7 @@
 //! ```
 
 mod cdr;
+mod encode;
 mod error;
 pub mod fields;
 mod json;
@@ -78,6 +79,7 @@ pub use cdr::{
     CdrError, WRENCH_STAMPED_SCHEMA_NAME, WRENCH_STAMPED_SCHEMA_TEXT, WrenchStamped,
     decode_wrench_stamped, encode_wrench_stamped,
 };
+pub use encode::{ChannelSchema, MessageEncoder, Topic};
 pub use error::{LogError, ReadError, RecoverError};
 pub use json::{CALIB_SCHEMA_NAME, CYCLE_SCHEMA_NAME, calib_schema, cycle_schema};
 pub use logger::{LogHandle, Logger, POLL_INTERVAL, QUEUE_CAPACITY};
@@ -86,7 +88,7 @@ pub use record::{
 };
 pub use recover::{METADATA_RECOVER, RecoverReport, recover, recover_into};
 #[cfg(feature = "task")]
-pub use task_sink::LogSink;
+pub use task_sink::{LogSink, cycle_record, level_of};
 pub use viz::{FRAME_BASE, FRAME_FLANGE, FRAME_HOLE, FRAME_SENSOR, FRAME_TIP};
 pub use writer::{
     ATTACHMENT_CALIBRATION, ATTACHMENT_CONFIG, CHUNK_MAX_BYTES, CHUNK_MAX_S, Event, LogWriter,

@@ -27,7 +27,25 @@ impl std::fmt::Debug for LogSink {
     }
 }
 
-fn level(severity: Severity) -> Level {
+/// The log's record of one control cycle (what [`LogSink`] queues; a live view sends the same).
+pub fn cycle_record(view: &CycleView<'_>) -> CycleRecord {
+    let obs = view.observation;
+    let out = view.output;
+    CycleRecord {
+        cycle: view.cycle,
+        time_s: obs.time_s,
+        phase: out.phase.index(),
+        wrench_raw_in_sensor: obs.wrench_raw_in_sensor.to_array(),
+        wrench_ext_in_sensor: view.wrench_ext_in_sensor.to_array(),
+        wrench_filtered: out.wrench_ext_at_control.to_array(),
+        twist_cmd_in_base: out.twist_cmd_in_base.to_array(),
+        base_from_flange: pose_array(&obs.base_from_flange),
+        depth_m: out.depth_m,
+    }
+}
+
+/// The [`Level`] of a run event's [`Severity`].
+pub fn level_of(severity: Severity) -> Level {
     match severity {
         Severity::Info => Level::Info,
         Severity::Warning => Level::Warning,
@@ -38,19 +56,7 @@ fn level(severity: Severity) -> Level {
 impl RunSink for LogSink {
     fn cycle(&mut self, view: &CycleView<'_>) {
         let Some(h) = &self.handle else { return };
-        let obs = view.observation;
-        let out = view.output;
-        let rec = CycleRecord {
-            cycle: view.cycle,
-            time_s: obs.time_s,
-            phase: out.phase.index(),
-            wrench_raw_in_sensor: obs.wrench_raw_in_sensor.to_array(),
-            wrench_ext_in_sensor: view.wrench_ext_in_sensor.to_array(),
-            wrench_filtered: out.wrench_ext_at_control.to_array(),
-            twist_cmd_in_base: out.twist_cmd_in_base.to_array(),
-            base_from_flange: pose_array(&obs.base_from_flange),
-            depth_m: out.depth_m,
-        };
+        let rec = cycle_record(view);
         if self.lossless {
             h.push_wait(&rec);
         } else {
@@ -61,7 +67,7 @@ impl RunSink for LogSink {
     fn phase_changed(&mut self, cycle: u64, phase: Phase, severity: Severity, message: &str) {
         if let Some(h) = &self.handle {
             h.phase_changed(cycle, phase.index());
-            h.log(level(severity), message);
+            h.log(level_of(severity), message);
         }
     }
 
