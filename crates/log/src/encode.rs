@@ -134,6 +134,9 @@ fn proto_schema<T: Encode>(topic: Topic) -> Result<ChannelSchema, LogError> {
     })
 }
 
+/// Where [`MessageEncoder::encode`] hands each message: `(topic, log_time_ns, bytes)`.
+pub type Emit<'a> = dyn FnMut(Topic, u64, &[u8]) -> Result<(), LogError> + 'a;
+
 /// Log time of `time_s` after `offset_ns`, ns. Negative or NaN times clamp to the offset (`as`
 /// saturates).
 fn time_ns(offset_ns: u64, time_s: f64) -> u64 {
@@ -190,7 +193,7 @@ impl MessageEncoder {
         &mut self,
         event: &Event,
         dropped_total: u64,
-        emit: &mut dyn FnMut(Topic, u64, &[u8]) -> Result<(), LogError>,
+        emit: &mut Emit<'_>,
     ) -> Result<(), LogError> {
         match event {
             Event::Cycle(rec) => self.cycle(rec, dropped_total, emit),
@@ -216,7 +219,7 @@ impl MessageEncoder {
         topic: Topic,
         t_ns: u64,
         msg: &impl Encode,
-        emit: &mut dyn FnMut(Topic, u64, &[u8]) -> Result<(), LogError>,
+        emit: &mut Emit<'_>,
     ) -> Result<(), LogError> {
         self.buf.clear();
         msg.encode(&mut self.buf).map_err(|e| LogError::Encode {
@@ -230,7 +233,7 @@ impl MessageEncoder {
         &mut self,
         level: Level,
         message: String,
-        emit: &mut dyn FnMut(Topic, u64, &[u8]) -> Result<(), LogError>,
+        emit: &mut Emit<'_>,
     ) -> Result<(), LogError> {
         let t_ns = self.last_t_ns;
         self.proto(Topic::Log, t_ns, &viz::log_line(t_ns, level, message), emit)
@@ -240,7 +243,7 @@ impl MessageEncoder {
         &mut self,
         rec: &CycleRecord,
         dropped_total: u64,
-        emit: &mut dyn FnMut(Topic, u64, &[u8]) -> Result<(), LogError>,
+        emit: &mut Emit<'_>,
     ) -> Result<(), LogError> {
         let t_ns = time_ns(self.meta.time_offset_ns, rec.time_s);
         // Log times must not go backwards within a channel; a clock step back is clamped.

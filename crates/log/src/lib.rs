@@ -79,7 +79,7 @@ pub use cdr::{
     CdrError, WRENCH_STAMPED_SCHEMA_NAME, WRENCH_STAMPED_SCHEMA_TEXT, WrenchStamped,
     decode_wrench_stamped, encode_wrench_stamped,
 };
-pub use encode::{ChannelSchema, MessageEncoder, Topic};
+pub use encode::{ChannelSchema, Emit, MessageEncoder, Topic};
 pub use error::{LogError, ReadError, RecoverError};
 pub use json::{CALIB_SCHEMA_NAME, CYCLE_SCHEMA_NAME, calib_schema, cycle_schema};
 pub use logger::{LogHandle, Logger, POLL_INTERVAL, QUEUE_CAPACITY};
