@@ -22,7 +22,9 @@ use peghole_scenario::run_sim_insertion;
 use peghole_scenario::{CalibSimOptions, calib_sim};
 use peghole_spatial::pose_array;
 use peghole_task::TaskGeometry;
-use peghole_task::{Phase, PhaseSpan, RunReport, run_insertion};
+use peghole_task::{Phase, PhaseSpan, RunReport, RunSink, run_insertion};
+
+use crate::cli::live::{LiveArgs, LiveReport, LiveView, PaceArgs, RunSinks};
 
 /// Flags of `peghole insert`.
 #[derive(Debug, clap::Args)]
@@ -69,6 +71,12 @@ pub struct Args {
     /// Robot and sensor ports (with `--robot`).
     #[command(flatten)]
     pub ports: RobotPorts,
+    /// The live view (docs/live.md).
+    #[command(flatten)]
+    pub live: LiveArgs,
+    /// The pace of a simulated run.
+    #[command(flatten)]
+    pub pace: PaceArgs,
 }
 
 /// Runs `peghole insert`.
@@ -87,6 +95,9 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
     };
     if robot.is_none() && !args.sim {
         bail!("choose a plant: --sim (simulator) or --robot HOST --ft SENSOR");
+    }
+    if robot.is_some() && args.pace.pace.is_some() {
+        bail!("--pace is for simulated runs; a robot runs in real time");
     }
     match &args.cell {
         Some(path) => {
@@ -122,44 +133,62 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
         "insert --sim"
     };
     let log_path = log_path(args.log.as_deref(), args.no_log, "insert")?;
+    let meta = run_meta(
+        &scenario,
+        command,
+        args.seed,
+        Some(calibration.get()),
+        robot.is_some(),
+    )?;
+    // Before anything moves: an address in use or not on loopback is refused here.
+    let live = LiveView::start(&args.live, &meta)?;
     let logger = match &log_path {
-        Some(path) => {
-            let meta = run_meta(
-                &scenario,
-                command,
-                args.seed,
-                Some(calibration.get()),
-                robot.is_some(),
-            )?;
-            Some(
-                Logger::create(path, &meta)
-                    .with_context(|| format!("creating the run log {}", path.display()))?,
-            )
-        }
+        Some(path) => Some(
+            Logger::create(path, &meta)
+                .with_context(|| format!("creating the run log {}", path.display()))?,
+        ),
         None => None,
     };
+    let log_handle = logger.as_ref().map(Logger::handle);
     let sink = LogSink {
-        handle: logger.as_ref().map(Logger::handle),
+        handle: log_handle.clone(),
         // A simulation is not real-time: wait for the logger rather than drop. A robot loop
         // never blocks on the log.
         lossless: robot.is_none(),
     };
+    let pace = if robot.is_some() {
+        None
+    } else {
+        args.pace.effective(&args.live)
+    };
+    let mut sinks = RunSinks::new(sink, live.as_ref(), pace);
 
     let stop = crate::cli::signals::StopSignals::install()?;
-    let _events_to_log = crate::cli::diagnostics::attach_run_log(sink.handle.clone());
-    let result = match &robot {
-        Some(config) => run_robot(config, &scenario, calibration.get(), &sink, stop.flag()),
-        None => run_sim_insertion(
-            &scenario,
-            args.seed,
-            calibration.get(),
-            &mut sink.clone(),
-            Some(stop.flag()),
-        )
-        .map(|run| (run.report, Some(run.diagnostics)))
-        .map_err(anyhow::Error::new),
+    let _events_to_log = crate::cli::diagnostics::attach_run_log(sinks.log.handle.clone());
+    let result = match live.as_ref().map(|v| v.wait(stop.flag())) {
+        Some(Err(e)) => Err(e),
+        _ => match &robot {
+            Some(config) => run_robot(
+                config,
+                &scenario,
+                calibration.get(),
+                &mut sinks,
+                stop.flag(),
+            ),
+            None => run_sim_insertion(
+                &scenario,
+                args.seed,
+                calibration.get(),
+                &mut sinks,
+                Some(stop.flag()),
+            )
+            .map(|run| (run.report, Some(run.diagnostics)))
+            .map_err(anyhow::Error::new),
+        },
     };
-    drop(sink);
+    drop(sinks);
+    let live = crate::cli::live::finish(live, log_handle.as_ref())?;
+    drop(log_handle);
     // Finish the log whatever happened, so a failed or interrupted run is still readable.
     let summary = match logger {
         Some(logger) => Some(logger.finish().context("finishing the run log")?),
@@ -175,7 +204,7 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
         }
     };
 
-    let out = Summary::new(
+    let mut out = Summary::new(
         command,
         &report,
         diagnostics.as_ref(),
@@ -183,6 +212,7 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
         summary.as_ref(),
         args.seed,
     );
+    out.live = live;
     if args.json {
         println!("{}", serde_json::to_string_pretty(&out)?);
     } else {
@@ -432,7 +462,7 @@ fn run_robot(
     config: &RobotConfig,
     scenario: &Scenario,
     calibration: &Calibration,
-    log: &LogSink,
+    sink: &mut dyn RunSink,
     interrupt: &AtomicBool,
 ) -> anyhow::Result<(RunReport, Option<peghole_sim::Diagnostics>)> {
     let mut plant = RobotPlant::connect(config.clone()).with_context(|| {
@@ -443,13 +473,7 @@ fn run_robot(
         )
     })?;
     let setup = scenario.insertion_setup(calibration)?;
-    let report = run_insertion(
-        &mut plant,
-        &setup,
-        calibration,
-        &mut log.clone(),
-        Some(interrupt),
-    )?;
+    let report = run_insertion(&mut plant, &setup, calibration, sink, Some(interrupt))?;
     Ok((report, None))
 }
 
@@ -628,6 +652,10 @@ struct Summary {
     seed: u64,
     calibration: CalibrationSummary,
     log: Option<LogOut>,
+    /// The live view (`live_url`, `live_clients`, `live_dropped`, `live_garbage_clients`),
+    /// with `--live`.
+    #[serde(flatten)]
+    live: Option<LiveReport>,
     /// Bit pattern of the final flange pose `[x, y, z, qx, qy, qz, qw]`, for determinism checks.
     final_pose_bits: [u64; 7],
 }
@@ -707,6 +735,7 @@ impl Summary {
                 dropped: l.dropped,
             }),
             final_pose_bits: pose.map(f64::to_bits),
+            live: None,
         }
     }
 }

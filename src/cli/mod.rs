@@ -13,6 +13,7 @@ pub mod diagnostics;
 pub mod emulate;
 mod font;
 pub mod insert;
+pub mod live;
 pub mod log;
 pub mod plot;
 pub mod signals;

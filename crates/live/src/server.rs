@@ -573,9 +573,16 @@ async fn serve_client(stream: TcpStream, peer: SocketAddr, shared: &Shared) {
                 return;
             }
             if closing {
-                break;
+                let _ = sink.close().await;
+                return;
             }
         }
+        // The queue's sender is gone: the run ended (or the client left).
+        let end = Message::Close(Some(CloseFrame {
+            code: CloseCode::Normal,
+            reason: "the run ended".into(),
+        }));
+        let _ = sink.send(end).await;
         let _ = sink.close().await;
     });
 
