@@ -105,7 +105,15 @@ impl Run {
     }
 
     /// Waits for the exit; returns (status, stdout JSON, all of stderr).
-    fn finish(mut self) -> (std::process::ExitStatus, Value, String) {
+    fn finish(self) -> (std::process::ExitStatus, Value, String) {
+        let (status, out, stderr) = self.finish_text();
+        let json = serde_json::from_str(&out)
+            .unwrap_or_else(|e| panic!("stdout is not JSON ({e}): {out}\nstderr:\n{stderr}"));
+        (status, json, stderr)
+    }
+
+    /// Waits for the exit; returns (status, stdout, all of stderr).
+    fn finish_text(mut self) -> (std::process::ExitStatus, String, String) {
         let status = wait(&mut self.child, "peghole");
         let mut out = String::new();
         std::io::Read::read_to_string(&mut self.child.stdout.take().unwrap(), &mut out).unwrap();
@@ -119,10 +127,7 @@ impl Run {
                 Err(mpsc::RecvTimeoutError::Timeout) => panic!("stderr never closed"),
             }
         }
-        let stderr = self.seen.join("\n");
-        let json = serde_json::from_str(&out)
-            .unwrap_or_else(|e| panic!("stdout is not JSON ({e}): {out}\nstderr:\n{stderr}"));
-        (status, json, stderr)
+        (status, out, self.seen.join("\n"))
     }
 }
 
@@ -297,6 +302,77 @@ fn a_client_that_sends_garbage_is_dropped_and_logged_and_the_run_goes_on() {
     assert_eq!(
         logged_cycles(&log).len() as u64,
         report["steps"].as_u64().unwrap()
+    );
+}
+
+#[test]
+fn a_simulated_calibration_shows_every_pose_and_sample() {
+    let dir = tempfile::tempdir().unwrap();
+    let log = dir.path().join("cal.mcap");
+    let mut run = Run::start(&[
+        "calibrate",
+        "--sim",
+        "--json",
+        "--live",
+        "127.0.0.1:0",
+        "--live-wait",
+        "--pace",
+        "20",
+        "--log",
+        log.to_str().unwrap(),
+    ]);
+    let summary = client_summary(node_client(&run.url(), "websocket.v1", &[]));
+    let (status, report, stderr) = run.finish();
+    assert!(status.success(), "{status}: {stderr}");
+    let samples = peghole_log::read::calib_samples(&log).unwrap().len() as u64;
+    assert_eq!(samples, 24, "the default plan");
+    assert_eq!(summary["counts"]["/calib/sample"].as_u64(), Some(samples));
+    assert_eq!(
+        summary["counts"]["/control/cycle"].as_u64(),
+        Some(samples),
+        "one record per pose"
+    );
+    assert!(summary["counts"]["/tf"].as_u64().unwrap() >= 4);
+    assert_eq!(report["live_clients"], 1);
+    assert_eq!(report["live_dropped"], 0);
+}
+
+#[test]
+fn the_emulator_shows_its_cell_live() {
+    // Its own loopback address: the emulator's ports are fixed (30004, 49152, …).
+    let mut run = Run::start(&[
+        "emulate",
+        "--host",
+        "127.0.0.57",
+        "--kinematic",
+        "--live",
+        "127.0.0.1:0",
+        "--duration-s",
+        "3",
+    ]);
+    let summary = client_summary(node_client(&run.url(), "sdk.v1", &[]));
+    let (status, out, stderr) = run.finish_text();
+    assert!(status.success(), "{status}: {stderr}");
+    assert!(
+        out.contains("peghole emulate: ready on 127.0.0.57"),
+        "{out}"
+    );
+    let counts = &summary["counts"];
+    for topic in ["/control/cycle", "/ft/raw", "/tf", "/scene"] {
+        assert!(counts[topic].as_u64().unwrap_or(0) > 0, "{topic}: {counts}");
+    }
+    let cycles = summary["cycles"].as_array().unwrap();
+    let first = cycles[0].as_u64().unwrap();
+    assert!(
+        cycles
+            .iter()
+            .enumerate()
+            .all(|(i, c)| c.as_u64() == Some(first + i as u64)),
+        "contiguous samples of the cell"
+    );
+    assert!(
+        stderr.contains("live view served 1 clients, lost 0 messages"),
+        "{stderr}"
     );
 }
 

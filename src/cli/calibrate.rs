@@ -97,6 +97,12 @@ pub struct Args {
     /// With --robot: robot and sensor ports and stall limits.
     #[command(flatten)]
     pub ports: RobotPorts,
+    /// The live view (docs/live.md), with --sim or --robot.
+    #[command(flatten)]
+    pub live: crate::cli::live::LiveArgs,
+    /// The pace of --sim.
+    #[command(flatten)]
+    pub pace: crate::cli::live::PaceArgs,
 
     /// Model: the paper's (level base, mounting angle about the flange axis only), the full
     /// one (mounting rotation and base tilt), or auto (full only where an F-test needs it).
@@ -260,24 +266,34 @@ fn run_sim(args: &Args) -> anyhow::Result<ExitCode> {
         None => Scenario::default(),
     };
     let log_path = crate::cli::insert::log_path(args.log.as_deref(), args.no_log, "calibrate")?;
+    let meta = crate::cli::insert::run_meta(&scenario, "calibrate --sim", args.seed, None, false)?;
+    // Before anything moves: an address in use or not on loopback is refused here.
+    let live = crate::cli::live::LiveView::start(&args.live, &meta)?;
     let logger = match &log_path {
-        Some(path) => {
-            let meta =
-                crate::cli::insert::run_meta(&scenario, "calibrate --sim", args.seed, None, false)?;
-            Some(
-                Logger::create(path, &meta)
-                    .with_context(|| format!("creating the run log {}", path.display()))?,
-            )
-        }
+        Some(path) => Some(
+            Logger::create(path, &meta)
+                .with_context(|| format!("creating the run log {}", path.display()))?,
+        ),
         None => None,
     };
-    let result = sources::calibrate_in_sim(
-        &scenario,
-        args.seed,
-        args.poses,
-        &args.fit_options(),
-        logger.as_ref(),
-    );
+    let feeds = crate::cli::live::Feeds {
+        log: logger.as_ref().map(Logger::handle),
+        live: live.as_ref().map(crate::cli::live::LiveView::handle),
+    };
+    let stop = crate::cli::signals::StopSignals::install()?;
+    let result = match live.as_ref().map(|v| v.wait(stop.flag())) {
+        Some(Err(e)) => Err(e),
+        _ => sources::calibrate_in_sim(
+            &scenario,
+            args.seed,
+            args.poses,
+            &args.fit_options(),
+            &feeds,
+            args.pace.effective(&args.live),
+        ),
+    };
+    drop(feeds);
+    let live = crate::cli::live::finish(live, logger.as_ref().map(Logger::handle).as_ref())?;
     // Finish the log whatever happened: the samples recorded so far are kept.
     if let Some(logger) = logger {
         let summary = logger.finish().context("finishing the run log")?;
@@ -294,6 +310,11 @@ fn run_sim(args: &Args) -> anyhow::Result<ExitCode> {
         let truth = serde_json::to_value(&run.truth).context("cannot encode the truth")?;
         if let serde_json::Value::Object(map) = &mut value {
             map.insert("truth".into(), truth);
+            if let Some(serde_json::Value::Object(live)) =
+                live.map(serde_json::to_value).transpose()?
+            {
+                map.extend(live);
+            }
         }
         let mut text = serde_json::to_string_pretty(&value).context("cannot encode the report")?;
         text.push('\n');
@@ -322,31 +343,38 @@ fn run_robot(
         Some(path) => Scenario::load(path)?,
         None => Scenario::default(),
     };
+    anyhow::ensure!(
+        args.pace.pace.is_none(),
+        "--pace is for simulated runs; a robot runs in real time"
+    );
     let log_path = crate::cli::insert::log_path(args.log.as_deref(), args.no_log, "calibrate")?;
+    let mut meta = crate::cli::insert::run_meta(&scenario, "calibrate --robot", 0, None, true)?;
+    meta.phase_names = peghole_task::calib_drive::CalibPhase::NAMES
+        .iter()
+        .map(|s| (*s).to_owned())
+        .collect();
+    // Before anything connects or moves: an address in use or not on loopback is refused here.
+    let live = crate::cli::live::LiveView::start(&args.live, &meta)?;
     let logger = match &log_path {
-        Some(path) => {
-            let mut meta =
-                crate::cli::insert::run_meta(&scenario, "calibrate --robot", 0, None, true)?;
-            meta.phase_names = peghole_task::calib_drive::CalibPhase::NAMES
-                .iter()
-                .map(|s| (*s).to_owned())
-                .collect();
-            Some(
-                Logger::create(path, &meta)
-                    .with_context(|| format!("creating the run log {}", path.display()))?,
-            )
-        }
+        Some(path) => Some(
+            Logger::create(path, &meta)
+                .with_context(|| format!("creating the run log {}", path.display()))?,
+        ),
         None => None,
     };
     let stop = crate::cli::signals::StopSignals::install()?;
     let _events_to_log =
         crate::cli::diagnostics::attach_run_log(logger.as_ref().map(Logger::handle));
-    let result = sources::calibrate_on_robot(
-        &config,
-        &drive,
-        logger.as_ref().map(Logger::handle),
-        stop.flag(),
-    );
+    let feeds = crate::cli::live::Feeds {
+        log: logger.as_ref().map(Logger::handle),
+        live: live.as_ref().map(crate::cli::live::LiveView::handle),
+    };
+    let result = match live.as_ref().map(|v| v.wait(stop.flag())) {
+        Some(Err(e)) => Err(e),
+        _ => sources::calibrate_on_robot(&config, &drive, feeds.clone(), stop.flag()),
+    };
+    drop(feeds);
+    crate::cli::live::finish(live, logger.as_ref().map(Logger::handle).as_ref())?;
     // Finish the log whatever happened: every sample and cycle recorded so far is kept.
     let log_note = match logger {
         Some(logger) => {

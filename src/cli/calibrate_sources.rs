@@ -9,7 +9,9 @@ use nalgebra::{Quaternion, UnitQuaternion};
 use peghole_ft_calib::{Calibration, CalibrationReport, FitOptions, Sample, Wrench};
 use std::sync::atomic::AtomicBool;
 
-use peghole_log::{CycleRecord, Level, LogHandle, Logger};
+use peghole_log::{CycleRecord, Level};
+
+use crate::cli::live::Feeds;
 use peghole_sim::Sim;
 use peghole_spatial::Twist;
 
@@ -35,23 +37,38 @@ pub fn calibrate_in_sim(
     seed: u64,
     poses: usize,
     fit_options: &FitOptions,
-    logger: Option<&Logger>,
+    feeds: &Feeds,
+    pace: Option<f64>,
 ) -> anyhow::Result<SimCalibrationRun> {
-    let mut sim = Sim::new(&scenario.sim_config(), seed).context("building the simulated cell")?;
-    let handle = logger.map(Logger::handle);
+    let config = scenario.sim_config();
+    let mut sim = Sim::new(&config, seed).context("building the simulated cell")?;
     let options = CalibSimOptions {
         poses,
         ..CalibSimOptions::default()
     };
-    if let Some(h) = &handle {
-        h.log(
-            Level::Info,
-            format!("simulated calibration: {poses} static poses"),
-        );
-    }
+    feeds.log(
+        Level::Info,
+        &format!("simulated calibration: {poses} static poses"),
+    );
+    // Each pose takes its settling and averaging steps of simulated time.
+    let pose_s = (options.settle_steps + options.average_steps) as f64 * config.solver.dt_s;
+    let mut pacer = pace.map(crate::cli::live::Pacer::new);
+    let mut index = 0u64;
     let cal = calib_sim::calibrate(&mut sim, &options, fit_options, |pose, wrench| {
-        if let Some(h) = &handle {
-            h.calib_sample(pose_array(pose), wrench.to_array());
+        feeds.calib_sample(pose_array(pose), wrench.to_array());
+        if feeds.live.is_some() {
+            // One record per pose, so a viewer's 3D panel follows the arm from pose to pose.
+            feeds.push(&CycleRecord {
+                cycle: index,
+                time_s: (index + 1) as f64 * pose_s,
+                wrench_raw_in_sensor: wrench.to_array(),
+                base_from_flange: pose_array(pose),
+                ..CycleRecord::default()
+            });
+        }
+        index += 1;
+        if let Some(p) = &mut pacer {
+            p.wait_for(index as f64 * pose_s);
         }
     })
     .context("simulated calibration")?;
@@ -67,7 +84,7 @@ pub fn calibrate_in_sim(
 pub fn calibrate_on_robot(
     config: &RobotConfig,
     drive: &DriveOptions,
-    log: Option<LogHandle>,
+    log: Feeds,
     interrupt: &AtomicBool,
 ) -> anyhow::Result<Vec<DrivenSample>> {
     let mut plant = RobotPlant::connect(config.clone()).with_context(|| {
@@ -94,7 +111,7 @@ pub fn calibrate_on_robot(
 /// Logs a driven calibration: every cycle on `/control/cycle`, samples on `/calib/sample`,
 /// progress on `/log` and stderr.
 struct CycleLog {
-    log: Option<LogHandle>,
+    log: Feeds,
     cycle: u64,
     t0: Option<f64>,
     poses: usize,
@@ -103,27 +120,23 @@ struct CycleLog {
 impl DriveObserver for CycleLog {
     fn cycle(&mut self, obs: &Observation, phase: CalibPhase, twist: &Twist) {
         let t0 = *self.t0.get_or_insert(obs.time_s);
-        if let Some(h) = &self.log {
-            h.push(&CycleRecord {
-                cycle: self.cycle,
-                time_s: obs.time_s - t0,
-                phase: phase as u8,
-                wrench_raw_in_sensor: obs.wrench_raw_in_sensor.to_array(),
-                twist_cmd_in_base: twist.to_array(),
-                base_from_flange: pose_array(&obs.base_from_flange),
-                ..CycleRecord::default()
-            });
-        }
+        self.log.push(&CycleRecord {
+            cycle: self.cycle,
+            time_s: obs.time_s - t0,
+            phase: phase as u8,
+            wrench_raw_in_sensor: obs.wrench_raw_in_sensor.to_array(),
+            twist_cmd_in_base: twist.to_array(),
+            base_from_flange: pose_array(&obs.base_from_flange),
+            ..CycleRecord::default()
+        });
         self.cycle += 1;
     }
 
     fn sample(&mut self, index: usize, sample: &DrivenSample) {
-        if let Some(h) = &self.log {
-            h.calib_sample(
-                pose_array(&sample.base_from_flange),
-                sample.sample.wrench_raw_in_sensor.to_array(),
-            );
-        }
+        self.log.calib_sample(
+            pose_array(&sample.base_from_flange),
+            sample.sample.wrench_raw_in_sensor.to_array(),
+        );
         let f = sample.sample.wrench_raw_in_sensor.force;
         self.note(&format!(
             "pose {} of {}: F = ({:.3}, {:.3}, {:.3}) N",
@@ -137,9 +150,7 @@ impl DriveObserver for CycleLog {
 
     fn note(&mut self, text: &str) {
         eprintln!("{text}");
-        if let Some(h) = &self.log {
-            h.log(Level::Info, text.to_owned());
-        }
+        self.log.log(Level::Info, text);
     }
 }
 

@@ -63,6 +63,20 @@ pub struct Args {
     /// Exit after this many seconds (default: run until Ctrl-C).
     #[arg(long)]
     pub duration_s: Option<f64>,
+    /// Show the emulated cell live (arm pose, sensor wrench, hole) over the Foxglove WebSocket
+    /// protocol at IP:PORT, whoever drives it (docs/live.md); loopback only unless
+    /// --allow-non-loopback.
+    #[arg(
+        long,
+        value_name = "ADDR",
+        num_args = 0..=1,
+        default_missing_value = peghole_live::DEFAULT_ADDR,
+        value_parser = crate::cli::live::parse_addr,
+    )]
+    pub live: Option<std::net::SocketAddr>,
+    /// With --live: wait for a viewer to subscribe before serving the robot's ports.
+    #[arg(long, requires = "live")]
+    pub live_wait: bool,
     /// RTDE port.
     #[arg(long, default_value_t = 30004)]
     pub rtde_port: u16,
@@ -275,14 +289,27 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
         ),
     };
     let config = args.config()?;
+    let scenario = match &args.scenario {
+        Some(path) => {
+            Scenario::load(path).with_context(|| format!("loading scenario {}", path.display()))?
+        }
+        None => Scenario::default(),
+    };
+    // The live view starts first: a refused address stops here, before any port serves.
+    let live_args = crate::cli::live::LiveArgs {
+        live: args.live,
+        live_wait: args.live_wait,
+        allow_non_loopback: args.allow_non_loopback,
+    };
+    let mut meta = crate::cli::insert::run_meta(&scenario, "emulate", args.seed, None, true)?;
+    meta.phase_names = vec!["emulate".to_owned()];
+    let live = crate::cli::live::LiveView::start(&live_args, &meta)?;
+    if let Some(view) = &live {
+        view.wait(&std::sync::atomic::AtomicBool::new(false))?;
+    }
     let physics: Box<dyn ArmPhysics> = if args.kinematic {
         Box::new(KinematicArm::new(0.002, KinematicArm::default_pose()))
     } else {
-        let scenario = match &args.scenario {
-            Some(path) => Scenario::load(path)
-                .with_context(|| format!("loading scenario {}", path.display()))?,
-            None => Scenario::default(),
-        };
         Box::new(
             SimArm::new(&scenario.sim_config(), args.seed)
                 .context("building the simulated cell")?,
@@ -316,16 +343,31 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
         .enable_all()
         .build()
         .context("tokio runtime")?;
-    rt.block_on(async {
-        match duration {
-            Some(d) => {
-                let _ = tokio::time::timeout(d, tokio::signal::ctrl_c()).await;
-            }
-            None => {
-                let _ = tokio::signal::ctrl_c().await;
-            }
+    let stop_sampling = std::sync::atomic::AtomicBool::new(false);
+    std::thread::scope(|scope| {
+        if let Some(view) = &live {
+            let handle = view.handle();
+            let (emulator, stop) = (&emulator, &stop_sampling);
+            scope.spawn(move || show_cell(emulator, &handle, stop));
         }
+        rt.block_on(async {
+            match duration {
+                Some(d) => {
+                    let _ = tokio::time::timeout(d, tokio::signal::ctrl_c()).await;
+                }
+                None => {
+                    let _ = tokio::signal::ctrl_c().await;
+                }
+            }
+        });
+        stop_sampling.store(true, std::sync::atomic::Ordering::Relaxed);
     });
+    if let Some(report) = crate::cli::live::finish(live, None)? {
+        eprintln!(
+            "peghole emulate: live view served {} clients, lost {} messages",
+            report.live_clients, report.live_dropped
+        );
+    }
     // What the emulator owed and sent late, or skipped, because the host stalled it: the
     // warnings were rate-limited, this is the whole count.
     let lag = emulator.lag();
@@ -346,6 +388,36 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
     }
     emulator.shutdown();
     Ok(ExitCode::SUCCESS)
+}
+
+/// How often the live view samples the emulated cell: 100 Hz, above the view's 30 Hz.
+const LIVE_SAMPLE_PERIOD: Duration = Duration::from_millis(10);
+
+/// Feeds the live view the emulator's newest controller state (arm pose, raw wrench, commanded
+/// speed) until `stop`: the cell as whoever drives it sees it.
+fn show_cell(
+    emulator: &Emulator,
+    live: &peghole_live::LiveHandle,
+    stop: &std::sync::atomic::AtomicBool,
+) {
+    let mut cycle = 0;
+    let mut last_tick = None;
+    while !stop.load(std::sync::atomic::Ordering::Relaxed) {
+        let s = emulator.snapshot();
+        if last_tick != Some(s.tick) {
+            last_tick = Some(s.tick);
+            live.push(&peghole_log::CycleRecord {
+                cycle,
+                time_s: s.timestamp_s,
+                wrench_raw_in_sensor: s.arm.wrench_raw_in_sensor,
+                twist_cmd_in_base: s.target_tcp_speed,
+                base_from_flange: peghole_spatial::pose_array(&s.arm.base_from_flange),
+                ..peghole_log::CycleRecord::default()
+            });
+            cycle += 1;
+        }
+        std::thread::sleep(LIVE_SAMPLE_PERIOD);
+    }
 }
 
 #[cfg(test)]

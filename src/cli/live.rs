@@ -33,7 +33,7 @@ pub struct LiveArgs {
     pub allow_non_loopback: bool,
 }
 
-fn parse_addr(text: &str) -> Result<SocketAddr, String> {
+pub(crate) fn parse_addr(text: &str) -> Result<SocketAddr, String> {
     text.parse().map_err(|_| {
         format!(
             "`{text}` is not IP:PORT (e.g. 127.0.0.1:8765, or [::1]:8765; port 0 picks a free one)"
@@ -46,7 +46,7 @@ fn parse_addr(text: &str) -> Result<SocketAddr, String> {
 pub struct PaceArgs {
     /// Simulated seconds per wall-clock second (1: real time). Default: as fast as the machine
     /// runs, or 1 with --live.
-    #[arg(long, value_name = "FACTOR", value_parser = parse_pace)]
+    #[arg(long, value_name = "FACTOR", value_parser = parse_pace, requires = "sim")]
     pub pace: Option<f64>,
 }
 
@@ -246,11 +246,6 @@ pub struct Feeds {
 }
 
 impl Feeds {
-    /// True when nothing is fed.
-    pub fn is_empty(&self) -> bool {
-        self.log.is_none() && self.live.is_none()
-    }
-
     /// One cycle record to both.
     pub fn push(&self, rec: &CycleRecord) {
         if let Some(h) = &self.log {
