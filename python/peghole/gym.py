@@ -44,9 +44,12 @@ simulated time without an end.
 **Randomisation** at ``reset``: ``options`` (or the constructor's defaults) with
 ``lateral_max_mm`` (0.6; uniform over the disc), ``tilt_max_deg`` (3.0; about a random
 horizontal axis), ``friction`` ((0.2, 0.5); uniform), ``stiffness_scale`` ((1.0, 1.0); a factor
-on the wrist's translational and rotational stiffness, uniform) — the sweep's draw: reset with
-the sweep's ranges and a seed ``s`` builds the cell of ``peghole sweep`` run seed ``s``. The
-cell's seed is drawn from ``np_random``, so ``reset(seed=…)`` is reproducible.
+on the wrist's translational and rotational stiffness, uniform). A cell is drawn from a 64-bit
+cell seed exactly as ``peghole sweep`` draws its run with that seed (the wrist scale from a
+stream of its own), and the same seed drives the sensor noise. ``InsertEnv.reset(seed=…)``
+draws the cell seed from ``np_random``, so it is reproducible; the vector env's
+``reset(seed=s)`` gives env ``i`` the cell seed ``s + i`` — with the sweep's ranges, the cells
+of ``peghole sweep --seed s`` runs ``i``.
 
 The vector env (``gymnasium.make_vec("peghole/Insert-v0", num_envs=N,
 vectorization_mode="vector_entry_point")``) steps the N cells on Rust threads over every core

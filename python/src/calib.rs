@@ -179,8 +179,8 @@ fn stability_json(
     let model: stability::Model = model_name
         .parse()
         .map_err(|e: stability::StabilityError| value_err(crate::chain(&e)))?;
-    let params = LoopParams::new(m, b, k_env, t_r, t_d, t_f)
-        .map_err(|e| value_err(crate::chain(&e)))?;
+    let params =
+        LoopParams::new(m, b, k_env, t_r, t_d, t_f).map_err(|e| value_err(crate::chain(&e)))?;
     py.detach(|| serde_json::to_string(&stability::analyze(model, &params)).map_err(json_err))
 }
 

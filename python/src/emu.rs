@@ -96,7 +96,9 @@ impl PyEmulator {
             }
         };
         if !(ft_delay_ms.is_finite() && ft_delay_ms >= 0.0) {
-            return Err(value_err(format!("ft_delay_ms must be >= 0, got {ft_delay_ms}")));
+            return Err(value_err(format!(
+                "ft_delay_ms must be >= 0, got {ft_delay_ms}"
+            )));
         }
         let rtde_stall_s = match rtde_stall_ms {
             None => None,
@@ -196,7 +198,10 @@ impl PyEmulator {
 
     /// The bound addresses: service name → (host, port).
     fn addresses<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyDict>> {
-        let guard = self.inner.lock().map_err(|_| value_err("emulator lock poisoned"))?;
+        let guard = self
+            .inner
+            .lock()
+            .map_err(|_| value_err("emulator lock poisoned"))?;
         let emulator = guard
             .as_ref()
             .ok_or_else(|| value_err("the emulator is closed"))?;
@@ -224,7 +229,10 @@ impl PyEmulator {
     /// The controller's newest state: `tcp_pose` (UR pose, m and rad, base frame),
     /// `ft_raw_wrench` (N, N·m), `robot_mode`, `safety_mode`, `runtime_state`, `timestamp_s`.
     fn state<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyDict>> {
-        let guard = self.inner.lock().map_err(|_| value_err("emulator lock poisoned"))?;
+        let guard = self
+            .inner
+            .lock()
+            .map_err(|_| value_err("emulator lock poisoned"))?;
         let emulator = guard
             .as_ref()
             .ok_or_else(|| value_err("the emulator is closed"))?;

@@ -6,8 +6,8 @@ use nalgebra::{Isometry3, UnitQuaternion, Vector3};
 use numpy::{PyArray1, PyArray2, PyReadonlyArray1, PyReadonlyArray2};
 use peghole_ft_calib::Calibration;
 use peghole_scenario::{Scenario, SimPlant};
-use peghole_task::{AdmittanceController, InsertionSetup, Observation, Plant, Task, TaskOutput};
 use peghole_spatial::Twist;
+use peghole_task::{AdmittanceController, InsertionSetup, Observation, Plant, Task, TaskOutput};
 use pyo3::prelude::*;
 use rand::{Rng, RngCore, SeedableRng};
 use rand_chacha::ChaCha8Rng;
@@ -194,7 +194,10 @@ impl EnvCore {
         let terminated = out.phase.is_terminal();
         let truncated = !terminated && self.sim_time_s >= self.max_sim_time_s;
         let outcome = if terminated {
-            self.task.as_ref().and_then(|t| t.outcome()).map(|o| o.name())
+            self.task
+                .as_ref()
+                .and_then(|t| t.outcome())
+                .map(|o| o.name())
         } else {
             None
         };
@@ -231,7 +234,9 @@ impl EnvCore {
         let p = self.hole_from_tip.translation.vector;
         let tip_axis_in_hole = self.hole_from_tip.rotation * Vector3::z();
         let tilt = UnitQuaternion::rotation_between(&tip_axis_in_hole, &Vector3::z())
-            .map_or(Vector3::new(std::f64::consts::PI, 0.0, 0.0), |q| q.scaled_axis());
+            .map_or(Vector3::new(std::f64::consts::PI, 0.0, 0.0), |q| {
+                q.scaled_axis()
+            });
         let dp = (p - self.hole_from_tip_prev.translation.vector) / self.period_s;
         let dq = (self.hole_from_tip.rotation * self.hole_from_tip_prev.rotation.inverse())
             .scaled_axis()
@@ -257,7 +262,9 @@ fn randomization(
         ("friction[1]", friction.1),
     ] {
         if !(value.is_finite() && value >= 0.0) {
-            return Err(value_err(format!("{name} must be finite and >= 0, got {value}")));
+            return Err(value_err(format!(
+                "{name} must be finite and >= 0, got {value}"
+            )));
         }
     }
     if friction.0 > friction.1 {
@@ -300,7 +307,9 @@ fn cores(
         )));
     }
     if num_envs == 0 || num_envs > 4096 {
-        return Err(value_err(format!("num_envs must be within 1..=4096, got {num_envs}")));
+        return Err(value_err(format!(
+            "num_envs must be within 1..=4096, got {num_envs}"
+        )));
     }
     let base = scenario.map(|s| s.inner.clone()).unwrap_or_default();
     let calibration = crate::sim::simulated_calibration(&base, calibration_seed)?
@@ -338,7 +347,8 @@ impl PyEnv {
         decimation: u32,
         max_sim_time_s: f64,
     ) -> PyResult<Self> {
-        let (_, _, mut envs) = py.detach(|| cores(scenario.as_ref(), 1, decimation, max_sim_time_s, 0))?;
+        let (_, _, mut envs) =
+            py.detach(|| cores(scenario.as_ref(), 1, decimation, max_sim_time_s, 0))?;
         Ok(Self {
             core: envs.remove(0),
         })
@@ -377,7 +387,13 @@ impl PyEnv {
         &mut self,
         py: Python<'py>,
         action: PyReadonlyArray1<'py, f64>,
-    ) -> PyResult<(Bound<'py, PyArray1<f64>>, f64, bool, bool, Option<&'static str>)> {
+    ) -> PyResult<(
+        Bound<'py, PyArray1<f64>>,
+        f64,
+        bool,
+        bool,
+        Option<&'static str>,
+    )> {
         let action = action.as_slice()?.to_vec();
         if action.len() != 6 || !action.iter().all(|a| a.is_finite()) {
             return Err(value_err(format!(

@@ -66,7 +66,10 @@ fn read_log<'py>(py: Python<'py>, path: PathBuf) -> PyResult<Bound<'py, PyDict>>
     out.set_item(
         "base_from_flange",
         array2(
-            records.iter().map(|r| r.base_from_flange.to_vec()).collect(),
+            records
+                .iter()
+                .map(|r| r.base_from_flange.to_vec())
+                .collect(),
             7,
         )?,
     )?;

@@ -226,14 +226,8 @@ fn insert_sim_json(
                 (c, summary)
             }
         };
-        let run = run_sim_insertion(
-            &scenario,
-            seed,
-            &calibration,
-            &mut LogSink::default(),
-            None,
-        )
-        .map_err(|e| peghole_err("insertion aborted", &e))?;
+        let run = run_sim_insertion(&scenario, seed, &calibration, &mut LogSink::default(), None)
+            .map_err(|e| peghole_err("insertion aborted", &e))?;
         let r = &run.report;
         let truth = &run.diagnostics;
         let out = Summary {
@@ -336,7 +330,9 @@ fn sweep_runs_json(
         ("friction_max", friction_max),
     ] {
         if !(value.is_finite() && value >= 0.0) {
-            return Err(value_err(format!("{name} must be finite and >= 0, got {value}")));
+            return Err(value_err(format!(
+                "{name} must be finite and >= 0, got {value}"
+            )));
         }
     }
     if friction_min > friction_max {

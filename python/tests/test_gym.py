@@ -74,10 +74,8 @@ def test_vector_env_steps_in_batches_and_autoresets():
     envs = gymnasium.make_vec("peghole/Insert-v0", num_envs=4, vectorization_mode="vector_entry_point")
     obs, _ = envs.reset(seed=0)
     assert obs.shape == (4, 18) and obs.dtype == np.float32
-    single = InsertEnv()
     ended = {}
-    # Env i is seeded seed + i: the same cell as a single env's reset(seed=i)... of its
-    # np_random stream, so compare against the vector env's own repeat instead.
+    # Seeded the same, two vector envs step the same cells to the bit.
     again = gymnasium.make_vec("peghole/Insert-v0", num_envs=4, vectorization_mode="vector_entry_point")
     obs2, _ = again.reset(seed=0)
     assert np.array_equal(obs, obs2)
@@ -95,4 +93,3 @@ def test_vector_env_steps_in_batches_and_autoresets():
     assert len(ended) == 4 and set(ended.values()) <= OUTCOMES, ended
     with pytest.raises(ValueError, match=r"\(4, 6\)"):
         envs.step(np.zeros((3, 6)))
-    del single
