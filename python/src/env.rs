@@ -377,7 +377,7 @@ impl PyEnv {
     fn reset<'py>(&mut self, py: Python<'py>, seed: u64) -> PyResult<Bound<'py, PyArray1<f64>>> {
         let core = &mut self.core;
         py.detach(|| core.reset(seed))
-            .map_err(|e| crate::PegholeError::new_err(e))?;
+            .map_err(crate::PegholeError::new_err)?;
         Ok(PyArray1::from_slice(py, &self.core.observation()))
     }
 
@@ -403,7 +403,7 @@ impl PyEnv {
         let core = &mut self.core;
         let r = py
             .detach(|| core.step(&action))
-            .map_err(|e| crate::PegholeError::new_err(e))?;
+            .map_err(crate::PegholeError::new_err)?;
         Ok((
             PyArray1::from_slice(py, &self.core.observation()),
             r.reward,
