@@ -46,7 +46,10 @@ mod controller;
 mod machine;
 mod outcome;
 mod phase;
+mod probe;
 mod search;
+mod stiffness;
+mod tuning;
 #[cfg(test)]
 mod test_support;
 
@@ -55,3 +58,6 @@ pub use controller::ContactController;
 pub use machine::Task;
 pub use outcome::{Failure, Outcome, TaskOutput};
 pub use phase::Phase;
+pub use probe::{ContactStiffness, TaskNote};
+pub use stiffness::{FitRejection, StiffnessFit};
+pub use tuning::{AXES, LoopTiming};
