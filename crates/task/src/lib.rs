@@ -80,8 +80,8 @@ pub use setup::{CellFrames, CompliancePoint, InsertionSetup, SetupError};
 /// The linear algebra of every pose and vector in this crate's signatures.
 pub use nalgebra;
 pub use peghole_admittance::{
-    AdmittanceConfig, AdmittanceController, ConfigError, ControlInput, ControlOutput, Fault,
-    Gains, Setpoint,
+    AdmittanceConfig, AdmittanceController, ConfigError, ControlInput, ControlOutput, Fault, Gains,
+    Setpoint,
 };
 pub use peghole_ft_calib::{Calibration, Sample};
 pub use peghole_spatial::{Twist, Wrench};

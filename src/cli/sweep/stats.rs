@@ -182,7 +182,10 @@ pub(super) fn bands(runs: &[RunResult], base: &Scenario) -> Vec<Band> {
     band("friction", "≥ 0.4".to_owned(), &|r| r.friction >= 0.4);
     // Half-decade bands of the drawn wrist stiffness (only when `--stiffness-min/-max` drew it):
     // edges at 1, 2, 5 × 10ⁿ N/m, clipped to the runs' range.
-    let drawn: Vec<f64> = runs.iter().filter_map(|r| r.wrist_stiffness_n_per_m).collect();
+    let drawn: Vec<f64> = runs
+        .iter()
+        .filter_map(|r| r.wrist_stiffness_n_per_m)
+        .collect();
     if let (Some(lo), Some(hi)) = (
         drawn.iter().copied().reduce(f64::min),
         drawn.iter().copied().reduce(f64::max),

@@ -123,9 +123,12 @@ pub struct TaskConfig {
     /// The same for rotation about the tip, N·m/rad. 1200 N·m/rad: the simulator's
     /// 20 N·m/rad wrist scaled like its 5·10³ N/m linear one to 3·10⁵ N/m.
     pub worst_case_rotational_stiffness_nm_per_rad: f64,
-    /// The measured stiffness is multiplied by this before the margin check, ≥ 1. 1.5: the
-    /// probe sees the contact at a few newtons; a contact that stiffens as it closes, or a fit
-    /// that a slide down the chamfer flattened, is covered up to this factor.
+    /// The measured stiffness is multiplied by this before the margin check, in [1, 100]. 2.5:
+    /// the probe measures along the tool axis at the first touch, which on a 45° chamfer is
+    /// about half the wrist's stiffness (the tip slides sideways as the wrist compresses; the
+    /// simulator's 5·10³–10⁵ N/m wrists read 0.5–0.6 of their value, docs/stiffness.md), while
+    /// the bore wall later loads the lateral axes with all of it; the rest covers a contact that
+    /// stiffens as it closes.
     pub stiffness_safety_factor: f64,
     /// Largest damping the margin check may give a linear axis, N·s/m. 2·10⁴: the free
     /// insertion speed `F_d/B` is then still 0.5 mm/s with the paper's 10 N, above the jam
@@ -144,7 +147,8 @@ pub struct TaskConfig {
     /// probe fits force against travel while `F_d` ramps up with the first-touch gains, then
     /// the gains are set for the measured stiffness before the force climbs further. 0.2 s.
     pub stiffness_probe_s: f64,
-    /// A stiffness fit from fewer samples than this is not used (the worst case is), ≥ 3. 20.
+    /// A stiffness fit from fewer samples than this is not used (the worst case is), ≥ 3. 10:
+    /// the loading branch into a 2·10⁵ N/m contact at 5 mm/s lasts about 30 cycles at 1 kHz.
     pub stiffness_min_samples: u32,
     /// A stiffness fit with `R²` below this is not used (the worst case is), in [0, 1]. 0.9.
     pub stiffness_min_r2: f64,
@@ -180,13 +184,13 @@ impl Default for TaskConfig {
             min_phase_margin_deg: 45.0,
             worst_case_stiffness_n_per_m: 3.0e5,
             worst_case_rotational_stiffness_nm_per_rad: 1200.0,
-            stiffness_safety_factor: 1.5,
+            stiffness_safety_factor: 2.5,
             max_damping_n_s_per_m: 2.0e4,
             max_rotational_damping_nm_s_per_rad: 200.0,
             robot_lag_s: 0.008,
             robot_delay_s: 0.004,
             stiffness_probe_s: 0.2,
-            stiffness_min_samples: 20,
+            stiffness_min_samples: 10,
             stiffness_min_r2: 0.9,
         }
     }
@@ -311,7 +315,12 @@ impl TaskConfig {
             "in [1, 100]",
         )?;
         let r2 = self.stiffness_min_r2;
-        out_of_range("stiffness_min_r2", r2, (0.0..=1.0).contains(&r2), "in [0, 1]")?;
+        out_of_range(
+            "stiffness_min_r2",
+            r2,
+            (0.0..=1.0).contains(&r2),
+            "in [0, 1]",
+        )?;
         out_of_range(
             "stiffness_min_samples",
             f64::from(self.stiffness_min_samples),

@@ -247,6 +247,7 @@ impl<C: ContactController> Task<C> {
         obs: &Observation,
         wrench_ext_in_sensor: &Wrench,
     ) -> TaskOutput {
+        self.approach_sample(depth_m);
         if self.contact_confirmed() {
             let tolerance_m = self.config.entry_tolerance_m;
             if depth_m < -tolerance_m {
@@ -270,7 +271,7 @@ impl<C: ContactController> Task<C> {
             self.progress_depth_m = depth_m;
             self.settled_since_s = None;
             self.contact_time_s = now_s;
-            self.start_probe(depth_m, obs);
+            self.start_probe(obs);
             self.controller.reset();
             let full = *self.full_setpoint.get_or_insert(self.controller.setpoint());
             self.ramping = true;

@@ -49,9 +49,9 @@ mod phase;
 mod probe;
 mod search;
 mod stiffness;
-mod tuning;
 #[cfg(test)]
 mod test_support;
+mod tuning;
 
 pub use config::{TaskConfig, TaskConfigError, TaskGeometry};
 pub use controller::ContactController;

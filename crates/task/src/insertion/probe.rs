@@ -4,9 +4,12 @@
 //!    case (`task.worst_case_stiffness_n_per_m`, `…_rotational_…`): the controller takes over at
 //!    the contact with damping that is stable however stiff the contact turns out to be (up to
 //!    that worst case). If no damping within the limits is, the run stops before it moves.
-//! 2. **Probe.** For `task.stiffness_probe_s` after the contact, while `F_d` ramps up, each cycle
-//!    adds a sample: the flange's travel along the hole axis against the tip's contact force
-//!    along the tool axis, and its rotation against the tip's contact torque (`stiffness`).
+//! 2. **Probe.** The normal stiffness comes from the loading branch of the first touch: the tip
+//!    depth (from the flange pose) against the contact force along the tool axis, from where
+//!    the force rose past a sixth of `task.contact_force_n` during the approach up to its
+//!    largest value within the probe, after which the admittance unloads it. The rotational one
+//!    comes from the flange's rotation against the tip's contact torque for
+//!    `task.stiffness_probe_s` after the contact, while `F_d` ramps up (`stiffness`).
 //! 3. **Gains.** At the end of the probe each axis gets the least damping (not below the
 //!    configured gains) whose phase margin reaches `task.min_phase_margin_deg` against the
 //!    measured stiffness × `task.stiffness_safety_factor` (`tuning`). A fit that is NaN,
@@ -66,8 +69,9 @@ pub(super) struct Probe {
     active: bool,
     /// The probe has ended (it runs once, at the first contact).
     pub(super) done: bool,
-    start_depth_m: f64,
     start_rotation: UnitQuaternion<f64>,
+    /// The loading branch: tip depth and contact force along the tool axis from where the force
+    /// last rose past a sixth of the contact threshold (cut at its peak when the probe ends).
     travel_m: Vec<f64>,
     force_n: Vec<f64>,
     rotation_rad: Vec<Vector2<f64>>,
@@ -116,7 +120,10 @@ impl<C: ContactController> Task<C> {
             k_rot,
             &self.loop_timing(),
             c.min_phase_margin_deg,
-            [c.max_damping_n_s_per_m, c.max_rotational_damping_nm_s_per_rad],
+            [
+                c.max_damping_n_s_per_m,
+                c.max_rotational_damping_nm_s_per_rad,
+            ],
         )
         .map_err(|u| self.unstable(u, false))?;
         self.configured_gains = Some(base);
@@ -132,13 +139,32 @@ impl<C: ContactController> Task<C> {
         Ok(())
     }
 
-    /// Step 2 begins: the contact was just declared.
-    pub(super) fn start_probe(&mut self, depth_m: f64, obs: &Observation) {
+    /// During the approach, every cycle: the loading branch so far (restarted whenever the
+    /// force is below a sixth of the contact threshold, so it holds the rise into the contact).
+    pub(super) fn approach_sample(&mut self, depth_m: f64) {
+        if self.probe.done {
+            return;
+        }
+        let force_n = self.contact_raw.force.z;
+        if !(force_n >= self.config.contact_force_n / 6.0) {
+            self.probe.travel_m.clear();
+            self.probe.force_n.clear();
+            return;
+        }
+        self.loading_sample(depth_m, force_n);
+    }
+
+    fn loading_sample(&mut self, depth_m: f64, force_n: f64) {
+        self.probe.travel_m.push(depth_m);
+        self.probe.force_n.push(force_n);
+    }
+
+    /// Step 2 goes on: the contact was just declared.
+    pub(super) fn start_probe(&mut self, obs: &Observation) {
         if self.probe.done {
             return;
         }
         self.probe.active = true;
-        self.probe.start_depth_m = depth_m;
         self.probe.start_rotation = obs.base_from_flange.rotation;
     }
 
@@ -156,8 +182,7 @@ impl<C: ContactController> Task<C> {
             let tool_from_flange = self.geometry.flange_from_tip.rotation.inverse();
             let turned = self.probe.start_rotation.inverse() * obs.base_from_flange.rotation;
             let rotation_in_tool: Vector3<f64> = tool_from_flange * turned.scaled_axis();
-            self.probe.travel_m.push(depth_m - self.probe.start_depth_m);
-            self.probe.force_n.push(self.contact_raw.force.z);
+            self.loading_sample(depth_m, self.contact_raw.force.z);
             self.probe.rotation_rad.push(rotation_in_tool.xy());
             self.probe.torque_nm.push(self.contact_raw.torque.xy());
             return Ok(());
@@ -168,7 +193,20 @@ impl<C: ContactController> Task<C> {
     }
 
     fn finish_probe(&mut self) -> Result<(), Failure> {
-        let normal = StiffnessFit::fit(&self.probe.travel_m, &self.probe.force_n);
+        // The loading branch ends at the largest force: past it the admittance unloads the
+        // contact, and a slide down the chamfer would read as a softer spring.
+        let peak = self
+            .probe
+            .force_n
+            .iter()
+            .enumerate()
+            .fold(
+                (0, f64::NEG_INFINITY),
+                |(i, m), (j, &f)| if f > m { (j, f) } else { (i, m) },
+            )
+            .0;
+        let end = (peak + 1).min(self.probe.force_n.len());
+        let normal = StiffnessFit::fit(&self.probe.travel_m[..end], &self.probe.force_n[..end]);
         let rotational = {
             let last = self.probe.rotation_rad.last().copied().unwrap_or_default();
             let direction = last.try_normalize(1e-12).unwrap_or_default();
@@ -216,7 +254,10 @@ impl<C: ContactController> Task<C> {
             }
         }
         let timing = self.loop_timing();
-        let first_touch = self.probe.first_touch.unwrap_or_else(|| self.controller.gains());
+        let first_touch = self
+            .probe
+            .first_touch
+            .unwrap_or_else(|| self.controller.gains());
         let base = self.configured_gains.unwrap_or(first_touch);
         let chosen = gains_for_margin(
             &base,
@@ -224,7 +265,10 @@ impl<C: ContactController> Task<C> {
             k_rot,
             &timing,
             c.min_phase_margin_deg,
-            [c.max_damping_n_s_per_m, c.max_rotational_damping_nm_s_per_rad],
+            [
+                c.max_damping_n_s_per_m,
+                c.max_rotational_damping_nm_s_per_rad,
+            ],
         );
         let mut report = ContactStiffness {
             normal,
@@ -243,7 +287,11 @@ impl<C: ContactController> Task<C> {
                 // Never below the first touch on an axis whose fit was not used.
                 let mut damping = gains.damping();
                 for (i, d) in damping.iter_mut().enumerate() {
-                    let measured = if i < 3 { normal_ok.is_ok() } else { rotational_ok.is_ok() };
+                    let measured = if i < 3 {
+                        normal_ok.is_ok()
+                    } else {
+                        rotational_ok.is_ok()
+                    };
                     if !measured {
                         *d = first_touch.damping()[i];
                     }
@@ -331,7 +379,7 @@ mod tests {
             assert!(cs.normal.r_squared > 0.999 && cs.normal_rejected.is_none());
             assert!(cs.normal.samples >= config.stiffness_min_samples as usize);
             // The first touch had the worst case's damping; after the probe the linear axes
-            // have what k × 1.5 needs: less than the worst case, and 45° kept.
+            // have what k × the safety factor needs: less than the worst case, and 45° kept.
             let checked = k * config.stiffness_safety_factor;
             assert!((cs.normal_checked_n_per_m / checked - 1.0).abs() < 1e-6);
             for i in 0..3 {
@@ -344,7 +392,9 @@ mod tests {
             assert_eq!(cs.damping[3..], cs.first_touch_damping[3..]);
             let notes = task.take_notes();
             assert!(
-                notes.iter().any(|n| n.warning && n.message.contains("rotational: not usable")),
+                notes
+                    .iter()
+                    .any(|n| n.warning && n.message.contains("rotational: not usable")),
                 "{notes:?}"
             );
             assert_eq!(
@@ -376,7 +426,7 @@ mod tests {
             panic!("expected an unstable contact, got {:?}", last.failure);
         };
         assert_eq!(axis, "x");
-        assert!((stiffness / (2e5 * 1.5) - 1.0).abs() < 1e-6);
+        assert!((stiffness / (2e5 * config.stiffness_safety_factor) - 1.0).abs() < 1e-6);
         assert!(measured);
         assert!(damping_needed.is_some_and(|b| b > 1000.0));
         assert_eq!(damping_max, 1000.0);
@@ -389,8 +439,12 @@ mod tests {
             .expect("contact");
         let probe_s = (outputs.len() - 1 - contact) as f64 * PERIOD_S;
         assert!((probe_s - config.stiffness_probe_s).abs() <= 2.0 * PERIOD_S);
-        let message = last.failure.as_ref().map(ToString::to_string).unwrap_or_default();
-        assert!(message.contains("3.0000e5 N/m"), "{message}");
+        let message = last
+            .failure
+            .as_ref()
+            .map(ToString::to_string)
+            .unwrap_or_default();
+        assert!(message.contains("5.0000e5 N/m"), "{message}");
     }
 
     #[test]
@@ -403,7 +457,10 @@ mod tests {
         assert_eq!(outputs.len(), 1, "refused on the first cycle");
         assert!(matches!(
             task.failure(),
-            Some(Failure::UnstableContact { measured: false, .. })
+            Some(Failure::UnstableContact {
+                measured: false,
+                ..
+            })
         ));
     }
 
@@ -429,7 +486,9 @@ mod tests {
             assert!(cs.damping.iter().all(|d| d.is_finite()));
             let notes = task.take_notes();
             assert!(
-                notes.iter().any(|n| n.warning && n.message.contains("normal: not usable")),
+                notes
+                    .iter()
+                    .any(|n| n.warning && n.message.contains("normal: not usable")),
                 "{notes:?}"
             );
         }

@@ -123,7 +123,9 @@ mod tests {
 
     /// A deterministic, zero-mean "noise" of amplitude `a` (no RNG dependency needed).
     fn wobble(i: usize, a: f64) -> f64 {
-        a * ((i as f64 * 12.9898).sin() * 43758.5453).fract().mul_add(2.0, -1.0)
+        a * ((i as f64 * 12.9898).sin() * 43758.5453)
+            .fract()
+            .mul_add(2.0, -1.0)
     }
 
     #[test]

@@ -74,13 +74,17 @@ pub(crate) fn gains_for_margin(
             timing.force_filter_s,
         )
         .map_err(|_| unreachable(None))?;
-        let needed = stability::damping_for_phase_margin(Model::Spring, &params, min_phase_margin_deg)
-            .ok_or_else(|| unreachable(None))?;
+        let needed =
+            stability::damping_for_phase_margin(Model::Spring, &params, min_phase_margin_deg)
+                .ok_or_else(|| unreachable(None))?;
         if needed > b_max && needed > b[i] {
             return Err(unreachable(Some(needed)));
         }
         damping[i] = needed;
-        let with = LoopParams { b: needed, ..params };
+        let with = LoopParams {
+            b: needed,
+            ..params
+        };
         margins[i] = stability::margins(Model::Spring, &with).phase_margin_deg;
     }
     let gains = Gains::new(m, damping, base.stiffness()).map_err(|_| Unreachable {
@@ -115,7 +119,11 @@ mod tests {
         let (stiff, pm) =
             gains_for_margin(&paper, 2e5, 800.0, &timing(), 45.0, [2e4, 200.0]).expect("stiff");
         for i in 0..6 {
-            assert!(stiff.damping()[i] > paper.damping()[i], "{:?}", stiff.damping());
+            assert!(
+                stiff.damping()[i] > paper.damping()[i],
+                "{:?}",
+                stiff.damping()
+            );
             // Just enough: the margin is met to the bisection's width, not exceeded by much.
             let p = pm[i].expect("a crossover");
             assert!((p - 45.0).abs() < 0.01, "{i}: {p}");
