@@ -383,7 +383,9 @@ mod tests {
             let checked = k * config.stiffness_safety_factor;
             assert!((cs.normal_checked_n_per_m / checked - 1.0).abs() < 1e-6);
             for i in 0..3 {
-                assert!(cs.damping[i] <= cs.first_touch_damping[i]);
+                // Below the worst case less damping than the first touch, above it more.
+                let softer = checked <= config.worst_case_stiffness_n_per_m;
+                assert_eq!(cs.damping[i] <= cs.first_touch_damping[i], softer, "{k}");
                 assert!(cs.phase_margin_deg[i].is_none_or(|p| p >= 45.0 - 1e-6));
             }
             // No rotation in this probe: the rotational fit is rejected, its worst-case
