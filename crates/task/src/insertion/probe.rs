@@ -14,7 +14,9 @@
 //!    configured gains) whose phase margin reaches `task.min_phase_margin_deg` against the
 //!    measured stiffness × `task.stiffness_safety_factor` (`tuning`). A fit that is NaN,
 //!    negative, too short or too scattered is not used: the worst-case gains stay, and a
-//!    warning says so. A stiffness no allowed damping can hold ends the run as
+//!    warning says so (a rotational fit that is not usable, beside a usable normal one, is
+//!    replaced by the rotational worst case scaled by normal measured / normal worst case).
+//!    A stiffness no allowed damping can hold ends the run as
 //!    [`Failure::UnstableContact`] before `F_d` climbs further.
 
 use nalgebra::{UnitQuaternion, Vector2, Vector3};
@@ -146,7 +148,7 @@ impl<C: ContactController> Task<C> {
             return;
         }
         let force_n = self.contact_raw.force.z;
-        if !(force_n >= self.config.contact_force_n / 6.0) {
+        if force_n.is_nan() || force_n < self.config.contact_force_n / 6.0 {
             self.probe.travel_m.clear();
             self.probe.force_n.clear();
             return;
@@ -230,7 +232,18 @@ impl<C: ContactController> Task<C> {
         let normal_ok = normal.accept(min_samples, c.stiffness_min_r2);
         let rotational_ok = rotational.accept(min_samples, c.stiffness_min_r2);
         let k_lin = normal_ok.map_or(c.worst_case_stiffness_n_per_m, |k| k * sf);
-        let k_rot = rotational_ok.map_or(c.worst_case_rotational_stiffness_nm_per_rad, |k| k * sf);
+        // Without a usable rotational fit (the probe rarely turns the flange enough) but with
+        // a normal one, the rotational worst case is scaled by the normal measurement against
+        // its worst case: the same structure between flange and part carries both. With
+        // neither, the worst case stands.
+        let rot_fallback = match normal_ok {
+            Ok(_) => {
+                c.worst_case_rotational_stiffness_nm_per_rad * k_lin
+                    / c.worst_case_stiffness_n_per_m
+            }
+            Err(_) => c.worst_case_rotational_stiffness_nm_per_rad,
+        };
+        let k_rot = rotational_ok.map_or(rot_fallback, |k| k * sf);
         for (what, fit, ok, unit, worst) in [
             ("normal", &normal, normal_ok, "N/m", k_lin),
             ("rotational", &rotational, rotational_ok, "N·m/rad", k_rot),
@@ -247,7 +260,8 @@ impl<C: ContactController> Task<C> {
                     true,
                     format!(
                         "contact stiffness, {what}: not usable ({why}: {:.3e} {unit}, R² {:.3}, \
-                         {} samples); the worst case {worst:.3e} {unit} keeps its gains",
+                         {} samples); checked against {worst:.3e} {unit} instead (the worst \
+                         case, scaled by the normal measurement for rotation)",
                         fit.stiffness, fit.r_squared, fit.samples
                     ),
                 ),
@@ -315,7 +329,7 @@ impl<C: ContactController> Task<C> {
             }
             Err(u) => {
                 let measured = if u.axis.starts_with('r') {
-                    rotational_ok.is_ok()
+                    rotational_ok.is_ok() || normal_ok.is_ok()
                 } else {
                     normal_ok.is_ok()
                 };
@@ -388,10 +402,12 @@ mod tests {
                 assert_eq!(cs.damping[i] <= cs.first_touch_damping[i], softer, "{k}");
                 assert!(cs.phase_margin_deg[i].is_none_or(|p| p >= 45.0 - 1e-6));
             }
-            // No rotation in this probe: the rotational fit is rejected, its worst-case
-            // damping stays, and the log says so.
+            // No rotation in this probe: the rotational fit is rejected, the rotational worst
+            // case is scaled by the normal measurement, and the log says so.
             assert!(cs.rotational_rejected.is_some());
-            assert_eq!(cs.damping[3..], cs.first_touch_damping[3..]);
+            let scaled = config.worst_case_rotational_stiffness_nm_per_rad * checked
+                / config.worst_case_stiffness_n_per_m;
+            assert!((cs.rotational_checked_nm_per_rad / scaled - 1.0).abs() < 1e-6);
             let notes = task.take_notes();
             assert!(
                 notes

@@ -109,7 +109,7 @@ impl StiffnessFit {
             Err(FitRejection::NotFinite)
         } else if self.stiffness <= 0.0 {
             Err(FitRejection::NotPositive)
-        } else if !(self.r_squared >= min_r_squared) {
+        } else if self.r_squared.is_nan() || self.r_squared < min_r_squared {
             Err(FitRejection::PoorFit)
         } else {
             Ok(self.stiffness)
