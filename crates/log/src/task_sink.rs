@@ -73,7 +73,7 @@ impl RunSink for LogSink {
 
     fn log(&mut self, _cycle: u64, severity: Severity, message: &str) {
         if let Some(h) = &self.handle {
-            h.log(level(severity), message);
+            h.log(level_of(severity), message);
         }
     }
 
