@@ -118,14 +118,14 @@ mod tests {
 
         let (stiff, pm) =
             gains_for_margin(&paper, 2e5, 800.0, &timing(), 45.0, [2e4, 200.0]).expect("stiff");
-        for i in 0..6 {
+        for (i, margin) in pm.iter().enumerate() {
             assert!(
                 stiff.damping()[i] > paper.damping()[i],
                 "{:?}",
                 stiff.damping()
             );
             // Just enough: the margin is met to the bisection's width, not exceeded by much.
-            let p = pm[i].expect("a crossover");
+            let p = margin.expect("a crossover");
             assert!((p - 45.0).abs() < 0.01, "{i}: {p}");
         }
     }
