@@ -620,7 +620,7 @@ struct Summary {
     command: String,
     success: bool,
     /// What happened to the part: inserted, hole_not_found, jammed, wedged, over_force_abort,
-    /// fault.
+    /// unstable_contact, fault.
     outcome: &'static str,
     failure: Option<String>,
     /// Insertion depth: the tip's depth below where it met the surface (from the measured
@@ -658,6 +658,21 @@ struct Summary {
     live: Option<LiveReport>,
     /// Bit pattern of the final flange pose `[x, y, z, qx, qy, qz, qw]`, for determinism checks.
     final_pose_bits: [u64; 7],
+    /// The normal contact stiffness the probe measured, N/m (`None`: no probe ran; NaN is
+    /// written as `null` too, with `contact_stiffness.normal_rejected` saying why).
+    contact_stiffness_n_per_m: Option<f64>,
+    /// `R²` of that fit.
+    contact_stiffness_r2: Option<f64>,
+    /// Samples in that fit.
+    contact_stiffness_samples: Option<usize>,
+    /// The rotational contact stiffness the probe measured, N·m/rad.
+    contact_rotational_stiffness_nm_per_rad: Option<f64>,
+    /// `R²` of that fit.
+    contact_rotational_stiffness_r2: Option<f64>,
+    /// Samples in that fit.
+    contact_rotational_stiffness_samples: Option<usize>,
+    /// Everything the probe found and the gains (damping per axis, phase margins) it chose.
+    contact_stiffness: Option<peghole_task::ContactStiffness>,
 }
 
 #[derive(Debug, Serialize)]
@@ -706,6 +721,8 @@ impl Summary {
             },
         };
         let pose = pose_array(&r.final_base_from_flange);
+        let cs = r.contact_stiffness.as_ref();
+        let finite = |v: Option<f64>| v.filter(|v| v.is_finite());
         Self {
             command: command.to_owned(),
             success: r.success,
@@ -736,6 +753,13 @@ impl Summary {
             }),
             final_pose_bits: pose.map(f64::to_bits),
             live: None,
+            contact_stiffness_n_per_m: finite(cs.map(|c| c.normal.stiffness)),
+            contact_stiffness_r2: finite(cs.map(|c| c.normal.r_squared)),
+            contact_stiffness_samples: cs.map(|c| c.normal.samples),
+            contact_rotational_stiffness_nm_per_rad: finite(cs.map(|c| c.rotational.stiffness)),
+            contact_rotational_stiffness_r2: finite(cs.map(|c| c.rotational.r_squared)),
+            contact_rotational_stiffness_samples: cs.map(|c| c.rotational.samples),
+            contact_stiffness: r.contact_stiffness.clone(),
         }
     }
 }
@@ -779,6 +803,41 @@ fn print_table(s: &Summary, report: &RunReport) {
     }
     if s.search_time_s > 0.0 {
         println!("search       {:.2} s", s.search_time_s);
+    }
+    if let Some(cs) = &report.contact_stiffness {
+        let line = |fit: &peghole_task::StiffnessFit,
+                    rejected: Option<peghole_task::FitRejection>,
+                    unit: &str| match rejected {
+            None => format!(
+                "{:.3e} {unit} (R² {:.3}, {} samples)",
+                fit.stiffness, fit.r_squared, fit.samples
+            ),
+            Some(why) => format!("not usable ({why}, {} samples): worst case", fit.samples),
+        };
+        println!(
+            "stiffness    {}; rotation {}",
+            line(&cs.normal, cs.normal_rejected, "N/m"),
+            line(&cs.rotational, cs.rotational_rejected, "N·m/rad")
+        );
+        let d = &cs.damping;
+        let pm = cs
+            .phase_margin_deg
+            .iter()
+            .map(|p| p.map_or("∞".to_owned(), |p| format!("{p:.0}°")))
+            .collect::<Vec<_>>()
+            .join(" ");
+        println!(
+            "gains        damping [{:.0} {:.0} {:.0}] N·s/m [{:.2} {:.2} {:.2}] N·m·s/rad \
+             against {:.3e} N/m, {:.3e} N·m/rad; phase margins {pm}",
+            d[0],
+            d[1],
+            d[2],
+            d[3],
+            d[4],
+            d[5],
+            cs.normal_checked_n_per_m,
+            cs.rotational_checked_nm_per_rad
+        );
     }
     let outcome = s.outcome.replace('_', " ").to_uppercase();
     match &s.failure {

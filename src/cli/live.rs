@@ -229,6 +229,11 @@ impl RunSink for RunSinks {
         self.live.phase_changed(cycle, phase, severity, message);
     }
 
+    fn log(&mut self, cycle: u64, severity: Severity, message: &str) {
+        self.log.log(cycle, severity, message);
+        self.live.log(cycle, severity, message);
+    }
+
     fn stopped(&mut self, error: &PlantError) {
         self.log.stopped(error);
         self.live.stopped(error);

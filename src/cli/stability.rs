@@ -35,6 +35,10 @@ pub struct Args {
     /// Force-filter time constant T_F, s.
     #[arg(long = "t-f", default_value_t = 0.01, allow_negative_numbers = true)]
     pub t_f: f64,
+    /// The environment's damping beside its spring C_env, N·s/m (N·m·s/rad), spring model only:
+    /// a compliant wrist or fixture is `K_env + C_env s` (docs/stiffness.md). 0 by default.
+    #[arg(long = "c-env", default_value_t = 0.0, allow_negative_numbers = true)]
+    pub c_env: f64,
     /// `spring` (environment integrates velocity to force; default) or `paper` (eq. 23 as printed).
     #[arg(long, default_value = "spring")]
     pub model: String,
@@ -49,7 +53,11 @@ pub struct Args {
 /// Runs `peghole stability`.
 pub fn run(args: Args) -> anyhow::Result<ExitCode> {
     let model: Model = args.model.parse()?;
-    let params = LoopParams::new(args.m, args.b, args.k_env, args.t_r, args.t_d, args.t_f)?;
+    let params = LoopParams::new(args.m, args.b, args.k_env, args.t_r, args.t_d, args.t_f)?
+        .with_env_damping(args.c_env)?;
+    if model == Model::Paper && args.c_env != 0.0 {
+        anyhow::bail!("--c-env applies to the spring model only (--model spring)");
+    }
     let report = stability::analyze(model, &params);
     if let Some(path) = &args.plot {
         write_bode_svg(path, &report)
@@ -118,8 +126,8 @@ fn table(r: &StabilityReport) -> String {
     let _ = writeln!(s, "model        {}: {formula}", r.model);
     let _ = writeln!(
         s,
-        "parameters   M = {} kg, B = {} N·s/m, K_env = {} {k_unit}, T_R = {} s, T_d = {} s, T_F = {} s",
-        p.m, p.b, p.k_env, p.t_r, p.t_d, p.t_f
+        "parameters   M = {} kg, B = {} N·s/m, K_env = {} {k_unit}, C_env = {} N·s/m, T_R = {} s, T_d = {} s, T_F = {} s",
+        p.m, p.b, p.k_env, p.c_env, p.t_r, p.t_d, p.t_f
     );
     let _ = writeln!(
         s,

@@ -15,7 +15,8 @@ use nalgebra::{Isometry3, UnitQuaternion, Vector3};
 use peghole_spatial::Wrench;
 
 use crate::config::{
-    AdmittanceConfig, ConfigError, ControlFrame, Limits, Setpoint, check_value, is_finite_isometry,
+    AdmittanceConfig, ConfigError, ControlFrame, Gains, Limits, Setpoint, check_value,
+    is_finite_isometry,
 };
 use crate::discrete::{AxisZoh, low_pass_alpha};
 use peghole_spatial::Twist;
@@ -139,6 +140,15 @@ impl AdmittanceController {
             self.state[i][1] += old[i] - new[i];
         }
         self.config.setpoint = setpoint;
+    }
+
+    /// Replaces `M_d`, `B_d`, `K` (e.g. more damping once the contact stiffness is known),
+    /// keeping the state: the velocity and displacement carry over, so the command does not
+    /// jump; only how the state evolves from the next step on changes.
+    pub fn set_gains(&mut self, gains: Gains) {
+        let (m, b, k) = (gains.mass(), gains.damping(), gains.stiffness());
+        self.axes = std::array::from_fn(|i| AxisZoh::new(m[i], b[i], k[i], self.period_s));
+        self.config.gains = gains;
     }
 
     /// Clears the fault, the velocity state, the filter and the last command: the next step

@@ -71,6 +71,12 @@ impl RunSink for LogSink {
         }
     }
 
+    fn log(&mut self, _cycle: u64, severity: Severity, message: &str) {
+        if let Some(h) = &self.handle {
+            h.log(level_of(severity), message);
+        }
+    }
+
     fn stopped(&mut self, error: &PlantError) {
         if let Some(h) = &self.handle {
             h.log(Level::Error, format!("run stopped: {error:#}"));

@@ -65,8 +65,8 @@ mod run;
 mod setup;
 
 pub use insertion::{
-    ContactController, Failure, Outcome, Phase, Task, TaskConfig, TaskConfigError, TaskGeometry,
-    TaskOutput,
+    AXES, ContactController, ContactStiffness, Failure, FitRejection, LoopTiming, Outcome, Phase,
+    StiffnessFit, Task, TaskConfig, TaskConfigError, TaskGeometry, TaskNote, TaskOutput,
 };
 pub use plant::{BoxError, Observation, Plant, PlantError};
 pub use run::{
@@ -80,7 +80,7 @@ pub use setup::{CellFrames, CompliancePoint, InsertionSetup, SetupError};
 /// The linear algebra of every pose and vector in this crate's signatures.
 pub use nalgebra;
 pub use peghole_admittance::{
-    AdmittanceConfig, AdmittanceController, ConfigError, ControlInput, ControlOutput, Fault,
+    AdmittanceConfig, AdmittanceController, ConfigError, ControlInput, ControlOutput, Fault, Gains,
     Setpoint,
 };
 pub use peghole_ft_calib::{Calibration, Sample};

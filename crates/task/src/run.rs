@@ -15,7 +15,9 @@ use peghole_admittance::AdmittanceController;
 use peghole_ft_calib::{Calibration, Wrench};
 use serde::Serialize;
 
-use crate::insertion::{ContactController, Failure, Outcome, Phase, Task, TaskOutput};
+use crate::insertion::{
+    ContactController, ContactStiffness, Failure, Outcome, Phase, Task, TaskOutput,
+};
 use crate::plant::{Observation, Plant, PlantError};
 use crate::setup::{InsertionSetup, SetupError};
 
@@ -55,6 +57,9 @@ pub trait RunSink {
     fn phase_changed(&mut self, _cycle: u64, _phase: Phase, _severity: Severity, _message: &str) {}
     /// The run stopped on a plant error (the arm has been told to stop).
     fn stopped(&mut self, _error: &PlantError) {}
+    /// A line for the operator the task produced on `cycle` (the contact stiffness, the gains
+    /// chosen for it, a measurement that could not be used).
+    fn log(&mut self, _cycle: u64, _severity: Severity, _message: &str) {}
 }
 
 impl RunSink for () {}
@@ -108,6 +113,9 @@ pub struct RunReport {
     pub final_tip_depth_m: f64,
     /// Flange pose on the last cycle.
     pub final_base_from_flange: Isometry3<f64>,
+    /// The contact stiffness the probe measured and the gains chosen for it (`None`: the run
+    /// ended before the probe did).
+    pub contact_stiffness: Option<ContactStiffness>,
 }
 
 /// A run that ended on a plant error (the arm has been stopped).
@@ -231,6 +239,14 @@ fn cycles<P: Plant + ?Sized, C: ContactController>(
             calibration.compensate(&obs.wrench_raw_in_sensor, &obs.base_from_flange.rotation);
         let out = task.step(&obs, &wrench_ext_in_sensor);
         plant.command(&out.twist_cmd_in_base)?;
+        for note in task.take_notes() {
+            let severity = if note.warning {
+                Severity::Warning
+            } else {
+                Severity::Info
+            };
+            sink.log(state.steps, severity, &note.message);
+        }
         state.record(&obs, &wrench_ext_in_sensor, &out, sink);
         if out.phase.is_terminal() {
             return Ok(());
@@ -366,6 +382,7 @@ impl LoopState {
             final_depth_m: self.final_depth_m,
             final_tip_depth_m: self.final_tip_depth_m,
             final_base_from_flange: self.final_base_from_flange,
+            contact_stiffness: task.and_then(|t| t.contact_stiffness.clone()),
         }
     }
 }
@@ -377,6 +394,7 @@ struct TaskEnd {
     failure: Option<Failure>,
     search_time_s: f64,
     surface_depth_m: Option<f64>,
+    contact_stiffness: Option<ContactStiffness>,
 }
 
 impl TaskEnd {
@@ -387,6 +405,7 @@ impl TaskEnd {
             failure: task.failure().cloned(),
             search_time_s: task.search_time_s(),
             surface_depth_m: task.surface_depth_m(),
+            contact_stiffness: task.contact_stiffness().cloned(),
         }
     }
 }

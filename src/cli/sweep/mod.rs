@@ -76,6 +76,14 @@ pub struct Args {
     /// Largest friction coefficient (uniform).
     #[arg(long, default_value_t = 0.5)]
     pub friction_max: f64,
+    /// Smallest wrist stiffness, N/m: with `--stiffness-max`, each run draws the simulated
+    /// wrist's linear stiffness log-uniformly between the two (its angular stiffness scaled by
+    /// the same factor, its damping kept) and the summary reports success per half-decade.
+    #[arg(long, value_name = "N/m", requires = "stiffness_max")]
+    pub stiffness_min: Option<f64>,
+    /// Largest wrist stiffness, N/m (see `--stiffness-min`).
+    #[arg(long, value_name = "N/m", requires = "stiffness_min")]
+    pub stiffness_max: Option<f64>,
     /// Run only shard K of N: the runs whose index is K−1 modulo N (K counts from 1). `auto`
     /// takes K and N from a Slurm job array or a Kubernetes Indexed Job (docs/cluster.md).
     /// Needs `--out`; `peghole sweep merge` combines the shards' files.
@@ -136,6 +144,16 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
             args.friction_max
         );
     }
+    if let (Some(lo), Some(hi)) = (args.stiffness_min, args.stiffness_max) {
+        for (flag, value) in [("--stiffness-min", lo), ("--stiffness-max", hi)] {
+            if !(value.is_finite() && value > 0.0 && value <= 1e9) {
+                bail!("{flag} must be finite and in (0, 1e9] N/m, got {value}");
+            }
+        }
+        if lo > hi {
+            bail!("--stiffness-min {lo} is larger than --stiffness-max {hi}");
+        }
+    }
     let (shard, shard_source) = match args.shard {
         None => (Shard::WHOLE, None),
         Some(ShardArg::Explicit(shard)) => (shard, None),
@@ -162,6 +180,8 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
         tilt_max_deg: args.tilt_max_deg,
         friction_min: args.friction_min,
         friction_max: args.friction_max,
+        stiffness_min_n_per_m: args.stiffness_min,
+        stiffness_max_n_per_m: args.stiffness_max,
         scenario_toml: base.to_toml()?,
     };
     // Opened before any work, so a bad path fails at once, not after the runs.
@@ -200,7 +220,7 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
         .par_iter()
         .map(|&index| {
             let seed = args.seed.wrapping_add(index as u64);
-            let (scenario, lateral, tilt, friction) = draw(&base, &args, seed);
+            let (scenario, lateral, tilt, friction, stiffness) = draw(&base, &args, seed);
             let run =
                 run_sim_insertion(&scenario, seed, &calibration, &mut LogSink::default(), None)
                     .with_context(|| format!("sweep run {index} (seed {seed})"))?;
@@ -220,6 +240,12 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
                 search_time_s: r.search_time_s,
                 sim_time_s: r.plant_time_s,
                 wall_time_s: r.wall_time_s,
+                wrist_stiffness_n_per_m: stiffness,
+                measured_stiffness_n_per_m: r
+                    .contact_stiffness
+                    .as_ref()
+                    .filter(|c| c.normal_rejected.is_none())
+                    .map(|c| c.normal.stiffness),
             };
             if let Some(out) = &out {
                 out.write_run(&result)?;
@@ -267,8 +293,9 @@ fn merge(args: &MergeArgs) -> anyhow::Result<ExitCode> {
     Ok(ExitCode::SUCCESS)
 }
 
-/// The scenario of one run: the base with drawn initial errors and friction.
-fn draw(base: &Scenario, args: &Args, seed: u64) -> (Scenario, f64, f64, f64) {
+/// The scenario of one run: the base with drawn initial errors and friction (and wrist
+/// stiffness, drawn last so that a sweep without it draws what it always drew).
+fn draw(base: &Scenario, args: &Args, seed: u64) -> (Scenario, f64, f64, f64, Option<f64>) {
     let mut rng = ChaCha8Rng::seed_from_u64(seed);
     let tau = std::f64::consts::TAU;
     // Uniform over the disc: radius ∝ √u.
@@ -286,5 +313,18 @@ fn draw(base: &Scenario, args: &Args, seed: u64) -> (Scenario, f64, f64, f64) {
     scenario.sim.initial.tilt_rad = tilt;
     scenario.sim.initial.tilt_axis_azimuth_rad = tilt_azimuth;
     scenario.sim.contact.friction = friction;
-    (scenario, lateral, tilt, friction)
+    let stiffness = match (args.stiffness_min, args.stiffness_max) {
+        (Some(lo), Some(hi)) => {
+            let k = (lo.ln() + (hi.ln() - lo.ln()) * rng.random::<f64>()).exp();
+            let wrist = &mut scenario.sim.wrist;
+            let scale = k / base.sim.wrist.linear_stiffness_n_per_m[2];
+            wrist.linear_stiffness_n_per_m = [k; 3];
+            for a in &mut wrist.angular_stiffness_n_m_per_rad {
+                *a *= scale;
+            }
+            Some(k)
+        }
+        _ => None,
+    };
+    (scenario, lateral, tilt, friction, stiffness)
 }

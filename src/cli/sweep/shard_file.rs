@@ -23,7 +23,7 @@ pub(super) struct RunResult {
     pub(super) tilt_deg: f64,
     pub(super) friction: f64,
     pub(super) success: bool,
-    /// inserted, hole_not_found, jammed, wedged, over_force_abort, fault.
+    /// inserted, hole_not_found, jammed, wedged, over_force_abort, unstable_contact, fault.
     pub(super) outcome: String,
     pub(super) failure: Option<String>,
     pub(super) max_force_n: f64,
@@ -33,6 +33,12 @@ pub(super) struct RunResult {
     pub(super) sim_time_s: f64,
     /// The only field that depends on the machine: not part of the summary.
     pub(super) wall_time_s: f64,
+    /// The drawn wrist stiffness, N/m (`--stiffness-min/-max`; absent otherwise).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub(super) wrist_stiffness_n_per_m: Option<f64>,
+    /// The normal contact stiffness the run measured, N/m (absent: no usable measurement).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub(super) measured_stiffness_n_per_m: Option<f64>,
 }
 
 /// Everything a run's result depends on besides its index. Two shard files merge only if
@@ -51,6 +57,12 @@ pub(super) struct SweepIdentity {
     pub(super) tilt_max_deg: f64,
     pub(super) friction_min: f64,
     pub(super) friction_max: f64,
+    /// `--stiffness-min`, N/m (`None`: the scenario's wrist, not drawn).
+    #[serde(default)]
+    pub(super) stiffness_min_n_per_m: Option<f64>,
+    /// `--stiffness-max`, N/m.
+    #[serde(default)]
+    pub(super) stiffness_max_n_per_m: Option<f64>,
     /// The effective base scenario, as `insert --print-scenario` writes it.
     pub(super) scenario_toml: String,
 }
@@ -102,6 +114,17 @@ impl SweepIdentity {
             "--friction-max",
             self.friction_max.to_string(),
             other.friction_max.to_string(),
+        );
+        let opt = |v: Option<f64>| v.map_or("none".to_owned(), |v| v.to_string());
+        field(
+            "--stiffness-min",
+            opt(self.stiffness_min_n_per_m),
+            opt(other.stiffness_min_n_per_m),
+        );
+        field(
+            "--stiffness-max",
+            opt(self.stiffness_max_n_per_m),
+            opt(other.stiffness_max_n_per_m),
         );
         if self.scenario_toml != other.scenario_toml {
             out.push("the base scenario (--scenario) differs".to_owned());

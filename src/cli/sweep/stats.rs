@@ -180,6 +180,35 @@ pub(super) fn bands(runs: &[RunResult], base: &Scenario) -> Vec<Band> {
         (0.3..0.4).contains(&r.friction)
     });
     band("friction", "≥ 0.4".to_owned(), &|r| r.friction >= 0.4);
+    // Half-decade bands of the drawn wrist stiffness (only when `--stiffness-min/-max` drew it):
+    // edges at 1, 2, 5 × 10ⁿ N/m, clipped to the runs' range.
+    let drawn: Vec<f64> = runs
+        .iter()
+        .filter_map(|r| r.wrist_stiffness_n_per_m)
+        .collect();
+    if let (Some(lo), Some(hi)) = (
+        drawn.iter().copied().reduce(f64::min),
+        drawn.iter().copied().reduce(f64::max),
+    ) {
+        let mut edges = Vec::new();
+        let mut decade = 10f64.powi(lo.log10().floor() as i32);
+        while decade <= hi {
+            for m in [1.0, 2.0, 5.0] {
+                edges.push(m * decade);
+            }
+            decade *= 10.0;
+        }
+        edges.push(decade);
+        for pair in edges.windows(2) {
+            let (a, b) = (pair[0], pair[1]);
+            if b <= lo || a > hi {
+                continue;
+            }
+            band("stiffness", format!("{a:.0e}–{b:.0e} N/m"), &|r| {
+                r.wrist_stiffness_n_per_m.is_some_and(|k| k >= a && k < b)
+            });
+        }
+    }
     out
 }
 

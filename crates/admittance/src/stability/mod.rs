@@ -12,11 +12,17 @@
 //!   `s(Ms + B)(T_R s + 1)(T_d s + 1)(T_F s + 1) + K_env` (`K_env` in N/m); step error 0. See
 //!   docs/method.md ("Closed loop").
 //!
+//! The spring model may carry the environment's own damping `C_env` (N·s/m), a Kelvin–Voigt
+//! contact `K_env + C_env s`: a compliant wrist or fixture is a spring with a damper beside it,
+//! and that damper's phase lead is what lets a contact stay stable above the `K_env` a pure
+//! spring allows (docs/stiffness.md). `C_env = 0` unless [`LoopParams::with_env_damping`] sets it.
+//!
 //! Both polynomials model the delay as a first-order lag, as the paper does; the Routh array and
 //! `k_env_max` refer to them. The margins keep the delay exact, `e^{−T_d s}`, on the open loop
-//! `L(s) = K e^{−T_d s} / ([s](Ms + B)(T_R s + 1)(T_F s + 1))` (`[s]` for the spring model only).
-//! `|L(jω)|` and the phase of `L` both fall monotonically with ω (every factor is a minimum-phase
-//! lag), so each crossover is unique and the closed loop is stable iff the gain margin is
+//! `L(s) = (K + C_env s) e^{−T_d s} / ([s](Ms + B)(T_R s + 1)(T_F s + 1))` (`[s]` and `C_env`
+//! for the spring model only).
+//! `|L(jω)|` and, with `C_env = 0`, the phase of `L` both fall monotonically with ω (every factor
+//! is a minimum-phase lag), so each crossover is unique and the closed loop is stable iff the gain margin is
 //! positive (Nyquist).
 
 mod polynomial;
@@ -101,6 +107,9 @@ pub struct LoopParams {
     pub t_d: f64,
     /// `T_F`, force-filter time constant, s; ≥ 0.
     pub t_f: f64,
+    /// `C_env`, the environment's damping beside its spring, N·s/m (N·m·s/rad on a rotational
+    /// axis); ≥ 0, 0 unless set with [`LoopParams::with_env_damping`]. Spring model only.
+    pub c_env: f64,
 }
 
 impl LoopParams {
@@ -142,7 +151,20 @@ impl LoopParams {
             t_r,
             t_d,
             t_f,
+            c_env: 0.0,
         })
+    }
+
+    /// The same loop against a spring with a damper `c_env` beside it (N·s/m, finite, ≥ 0).
+    pub fn with_env_damping(self, c_env: f64) -> Result<Self, StabilityError> {
+        if !(c_env.is_finite() && c_env >= 0.0) {
+            return Err(StabilityError::InvalidParameter {
+                name: "c_env",
+                value: c_env,
+                expected: "finite and >= 0",
+            });
+        }
+        Ok(Self { c_env, ..self })
     }
 
     /// The same parameters with another damping (> 0, finite; callers check).
@@ -167,6 +189,11 @@ pub fn characteristic_polynomial(model: Model, p: &LoopParams) -> Polynomial {
     }
     if model == Model::Spring {
         poly = poly.mul(&Polynomial::new(&[1.0, 0.0]));
+        // (K + C s): the damper's term joins the s¹ coefficient.
+        let mut coeffs = poly.coeffs().to_vec();
+        let s1 = coeffs.len() - 2;
+        coeffs[s1] += p.c_env;
+        poly = Polynomial::new(&coeffs);
     }
     poly.add_constant(p.k_env)
 }
@@ -179,11 +206,14 @@ pub fn open_loop(model: Model, p: &LoopParams, omega_rad_s: f64) -> (f64, f64) {
         * (1.0 + p.t_r * p.t_r * w * w).sqrt()
         * (1.0 + p.t_f * p.t_f * w * w).sqrt();
     let mut phase = -(p.m * w / p.b).atan() - (p.t_r * w).atan() - (p.t_f * w).atan() - p.t_d * w;
+    let mut numerator = p.k_env;
     if model == Model::Spring {
         denominator *= w;
         phase -= std::f64::consts::FRAC_PI_2;
+        numerator = p.k_env.hypot(p.c_env * w);
+        phase += (p.c_env * w / p.k_env).atan();
     }
-    (p.k_env / denominator, phase)
+    (numerator / denominator, phase)
 }
 
 /// Gain and phase margins of the open loop with the exact delay. `None` means infinite: no
@@ -278,6 +308,67 @@ pub fn k_env_max(model: Model, p: &LoopParams) -> Option<f64> {
         }
     }
     Some(lo)
+}
+
+/// The largest `K_env` (at this `C_env`) for which the loop with the exact delay is stable, by
+/// bisection on [`Margins::is_stable`] to a relative width of 1e-6; `None` when every `K_env`
+/// up to 1e15 is stable. With `C_env = 0` this is `K_env · 10^{GM/20}`.
+pub fn k_env_max_exact_delay(model: Model, p: &LoopParams) -> Option<f64> {
+    let stable = |k: f64| margins(model, &p.with_k_env(k)).is_stable();
+    let mut lo = p.b * 1e-9;
+    if !stable(lo) {
+        return Some(0.0);
+    }
+    let mut hi = lo * 2.0;
+    while stable(hi) {
+        lo = hi;
+        hi *= 2.0;
+        if hi > 1e15 {
+            return None;
+        }
+    }
+    while (hi - lo) > 1e-6 * hi {
+        let mid = 0.5 * (lo + hi);
+        if stable(mid) {
+            lo = mid;
+        } else {
+            hi = mid;
+        }
+    }
+    Some(lo)
+}
+
+/// The smallest damping `B ≥ p.b` whose phase margin (delay exact) is at least
+/// `min_phase_margin_deg`, by bisection on `ln B` to 1e-6 relative; `None` when even
+/// `B = 1e9` does not reach it. `p.b` itself when it already does. The phase margin rises
+/// toward 90° as `B` grows (the crossover `≈ K_env/B` falls below every lag's corner), which
+/// is what makes "more damping" the remedy for a stiff contact.
+pub fn damping_for_phase_margin(
+    model: Model,
+    p: &LoopParams,
+    min_phase_margin_deg: f64,
+) -> Option<f64> {
+    let ok = |b: f64| {
+        margins(model, &p.with_b(b))
+            .phase_margin_deg
+            .is_none_or(|pm| pm >= min_phase_margin_deg)
+    };
+    if ok(p.b) {
+        return Some(p.b);
+    }
+    if !ok(B_SCAN_MAX) {
+        return None;
+    }
+    let (mut bad, mut good) = (p.b, B_SCAN_MAX);
+    while (good / bad).ln() > 1e-6 {
+        let mid = (good * bad).sqrt();
+        if ok(mid) {
+            good = mid;
+        } else {
+            bad = mid;
+        }
+    }
+    Some(good)
 }
 
 /// The step steady-state error per unit `F_d`: paper eq. (26) `B/(B + K)`; 0 for a spring (the
@@ -424,9 +515,13 @@ pub fn analyze(model: Model, p: &LoopParams) -> StabilityReport {
         phase_margin_deg: margins.phase_margin_deg,
         crossover_rad_s: margins.crossover_rad_s,
         stable_exact_delay: margins.is_stable(),
-        k_env_max_exact_delay: margins
-            .gain_margin_db
-            .map(|g| p.k_env * 10f64.powf(g / 20.0)),
+        k_env_max_exact_delay: if p.c_env == 0.0 || model == Model::Paper {
+            margins
+                .gain_margin_db
+                .map(|g| p.k_env * 10f64.powf(g / 20.0))
+        } else {
+            k_env_max_exact_delay(model, p)
+        },
         b_range_pm45: b_range_for_phase_margin(model, p, 45.0),
     }
 }

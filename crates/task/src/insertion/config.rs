@@ -111,6 +111,47 @@ pub struct TaskConfig {
     pub verify_travel_m: f64,
     /// Sideways speed of that check, m/s. 2 mm/s.
     pub verify_speed_m_per_s: f64,
+    /// The phase margin every axis of the contact loop must keep, degrees, in (0, 90). 45°: the
+    /// usual design margin (a step response with little overshoot); the damping is raised until
+    /// each axis has it against the stiffness below (docs/stiffness.md).
+    pub min_phase_margin_deg: f64,
+    /// The stiffest contact the first touch must be stable against, N/m, before any has been
+    /// measured: the gains the controller takes over with are chosen for it. 3·10⁵ N/m covers
+    /// the 5·10³–2·10⁵ N/m range docs/stiffness.md measures with 50 % to spare; a stiffer
+    /// cell (a rigid peg in a metal fixture on a stiff arm) should say so here.
+    pub worst_case_stiffness_n_per_m: f64,
+    /// The same for rotation about the tip, N·m/rad. 1200 N·m/rad: the simulator's
+    /// 20 N·m/rad wrist scaled like its 5·10³ N/m linear one to 3·10⁵ N/m.
+    pub worst_case_rotational_stiffness_nm_per_rad: f64,
+    /// The measured stiffness is multiplied by this before the margin check, in [1, 100]. 2.5:
+    /// the probe measures along the tool axis at the first touch, which on a 45° chamfer is
+    /// about half the wrist's stiffness (the tip slides sideways as the wrist compresses; the
+    /// simulator's 5·10³–10⁵ N/m wrists read 0.5–0.6 of their value, docs/stiffness.md), while
+    /// the bore wall later loads the lateral axes with all of it; the rest covers a contact that
+    /// stiffens as it closes.
+    pub stiffness_safety_factor: f64,
+    /// Largest damping the margin check may give a linear axis, N·s/m. 2·10⁴: the free
+    /// insertion speed `F_d/B` is then still 0.5 mm/s with the paper's 10 N, above the jam
+    /// detector's 0.25 mm/s. A contact needing more ends the run as `unstable_contact`.
+    pub max_damping_n_s_per_m: f64,
+    /// Largest damping the margin check may give a rotational axis, N·m·s/rad. 200.
+    pub max_rotational_damping_nm_s_per_rad: f64,
+    /// The robot's velocity-loop lag `T_R` the margin check assumes, s. 8 ms: a UR `speedl`
+    /// step response's time constant, as the simulator's `[sim.robot]` default; measure a real
+    /// arm's (docs/stiffness.md).
+    pub robot_lag_s: f64,
+    /// The robot's delay `T_d` from a command to motion the margin check assumes, s, before the
+    /// sensor's measured reading age and half a control period are added. 4 ms.
+    pub robot_delay_s: f64,
+    /// How long after the contact the stiffness is measured, s (less than `force_ramp_s`): the
+    /// probe fits force against travel while `F_d` ramps up with the first-touch gains, then
+    /// the gains are set for the measured stiffness before the force climbs further. 0.2 s.
+    pub stiffness_probe_s: f64,
+    /// A stiffness fit from fewer samples than this is not used (the worst case is), ≥ 3. 10:
+    /// the loading branch into a 2·10⁵ N/m contact at 5 mm/s lasts about 30 cycles at 1 kHz.
+    pub stiffness_min_samples: u32,
+    /// A stiffness fit with `R²` below this is not used (the worst case is), in [0, 1]. 0.9.
+    pub stiffness_min_r2: f64,
 }
 
 impl Default for TaskConfig {
@@ -140,6 +181,17 @@ impl Default for TaskConfig {
             search_drop_m: 0.0003,
             verify_travel_m: 0.002,
             verify_speed_m_per_s: 0.002,
+            min_phase_margin_deg: 45.0,
+            worst_case_stiffness_n_per_m: 3.0e5,
+            worst_case_rotational_stiffness_nm_per_rad: 1200.0,
+            stiffness_safety_factor: 2.5,
+            max_damping_n_s_per_m: 2.0e4,
+            max_rotational_damping_nm_s_per_rad: 200.0,
+            robot_lag_s: 0.008,
+            robot_delay_s: 0.004,
+            stiffness_probe_s: 0.2,
+            stiffness_min_samples: 10,
+            stiffness_min_r2: 0.9,
         }
     }
 }
@@ -167,6 +219,16 @@ pub enum TaskConfigError {
     /// `contact_confirm_cycles` is 0.
     #[error("task.contact_confirm_cycles must be at least 1, got 0")]
     ZeroConfirmCycles,
+    /// A key outside its range.
+    #[error("task.{key} must be {expected}, got {value}")]
+    OutOfRange {
+        /// The scenario key (under `[task]`).
+        key: &'static str,
+        /// The value given.
+        value: f64,
+        /// The range it must lie in.
+        expected: &'static str,
+    },
 }
 
 impl TaskConfig {
@@ -194,8 +256,24 @@ impl TaskConfig {
             ("search_drop_m", self.search_drop_m),
             ("verify_travel_m", self.verify_travel_m),
             ("verify_speed_m_per_s", self.verify_speed_m_per_s),
+            (
+                "worst_case_stiffness_n_per_m",
+                self.worst_case_stiffness_n_per_m,
+            ),
+            (
+                "worst_case_rotational_stiffness_nm_per_rad",
+                self.worst_case_rotational_stiffness_nm_per_rad,
+            ),
+            ("max_damping_n_s_per_m", self.max_damping_n_s_per_m),
+            (
+                "max_rotational_damping_nm_s_per_rad",
+                self.max_rotational_damping_nm_s_per_rad,
+            ),
+            ("stiffness_probe_s", self.stiffness_probe_s),
         ];
         for (key, value) in [
+            ("robot_lag_s", self.robot_lag_s),
+            ("robot_delay_s", self.robot_delay_s),
             ("approach_align_gain_per_s", self.approach_align_gain_per_s),
             ("search_radius_m", self.search_radius_m),
         ] {
@@ -210,6 +288,56 @@ impl TaskConfig {
         }
         if self.contact_confirm_cycles == 0 {
             return Err(TaskConfigError::ZeroConfirmCycles);
+        }
+        let out_of_range = |key, value: f64, ok: bool, expected| {
+            if ok {
+                Ok(())
+            } else {
+                Err(TaskConfigError::OutOfRange {
+                    key,
+                    value,
+                    expected,
+                })
+            }
+        };
+        let pm = self.min_phase_margin_deg;
+        out_of_range(
+            "min_phase_margin_deg",
+            pm,
+            pm > 0.0 && pm < 90.0,
+            "in (0, 90) degrees",
+        )?;
+        let sf = self.stiffness_safety_factor;
+        out_of_range(
+            "stiffness_safety_factor",
+            sf,
+            sf.is_finite() && (1.0..=100.0).contains(&sf),
+            "in [1, 100]",
+        )?;
+        let r2 = self.stiffness_min_r2;
+        out_of_range(
+            "stiffness_min_r2",
+            r2,
+            (0.0..=1.0).contains(&r2),
+            "in [0, 1]",
+        )?;
+        out_of_range(
+            "stiffness_min_samples",
+            f64::from(self.stiffness_min_samples),
+            self.stiffness_min_samples >= 3,
+            "at least 3",
+        )?;
+        out_of_range(
+            "stiffness_probe_s",
+            self.stiffness_probe_s,
+            self.stiffness_probe_s < self.force_ramp_s,
+            "less than task.force_ramp_s",
+        )?;
+        for (key, value) in [
+            ("robot_lag_s", self.robot_lag_s),
+            ("robot_delay_s", self.robot_delay_s),
+        ] {
+            out_of_range(key, value, value <= 1.0, "at most 1 s")?;
         }
         Ok(())
     }
@@ -257,5 +385,56 @@ mod tests {
             ..TaskConfig::default()
         };
         assert_eq!(zero.validate(), Err(TaskConfigError::ZeroConfirmCycles));
+    }
+
+    #[test]
+    fn the_stiffness_keys_are_checked_with_their_units_and_ranges() {
+        for (config, key) in [
+            (
+                TaskConfig {
+                    min_phase_margin_deg: 95.0,
+                    ..TaskConfig::default()
+                },
+                "task.min_phase_margin_deg must be in (0, 90) degrees, got 95",
+            ),
+            (
+                TaskConfig {
+                    worst_case_stiffness_n_per_m: f64::NAN,
+                    ..TaskConfig::default()
+                },
+                "task.worst_case_stiffness_n_per_m must be finite and > 0, got NaN",
+            ),
+            (
+                TaskConfig {
+                    stiffness_safety_factor: 0.5,
+                    ..TaskConfig::default()
+                },
+                "task.stiffness_safety_factor must be in [1, 100], got 0.5",
+            ),
+            (
+                TaskConfig {
+                    max_damping_n_s_per_m: -1.0,
+                    ..TaskConfig::default()
+                },
+                "task.max_damping_n_s_per_m must be finite and > 0, got -1",
+            ),
+            (
+                TaskConfig {
+                    stiffness_probe_s: 0.6,
+                    ..TaskConfig::default()
+                },
+                "task.stiffness_probe_s must be less than task.force_ramp_s, got 0.6",
+            ),
+            (
+                TaskConfig {
+                    robot_delay_s: -0.001,
+                    ..TaskConfig::default()
+                },
+                "task.robot_delay_s must be finite and >= 0, got -0.001",
+            ),
+        ] {
+            let err = config.validate().expect_err(key);
+            assert_eq!(err.to_string(), key);
+        }
     }
 }

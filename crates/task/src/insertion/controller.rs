@@ -3,7 +3,7 @@
 //! up after the contact, and watch the filtered tip wrench and the depth for settling, jams and
 //! wedges. A fault the controller latches ends the task as [`Failure::ControllerAbort`].
 
-use peghole_admittance::{AdmittanceController, ControlInput, ControlOutput, Setpoint};
+use peghole_admittance::{AdmittanceController, ControlInput, ControlOutput, Gains, Setpoint};
 use peghole_spatial::Wrench;
 
 use super::{Failure, Phase, Task, TaskOutput};
@@ -23,6 +23,14 @@ pub trait ContactController {
     fn setpoint(&self) -> Setpoint;
     /// Switches `F_d`, `V_d` without a jump in the commanded velocity.
     fn set_setpoint(&mut self, setpoint: Setpoint);
+    /// The gains the law runs with now.
+    fn gains(&self) -> Gains;
+    /// Replaces the gains (more damping for a stiff contact), keeping the state.
+    fn set_gains(&mut self, gains: Gains);
+    /// The control period the law was discretised at, s.
+    fn period_s(&self) -> f64;
+    /// The time constant of the law's force filter `T_F`, s (part of the contact loop).
+    fn force_filter_s(&self) -> f64;
 }
 
 impl ContactController for AdmittanceController {
@@ -37,6 +45,18 @@ impl ContactController for AdmittanceController {
     }
     fn step(&mut self, input: &ControlInput) -> ControlOutput {
         AdmittanceController::step(self, input)
+    }
+    fn gains(&self) -> Gains {
+        self.config().gains
+    }
+    fn set_gains(&mut self, gains: Gains) {
+        AdmittanceController::set_gains(self, gains);
+    }
+    fn period_s(&self) -> f64 {
+        AdmittanceController::period_s(self)
+    }
+    fn force_filter_s(&self) -> f64 {
+        self.config().force_filter_time_constant_s
     }
 }
 
@@ -69,6 +89,9 @@ impl<C: ContactController> Task<C> {
             && let Some(full) = self.full_setpoint
         {
             self.ramp_setpoint(&full, now_s);
+        }
+        if let Err(failure) = self.probe_cycle(now_s, depth_m, obs) {
+            return self.fail(failure, depth_m);
         }
         let control = match self.step_controller(obs, wrench_ext_in_sensor) {
             Ok(control) => control,

@@ -6,6 +6,7 @@ use nalgebra::{Isometry3, Vector3};
 use peghole_admittance::Setpoint;
 use peghole_spatial::{Twist, Wrench};
 
+use super::probe::{ContactStiffness, Probe, TaskNote};
 use super::search::Search;
 use super::{ContactController, Failure, Outcome, Phase, TaskConfig, TaskGeometry, TaskOutput};
 use crate::plant::Observation;
@@ -58,6 +59,18 @@ pub struct Task<C> {
     /// Time spent in the search phase, s.
     pub(super) search_time_s: f64,
     pub(super) failure: Option<Failure>,
+    /// The unfiltered contact wrench at the tip in {T} (the stiffness probe's samples).
+    pub(super) contact_raw: Wrench,
+    /// The oldest sensor reading seen so far, s (part of the loop's delay).
+    pub(super) max_reading_age_s: f64,
+    /// The controller's gains as configured, before the first touch raised them.
+    pub(super) configured_gains: Option<peghole_admittance::Gains>,
+    /// The stiffness probe.
+    pub(super) probe: Probe,
+    /// Its result.
+    pub(super) contact_stiffness: Option<ContactStiffness>,
+    /// Lines for the operator not yet taken.
+    pub(super) notes: Vec<TaskNote>,
 }
 
 impl<C: ContactController> Task<C> {
@@ -89,6 +102,12 @@ impl<C: ContactController> Task<C> {
             verify_start_in_hole: None,
             search_time_s: 0.0,
             failure: None,
+            contact_raw: Wrench::zero(),
+            max_reading_age_s: 0.0,
+            configured_gains: None,
+            probe: Probe::default(),
+            contact_stiffness: None,
+            notes: Vec::new(),
         }
     }
 
@@ -165,6 +184,9 @@ impl<C: ContactController> Task<C> {
             .map_or(f64::INFINITY, |last| (now_s - last).max(0.0));
         self.last_time_s = Some(now_s);
         self.update_contact_filter(wrench_ext_in_sensor, dt_s);
+        if obs.wrench_age_s.is_finite() && obs.wrench_age_s > self.max_reading_age_s {
+            self.max_reading_age_s = obs.wrench_age_s;
+        }
 
         if self.phase.is_terminal() {
             return self.output(Twist::zero(), depth_m);
@@ -177,6 +199,9 @@ impl<C: ContactController> Task<C> {
                 },
                 depth_m,
             );
+        }
+        if first_cycle && let Err(failure) = self.set_first_touch_gains() {
+            return self.fail(failure, depth_m);
         }
         if depth_m - self.reference_depth_m >= self.config.target_depth_m {
             if self.touched {
@@ -222,6 +247,7 @@ impl<C: ContactController> Task<C> {
         obs: &Observation,
         wrench_ext_in_sensor: &Wrench,
     ) -> TaskOutput {
+        self.approach_sample(depth_m);
         if self.contact_confirmed() {
             let tolerance_m = self.config.entry_tolerance_m;
             if depth_m < -tolerance_m {
@@ -245,6 +271,7 @@ impl<C: ContactController> Task<C> {
             self.progress_depth_m = depth_m;
             self.settled_since_s = None;
             self.contact_time_s = now_s;
+            self.start_probe(obs);
             self.controller.reset();
             let full = *self.full_setpoint.get_or_insert(self.controller.setpoint());
             self.ramping = true;
@@ -316,6 +343,7 @@ impl<C: ContactController> Task<C> {
         let tip_from_sensor =
             self.geometry.flange_from_tip.inverse() * self.geometry.flange_from_sensor;
         let contact_at_tip_in_tool = -wrench_ext_in_sensor.transformed(&tip_from_sensor);
+        self.contact_raw = contact_at_tip_in_tool;
         // Exact discretisation of dW/dt = (W_in − W)/τ over dt (dt = ∞ → α = 1, dt = 0 → α = 0).
         let alpha = 1.0 - (-dt_s / self.config.detect_filter_s).exp();
         let previous = self.contact_filtered.to_vector6();

@@ -46,12 +46,18 @@ mod controller;
 mod machine;
 mod outcome;
 mod phase;
+mod probe;
 mod search;
+mod stiffness;
 #[cfg(test)]
 mod test_support;
+mod tuning;
 
 pub use config::{TaskConfig, TaskConfigError, TaskGeometry};
 pub use controller::ContactController;
 pub use machine::Task;
 pub use outcome::{Failure, Outcome, TaskOutput};
 pub use phase::Phase;
+pub use probe::{ContactStiffness, TaskNote};
+pub use stiffness::{FitRejection, StiffnessFit};
+pub use tuning::{AXES, LoopTiming};

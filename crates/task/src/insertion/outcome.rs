@@ -105,6 +105,30 @@ pub enum Failure {
         /// Time spent searching, s.
         search_time_s: f64,
     },
+    /// No gains within the task's damping limits keep `task.min_phase_margin_deg` on some axis
+    /// against the contact's stiffness (× the safety factor): the run stopped before pushing
+    /// harder, instead of finding out at the abort limit (docs/stiffness.md).
+    #[error(
+        "unstable contact: axis {axis} against {stiffness:.4e} {unit} needs {needed} for a          {margin_deg:.0}° phase margin, above the limit {damping_max:.4e}{}",
+        if *measured { " (measured stiffness × safety factor)" } else { " (the worst case: no usable measurement)" },
+        needed = match damping_needed { Some(b) => format!("damping {b:.4e}"), None => "more damping than any".to_owned() },
+        unit = if axis.starts_with('r') { "N·m/rad" } else { "N/m" }
+    )]
+    UnstableContact {
+        /// The axis (`x`, `y`, `z`, `rx`, `ry`, `rz`).
+        axis: &'static str,
+        /// The stiffness it was checked against, N/m or N·m/rad (× the safety factor when
+        /// measured).
+        stiffness: f64,
+        /// True when that stiffness was measured, false when it is the configured worst case.
+        measured: bool,
+        /// The damping that would keep the margin, N·s/m or N·m·s/rad; `None`: none up to 1e9.
+        damping_needed: Option<f64>,
+        /// `task.max_damping_n_s_per_m` or `task.max_rotational_damping_nm_s_per_rad`.
+        damping_max: f64,
+        /// `task.min_phase_margin_deg`.
+        margin_deg: f64,
+    },
     /// The tip reached the target depth without touching anything and found no bore wall.
     #[error(
         "reached the target depth without touching anything and found no wall within \
@@ -137,6 +161,7 @@ impl Failure {
                 _ => Outcome::Fault,
             },
             Failure::StartsBelowEntry { .. } => Outcome::Fault,
+            Failure::UnstableContact { .. } => Outcome::UnstableContact,
         }
     }
 }
@@ -157,6 +182,9 @@ pub enum Outcome {
     Wedged,
     /// The contact force or torque exceeded the controller's abort limit.
     OverForceAbort,
+    /// No allowed gains keep the contact loop's phase margin at the contact's stiffness (see
+    /// [`Failure::UnstableContact`]); the run stopped before pushing harder.
+    UnstableContact,
     /// The run stopped for another reason: a plant fault (stream stall, safety stop, lost
     /// connection, the operator's interrupt), a non-finite input, or a start the task refused.
     Fault,
@@ -171,6 +199,7 @@ impl Outcome {
             Outcome::Jammed => "jammed",
             Outcome::Wedged => "wedged",
             Outcome::OverForceAbort => "over_force_abort",
+            Outcome::UnstableContact => "unstable_contact",
             Outcome::Fault => "fault",
         }
     }

@@ -3,7 +3,7 @@
 //! a bore wall).
 
 use nalgebra::{Isometry3, Translation3, UnitQuaternion, Vector3};
-use peghole_admittance::{ControlInput, ControlOutput, Setpoint};
+use peghole_admittance::{ControlInput, ControlOutput, Gains, Setpoint};
 use peghole_spatial::{Twist, Wrench};
 
 use super::{ContactController, Phase, Task, TaskGeometry, TaskOutput};
@@ -20,6 +20,8 @@ pub(crate) struct ScriptedController {
     pub(crate) fail_after_steps: Option<u32>,
     pub(crate) setpoint: Option<Setpoint>,
     pub(crate) setpoint_history: Vec<f64>,
+    pub(crate) gains: Option<Gains>,
+    pub(crate) gains_history: Vec<Gains>,
 }
 
 impl ContactController for ScriptedController {
@@ -33,6 +35,19 @@ impl ContactController for ScriptedController {
         self.setpoint = Some(setpoint);
         self.setpoint_history
             .push(setpoint.wrench_desired().force.z);
+    }
+    fn gains(&self) -> Gains {
+        self.gains.unwrap_or_default()
+    }
+    fn set_gains(&mut self, gains: Gains) {
+        self.gains = Some(gains);
+        self.gains_history.push(gains);
+    }
+    fn period_s(&self) -> f64 {
+        PERIOD_S
+    }
+    fn force_filter_s(&self) -> f64 {
+        0.01
     }
     fn step(&mut self, input: &ControlInput) -> ControlOutput {
         self.steps += 1;
