@@ -84,6 +84,11 @@ pub struct Args {
     /// Largest wrist stiffness, N/m (see `--stiffness-min`).
     #[arg(long, value_name = "N/m", requires = "stiffness_min")]
     pub stiffness_max: Option<f64>,
+    /// Print the scenario run I of this sweep draws (a valid scenario file, with a first
+    /// comment line giving the `peghole insert` command that replays it) and exit: a failure
+    /// in a sweep's table can be rerun, logged and plotted on its own.
+    #[arg(long, value_name = "I", conflicts_with_all = ["shard", "out", "json"])]
+    pub print_run: Option<u64>,
     /// Run only shard K of N: the runs whose index is K−1 modulo N (K counts from 1). `auto`
     /// takes K and N from a Slurm job array or a Kubernetes Indexed Job (docs/cluster.md).
     /// Needs `--out`; `peghole sweep merge` combines the shards' files.
@@ -153,6 +158,23 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
         if lo > hi {
             bail!("--stiffness-min {lo} is larger than --stiffness-max {hi}");
         }
+    }
+    if let Some(index) = args.print_run {
+        let base = match &args.scenario {
+            Some(path) => Scenario::load(path)?,
+            None => Scenario::default(),
+        };
+        let seed = args
+            .seed
+            .checked_add(index)
+            .ok_or_else(|| anyhow::anyhow!("--seed {} + --print-run {index} overflows", args.seed))?;
+        let (scenario, ..) = draw(&base, &args, seed);
+        println!(
+            "# run {index} of `peghole sweep --seed {}`: replay with `peghole insert --sim --scenario FILE --seed {seed}`",
+            args.seed
+        );
+        print!("{}", scenario.to_toml()?);
+        return Ok(ExitCode::SUCCESS);
     }
     let (shard, shard_source) = match args.shard {
         None => (Shard::WHOLE, None),

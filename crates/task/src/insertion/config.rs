@@ -77,6 +77,11 @@ pub struct TaskConfig {
     /// compression as insertion. 2 mm covers a fixture's tolerance stack and a hand-taught
     /// entry; more is a cell geometry error.
     pub entry_tolerance_m: f64,
+    /// Speed at which the tip moves toward the hole when the moment about it says the peg's
+    /// face rests on the rim (see the orientation adjustment in docs/stiffness.md), m/s; 0
+    /// turns it off. 2 mm/s: the move is a fraction of a millimetre to the chamfer, and slow
+    /// enough that the admittance keeps the axial force while the face slides.
+    pub steer_speed_m_per_s: f64,
     /// Radius of the hole search around the point where the tip met the surface, m; 0 turns
     /// the search off. 3 mm: a few times the error of a hand-taught hole.
     pub search_radius_m: f64,
@@ -123,13 +128,16 @@ pub struct TaskConfig {
     /// The same for rotation about the tip, N·m/rad. 1200 N·m/rad: the simulator's
     /// 20 N·m/rad wrist scaled like its 5·10³ N/m linear one to 3·10⁵ N/m.
     pub worst_case_rotational_stiffness_nm_per_rad: f64,
-    /// The measured stiffness is multiplied by this before the margin check, in [1, 100]. 2.5:
-    /// the probe measures along the tool axis at the first touch, which on a 45° chamfer is
-    /// about half the wrist's stiffness (the tip slides sideways as the wrist compresses; the
-    /// simulator's 5·10³–10⁵ N/m wrists read 0.5–0.6 of their value, docs/stiffness.md), while
-    /// the bore wall later loads the lateral axes with all of it; the rest covers a contact that
-    /// stiffens as it closes.
+    /// The measured stiffness is multiplied by this before the margin check, in [1, 100]. 1.5:
+    /// the fit reads the stiffness along the contact normal at the first touch; the rest covers
+    /// a contact that stiffens as it closes and a wrist stiffer across its axis than along it.
     pub stiffness_safety_factor: f64,
+    /// The rotational axes are checked against the normal stiffness (× the safety factor) times
+    /// this, m² (N·m/rad per N/m), unless the rotational probe measures more. 0.004 m²: a
+    /// compliance about 63 mm from the tip, the ratio of the simulator's built-in wrist
+    /// (20 N·m/rad beside 5·10³ N/m); a cell whose rotation is stiffer than that relative to its
+    /// translation should raise it.
+    pub rotational_stiffness_per_linear_m2: f64,
     /// Largest damping the margin check may give a linear axis, N·s/m. 2·10⁴: the free
     /// insertion speed `F_d/B` is then still 0.5 mm/s with the paper's 10 N, above the jam
     /// detector's 0.25 mm/s. A contact needing more ends the run as `unstable_contact`.
@@ -143,12 +151,14 @@ pub struct TaskConfig {
     /// The robot's delay `T_d` from a command to motion the margin check assumes, s, before the
     /// sensor's measured reading age and half a control period are added. 4 ms.
     pub robot_delay_s: f64,
-    /// How long after the contact the stiffness is measured, s (less than `force_ramp_s`): the
-    /// probe fits force against travel while `F_d` ramps up with the first-touch gains, then
-    /// the gains are set for the measured stiffness before the force climbs further. 0.2 s.
+    /// How long after the contact the rotational stiffness is measured, s (less than
+    /// `force_ramp_s`): the probe fits the tip torque against the flange's rotation while `F_d`
+    /// ramps up; a stiffer rotation than assumed raises the rotational damping. 0.2 s.
     pub stiffness_probe_s: f64,
-    /// A stiffness fit from fewer samples than this is not used (the worst case is), ≥ 3. 10:
-    /// the loading branch into a 2·10⁵ N/m contact at 5 mm/s lasts about 30 cycles at 1 kHz.
+    /// A stiffness fit from fewer samples than this is not used (the worst case is), ≥ 3. 6:
+    /// the loading branch into a 2·10⁵ N/m contact at 5 mm/s, from a sixth of the contact
+    /// threshold to the confirmed contact (the detector's 10 ms filter and 3 cycles), lasts
+    /// about 15 cycles at 1 kHz and 7 at 500 Hz.
     pub stiffness_min_samples: u32,
     /// A stiffness fit with `R²` below this is not used (the worst case is), in [0, 1]. 0.9.
     pub stiffness_min_r2: f64,
@@ -173,6 +183,7 @@ impl Default for TaskConfig {
             jam_min_progress_m: 0.0005,
             timeout_s: 60.0,
             entry_tolerance_m: 0.002,
+            steer_speed_m_per_s: 0.002,
             search_radius_m: 0.003,
             search_pitch_m: 0.0001,
             search_speed_m_per_s: 0.013,
@@ -184,13 +195,14 @@ impl Default for TaskConfig {
             min_phase_margin_deg: 45.0,
             worst_case_stiffness_n_per_m: 3.0e5,
             worst_case_rotational_stiffness_nm_per_rad: 1200.0,
-            stiffness_safety_factor: 2.5,
+            stiffness_safety_factor: 1.5,
+            rotational_stiffness_per_linear_m2: 0.004,
             max_damping_n_s_per_m: 2.0e4,
             max_rotational_damping_nm_s_per_rad: 200.0,
             robot_lag_s: 0.008,
             robot_delay_s: 0.004,
             stiffness_probe_s: 0.2,
-            stiffness_min_samples: 10,
+            stiffness_min_samples: 6,
             stiffness_min_r2: 0.9,
         }
     }
@@ -270,12 +282,17 @@ impl TaskConfig {
                 self.max_rotational_damping_nm_s_per_rad,
             ),
             ("stiffness_probe_s", self.stiffness_probe_s),
+            (
+                "rotational_stiffness_per_linear_m2",
+                self.rotational_stiffness_per_linear_m2,
+            ),
         ];
         for (key, value) in [
             ("robot_lag_s", self.robot_lag_s),
             ("robot_delay_s", self.robot_delay_s),
             ("approach_align_gain_per_s", self.approach_align_gain_per_s),
             ("search_radius_m", self.search_radius_m),
+            ("steer_speed_m_per_s", self.steer_speed_m_per_s),
         ] {
             if !(value.is_finite() && value >= 0.0) {
                 return Err(TaskConfigError::Negative { key, value });

@@ -90,14 +90,21 @@ impl<C: ContactController> Task<C> {
         {
             self.ramp_setpoint(&full, now_s);
         }
-        if let Err(failure) = self.probe_cycle(now_s, depth_m, obs) {
+        if let Err(failure) = self.probe_cycle(now_s, obs) {
             return self.fail(failure, depth_m);
         }
         let control = match self.step_controller(obs, wrench_ext_in_sensor) {
             Ok(control) => control,
             Err(failure) => return self.fail(failure, depth_m),
         };
-        let twist = control.twist_cmd_in_base;
+        let mut twist = control.twist_cmd_in_base;
+        if self.phase == Phase::OrientationAdjustment
+            && let Some(steered) = self.steer_off_the_rim(depth_m, obs, &twist)
+        {
+            twist = steered;
+            // Moving toward the hole is progress of its own: the jam detector waits.
+            self.progress_time_s = now_s;
+        }
 
         if depth_m > self.progress_depth_m + self.config.jam_min_progress_m {
             self.progress_time_s = now_s;

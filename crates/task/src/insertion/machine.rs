@@ -71,6 +71,8 @@ pub struct Task<C> {
     pub(super) contact_stiffness: Option<ContactStiffness>,
     /// Lines for the operator not yet taken.
     pub(super) notes: Vec<TaskNote>,
+    /// Where the tip was (taught entry plane, x, y) when it first steered off a rim.
+    pub(super) steer_origin_in_hole: Option<nalgebra::Vector2<f64>>,
 }
 
 impl<C: ContactController> Task<C> {
@@ -108,6 +110,7 @@ impl<C: ContactController> Task<C> {
             probe: Probe::default(),
             contact_stiffness: None,
             notes: Vec::new(),
+            steer_origin_in_hole: None,
         }
     }
 
@@ -200,7 +203,7 @@ impl<C: ContactController> Task<C> {
                 depth_m,
             );
         }
-        if first_cycle && let Err(failure) = self.set_first_touch_gains() {
+        if first_cycle && let Err(failure) = self.check_worst_case() {
             return self.fail(failure, depth_m);
         }
         if depth_m - self.reference_depth_m >= self.config.target_depth_m {
@@ -247,7 +250,7 @@ impl<C: ContactController> Task<C> {
         obs: &Observation,
         wrench_ext_in_sensor: &Wrench,
     ) -> TaskOutput {
-        self.approach_sample(depth_m);
+        self.approach_sample(obs);
         if self.contact_confirmed() {
             let tolerance_m = self.config.entry_tolerance_m;
             if depth_m < -tolerance_m {
@@ -271,8 +274,10 @@ impl<C: ContactController> Task<C> {
             self.progress_depth_m = depth_m;
             self.settled_since_s = None;
             self.contact_time_s = now_s;
-            self.start_probe(obs);
             self.controller.reset();
+            if let Err(failure) = self.first_touch(obs) {
+                return self.fail(failure, depth_m);
+            }
             let full = *self.full_setpoint.get_or_insert(self.controller.setpoint());
             self.ramping = true;
             self.ramp_setpoint(&full, now_s);

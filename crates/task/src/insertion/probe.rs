@@ -1,23 +1,30 @@
 //! The contact's stiffness, measured, and the gains that keep the loop's margins against it.
 //!
-//! 1. **First touch.** On the task's first cycle the gains are set for the configured worst
-//!    case (`task.worst_case_stiffness_n_per_m`, `…_rotational_…`): the controller takes over at
-//!    the contact with damping that is stable however stiff the contact turns out to be (up to
-//!    that worst case). If no damping within the limits is, the run stops before it moves.
-//! 2. **Probe.** The normal stiffness comes from the loading branch of the first touch: the tip
-//!    depth (from the flange pose) against the contact force along the tool axis, from where
-//!    the force rose past a sixth of `task.contact_force_n` during the approach up to its
-//!    largest value within the probe, after which the admittance unloads it. The rotational one
-//!    comes from the flange's rotation against the tip's contact torque for
-//!    `task.stiffness_probe_s` after the contact, while `F_d` ramps up (`stiffness`).
-//! 3. **Gains.** At the end of the probe each axis gets the least damping (not below the
-//!    configured gains) whose phase margin reaches `task.min_phase_margin_deg` against the
-//!    measured stiffness × `task.stiffness_safety_factor` (`tuning`). A fit that is NaN,
-//!    negative, too short or too scattered is not used: the worst-case gains stay, and a
-//!    warning says so (a rotational fit that is not usable, beside a usable normal one, is
-//!    replaced by the rotational worst case scaled by normal measured / normal worst case).
-//!    A stiffness no allowed damping can hold ends the run as
-//!    [`Failure::UnstableContact`] before `F_d` climbs further.
+//! 1. **Before anything moves** the gains for the configured worst case
+//!    (`task.worst_case_stiffness_n_per_m`, `…_rotational_…`) are computed: if no damping within
+//!    the limits holds it, the run stops at once as [`Failure::UnstableContact`]. Those gains are
+//!    the fallback whenever a measurement cannot be used.
+//! 2. **First touch.** During the approach the flange moves at a constant speed, so the rise of
+//!    the contact force is a clean spring probe: from where the force passed a sixth of
+//!    `task.contact_force_n` up to the cycle the contact is confirmed, the task keeps the tip's
+//!    position (from the flange pose) and the contact force. The force's direction at the end of
+//!    that branch is the contact normal; the slope of the force along it against the tip's travel
+//!    along it is the normal stiffness. On a flat face that is the axial stiffness; on a chamfer
+//!    the tip slides sideways as the wrist compresses, so the axial slope alone would read about
+//!    half the wrist's stiffness on a 45° chamfer, while the projection on the normal reads the
+//!    stiffness the bore wall will later load the lateral axes with (docs/stiffness.md).
+//! 3. **Gains at the contact.** Before the admittance law takes over, each axis gets the least
+//!    damping (not below the configured gains) whose phase margin reaches
+//!    `task.min_phase_margin_deg` against the measured stiffness × `task.stiffness_safety_factor`
+//!    (`tuning`); the rotational axes against the normal measurement × `task.
+//!    rotational_stiffness_per_linear_m2`. A fit that is NaN, not positive, too short or too
+//!    scattered is not used: the worst-case gains are, and a warning says so.
+//! 4. **Rotation.** For `task.stiffness_probe_s` after the contact the flange's rotation and the
+//!    tip's contact torque are fitted the same way. A usable rotational fit that is stiffer than
+//!    what the rotational axes were set for raises their damping; it never lowers it.
+//!
+//! A stiffness no allowed damping can hold ends the run as [`Failure::UnstableContact`] before
+//! the force set-point climbs further.
 
 use nalgebra::{UnitQuaternion, Vector2, Vector3};
 use peghole_admittance::Gains;
@@ -40,8 +47,11 @@ pub struct TaskNote {
 /// What the probe measured and the gains the run used from then on.
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct ContactStiffness {
-    /// Force along the tool axis against the flange's travel: N/m.
+    /// Contact force along the contact normal against the tip's travel along it, over the
+    /// first touch's loading branch: N/m.
     pub normal: StiffnessFit,
+    /// The contact normal the normal fit used, in the taught hole frame (unit; z into the hole).
+    pub normal_direction_in_hole: [f64; 3],
     /// Torque at the tip against the flange's rotation: N·m/rad.
     pub rotational: StiffnessFit,
     /// Why the normal fit was not used (`None`: it was).
@@ -53,10 +63,11 @@ pub struct ContactStiffness {
     pub normal_checked_n_per_m: f64,
     /// The rotational stiffness the margins were checked against, N·m/rad.
     pub rotational_checked_nm_per_rad: f64,
-    /// The damping per axis the first touch used, N·s/m and N·m·s/rad.
+    /// The damping per axis the admittance law took over with at the contact, N·s/m and
+    /// N·m·s/rad.
     pub first_touch_damping: [f64; 6],
-    /// The damping per axis after the probe, N·s/m and N·m·s/rad (the first-touch damping when
-    /// the run stopped as unstable).
+    /// The damping per axis after the rotational probe, N·s/m and N·m·s/rad (the damping at
+    /// the contact when the run stopped as unstable).
     pub damping: [f64; 6],
     /// Each axis's phase margin with that damping, degrees (`None`: no gain crossover).
     pub phase_margin_deg: [Option<f64>; 6],
@@ -67,19 +78,37 @@ pub struct ContactStiffness {
 /// The probe's running state.
 #[derive(Debug, Clone, Default)]
 pub(super) struct Probe {
-    /// Samples are being taken (between the contact and the end of the probe).
+    /// Rotational samples are being taken (between the contact and the end of the probe).
     active: bool,
     /// The probe has ended (it runs once, at the first contact).
     pub(super) done: bool,
     start_rotation: UnitQuaternion<f64>,
-    /// The loading branch: tip depth and contact force along the tool axis from where the force
-    /// last rose past a sixth of the contact threshold (cut at its peak when the probe ends).
-    travel_m: Vec<f64>,
-    force_n: Vec<f64>,
+    /// The loading branch of the approach: the tip's position and the contact force, both in
+    /// the taught hole frame, from where the force last rose past a sixth of the contact
+    /// threshold.
+    tip_in_hole_m: Vec<Vector3<f64>>,
+    force_in_hole_n: Vec<Vector3<f64>>,
     rotation_rad: Vec<Vector2<f64>>,
     torque_nm: Vec<Vector2<f64>>,
-    /// The gains the first touch used.
-    pub(super) first_touch: Option<Gains>,
+    /// The worst case's gains, computed before anything moved.
+    pub(super) worst_case: Option<Gains>,
+}
+
+/// The normal fit of a loading branch: the direction of the last force sample is the contact
+/// normal; force and travel are projected on it. Returns the fit and the direction (zero when
+/// there is no usable force).
+pub(super) fn normal_fit(
+    tip_m: &[Vector3<f64>],
+    force_n: &[Vector3<f64>],
+) -> (StiffnessFit, Vector3<f64>) {
+    let direction = force_n
+        .last()
+        .and_then(|f| f.try_normalize(1e-9))
+        .unwrap_or_else(Vector3::zeros);
+    let origin = tip_m.first().copied().unwrap_or_else(Vector3::zeros);
+    let travel: Vec<f64> = tip_m.iter().map(|p| (p - origin).dot(&direction)).collect();
+    let force: Vec<f64> = force_n.iter().map(|f| f.dot(&direction)).collect();
+    (StiffnessFit::fit(&travel, &force), direction)
 }
 
 impl<C: ContactController> Task<C> {
@@ -108,8 +137,16 @@ impl<C: ContactController> Task<C> {
         self.notes.push(TaskNote { warning, message });
     }
 
-    /// Step 1: the gains for the worst case, set before anything moves.
-    pub(super) fn set_first_touch_gains(&mut self) -> Result<(), Failure> {
+    fn damping_limits(&self) -> [f64; 2] {
+        [
+            self.config.max_damping_n_s_per_m,
+            self.config.max_rotational_damping_nm_s_per_rad,
+        ]
+    }
+
+    /// Step 1: the worst case's gains, computed before anything moves; a worst case no
+    /// allowed damping holds is refused here.
+    pub(super) fn check_worst_case(&mut self) -> Result<(), Failure> {
         let c = &self.config;
         let (k_lin, k_rot) = (
             c.worst_case_stiffness_n_per_m,
@@ -122,61 +159,129 @@ impl<C: ContactController> Task<C> {
             k_rot,
             &self.loop_timing(),
             c.min_phase_margin_deg,
-            [
-                c.max_damping_n_s_per_m,
-                c.max_rotational_damping_nm_s_per_rad,
-            ],
+            self.damping_limits(),
         )
         .map_err(|u| self.unstable(u, false))?;
         self.configured_gains = Some(base);
-        self.controller.set_gains(gains);
-        self.probe.first_touch = Some(gains);
-        self.note(
-            false,
-            format!(
-                "first touch: damping {} for the worst case {k_lin:.3e} N/m, {k_rot:.3e} N·m/rad",
-                fmt_damping(&gains.damping())
-            ),
-        );
+        self.probe.worst_case = Some(gains);
         Ok(())
     }
 
     /// During the approach, every cycle: the loading branch so far (restarted whenever the
     /// force is below a sixth of the contact threshold, so it holds the rise into the contact).
-    pub(super) fn approach_sample(&mut self, depth_m: f64) {
+    pub(super) fn approach_sample(&mut self, obs: &Observation) {
         if self.probe.done {
             return;
         }
-        let force_n = self.contact_raw.force.z;
-        if force_n.is_nan() || force_n < self.config.contact_force_n / 6.0 {
-            self.probe.travel_m.clear();
-            self.probe.force_n.clear();
+        let force = self.contact_raw.force;
+        if !force.iter().all(|f| f.is_finite()) || force.norm() < self.config.contact_force_n / 6.0
+        {
+            self.probe.tip_in_hole_m.clear();
+            self.probe.force_in_hole_n.clear();
             return;
         }
-        self.loading_sample(depth_m, force_n);
+        let hole_from_tip = self.tip_in_hole(&obs.base_from_flange);
+        self.probe
+            .tip_in_hole_m
+            .push(hole_from_tip.translation.vector);
+        self.probe
+            .force_in_hole_n
+            .push(hole_from_tip.rotation * force);
     }
 
-    fn loading_sample(&mut self, depth_m: f64, force_n: f64) {
-        self.probe.travel_m.push(depth_m);
-        self.probe.force_n.push(force_n);
-    }
-
-    /// Step 2 goes on: the contact was just declared.
-    pub(super) fn start_probe(&mut self, obs: &Observation) {
-        if self.probe.done {
-            return;
+    /// Steps 2 and 3: the contact was just declared. Fits the loading branch, sets the gains
+    /// the law takes over with and starts the rotational probe. `Err` ends the run.
+    pub(super) fn first_touch(&mut self, obs: &Observation) -> Result<(), Failure> {
+        if self.probe.done || self.probe.active {
+            return Ok(());
         }
         self.probe.active = true;
         self.probe.start_rotation = obs.base_from_flange.rotation;
+        let (normal, direction) =
+            normal_fit(&self.probe.tip_in_hole_m, &self.probe.force_in_hole_n);
+        let c = self.config.clone();
+        let normal_ok = normal.accept(c.stiffness_min_samples as usize, c.stiffness_min_r2);
+        let (k_lin, k_rot) = match normal_ok {
+            Ok(k) => {
+                let k_lin = k * c.stiffness_safety_factor;
+                self.note(
+                    false,
+                    format!(
+                        "contact stiffness, normal: {k:.3e} N/m (R² {:.3}, {} samples)",
+                        normal.r_squared, normal.samples
+                    ),
+                );
+                (k_lin, k_lin * c.rotational_stiffness_per_linear_m2)
+            }
+            Err(why) => {
+                self.note(
+                    true,
+                    format!(
+                        "contact stiffness, normal: not usable ({why}: {:.3e} N/m, R² {:.3}, \
+                         {} samples); the worst case's gains instead",
+                        normal.stiffness, normal.r_squared, normal.samples
+                    ),
+                );
+                (
+                    c.worst_case_stiffness_n_per_m,
+                    c.worst_case_rotational_stiffness_nm_per_rad,
+                )
+            }
+        };
+        let timing = self.loop_timing();
+        let base = self
+            .configured_gains
+            .unwrap_or_else(|| self.controller.gains());
+        let chosen = gains_for_margin(
+            &base,
+            k_lin,
+            k_rot,
+            &timing,
+            c.min_phase_margin_deg,
+            self.damping_limits(),
+        );
+        let mut report = ContactStiffness {
+            normal,
+            normal_direction_in_hole: direction.into(),
+            rotational: StiffnessFit::fit(&[], &[]),
+            normal_rejected: normal_ok.err(),
+            rotational_rejected: Some(FitRejection::TooFewSamples),
+            normal_checked_n_per_m: k_lin,
+            rotational_checked_nm_per_rad: k_rot,
+            first_touch_damping: base.damping(),
+            damping: base.damping(),
+            phase_margin_deg: [None; 6],
+            timing,
+        };
+        match chosen {
+            Ok((gains, margins)) => {
+                self.controller.set_gains(gains);
+                report.first_touch_damping = gains.damping();
+                report.damping = gains.damping();
+                report.phase_margin_deg = margins;
+                self.note(
+                    false,
+                    format!(
+                        "contact gains: damping {} for {k_lin:.3e} N/m, {k_rot:.3e} N·m/rad \
+                         (phase margin ≥ {:.0}°)",
+                        fmt_damping(&gains.damping()),
+                        c.min_phase_margin_deg
+                    ),
+                );
+                self.contact_stiffness = Some(report);
+                Ok(())
+            }
+            Err(u) => {
+                self.probe.active = false;
+                self.probe.done = true;
+                self.contact_stiffness = Some(report);
+                Err(self.unstable(u, normal_ok.is_ok()))
+            }
+        }
     }
 
-    /// Step 2, every contact cycle; step 3 at the probe's end. `Err` ends the run.
-    pub(super) fn probe_cycle(
-        &mut self,
-        now_s: f64,
-        depth_m: f64,
-        obs: &Observation,
-    ) -> Result<(), Failure> {
+    /// Step 4, every contact cycle while the rotational probe runs. `Err` ends the run.
+    pub(super) fn probe_cycle(&mut self, now_s: f64, obs: &Observation) -> Result<(), Failure> {
         if !self.probe.active {
             return Ok(());
         }
@@ -184,31 +289,16 @@ impl<C: ContactController> Task<C> {
             let tool_from_flange = self.geometry.flange_from_tip.rotation.inverse();
             let turned = self.probe.start_rotation.inverse() * obs.base_from_flange.rotation;
             let rotation_in_tool: Vector3<f64> = tool_from_flange * turned.scaled_axis();
-            self.loading_sample(depth_m, self.contact_raw.force.z);
             self.probe.rotation_rad.push(rotation_in_tool.xy());
             self.probe.torque_nm.push(self.contact_raw.torque.xy());
             return Ok(());
         }
         self.probe.active = false;
         self.probe.done = true;
-        self.finish_probe()
+        self.finish_rotational_probe()
     }
 
-    fn finish_probe(&mut self) -> Result<(), Failure> {
-        // The loading branch ends at the largest force: past it the admittance unloads the
-        // contact, and a slide down the chamfer would read as a softer spring.
-        let peak = self
-            .probe
-            .force_n
-            .iter()
-            .enumerate()
-            .fold(
-                (0, f64::NEG_INFINITY),
-                |(i, m), (j, &f)| if f > m { (j, f) } else { (i, m) },
-            )
-            .0;
-        let end = (peak + 1).min(self.probe.force_n.len());
-        let normal = StiffnessFit::fit(&self.probe.travel_m[..end], &self.probe.force_n[..end]);
+    fn finish_rotational_probe(&mut self) -> Result<(), Failure> {
         let rotational = {
             let last = self.probe.rotation_rad.last().copied().unwrap_or_default();
             let direction = last.try_normalize(1e-12).unwrap_or_default();
@@ -227,119 +317,73 @@ impl<C: ContactController> Task<C> {
             StiffnessFit::fit(&angle, &torque)
         };
         let c = self.config.clone();
-        let min_samples = c.stiffness_min_samples as usize;
-        let sf = c.stiffness_safety_factor;
-        let normal_ok = normal.accept(min_samples, c.stiffness_min_r2);
-        let rotational_ok = rotational.accept(min_samples, c.stiffness_min_r2);
-        let k_lin = normal_ok.map_or(c.worst_case_stiffness_n_per_m, |k| k * sf);
-        // Without a usable rotational fit (the probe rarely turns the flange enough) but with
-        // a normal one, the rotational worst case is scaled by the normal measurement against
-        // its worst case: the same structure between flange and part carries both. With
-        // neither, the worst case stands.
-        let rot_fallback = match normal_ok {
-            Ok(_) => {
-                c.worst_case_rotational_stiffness_nm_per_rad * k_lin
-                    / c.worst_case_stiffness_n_per_m
-            }
-            Err(_) => c.worst_case_rotational_stiffness_nm_per_rad,
+        let ok = rotational.accept(c.stiffness_min_samples as usize, c.stiffness_min_r2);
+        let Some(mut report) = self.contact_stiffness.clone() else {
+            return Ok(());
         };
-        let k_rot = rotational_ok.map_or(rot_fallback, |k| k * sf);
-        for (what, fit, ok, unit, worst) in [
-            ("normal", &normal, normal_ok, "N/m", k_lin),
-            ("rotational", &rotational, rotational_ok, "N·m/rad", k_rot),
-        ] {
-            match ok {
-                Ok(k) => self.note(
+        report.rotational = rotational;
+        report.rotational_rejected = ok.err();
+        let raise = match ok {
+            Ok(k) => {
+                let checked = k * c.stiffness_safety_factor;
+                self.note(
                     false,
                     format!(
-                        "contact stiffness, {what}: {k:.3e} {unit} (R² {:.3}, {} samples)",
-                        fit.r_squared, fit.samples
+                        "contact stiffness, rotational: {k:.3e} N·m/rad (R² {:.3}, {} samples)",
+                        rotational.r_squared, rotational.samples
                     ),
-                ),
-                Err(why) => self.note(
-                    true,
-                    format!(
-                        "contact stiffness, {what}: not usable ({why}: {:.3e} {unit}, R² {:.3}, \
-                         {} samples); checked against {worst:.3e} {unit} instead (the worst \
-                         case, scaled by the normal measurement for rotation)",
-                        fit.stiffness, fit.r_squared, fit.samples
-                    ),
-                ),
+                );
+                (checked > report.rotational_checked_nm_per_rad).then_some(checked)
             }
-        }
-        let timing = self.loop_timing();
-        let first_touch = self
-            .probe
-            .first_touch
-            .unwrap_or_else(|| self.controller.gains());
-        let base = self.configured_gains.unwrap_or(first_touch);
-        let chosen = gains_for_margin(
-            &base,
-            k_lin,
-            k_rot,
-            &timing,
-            c.min_phase_margin_deg,
-            [
-                c.max_damping_n_s_per_m,
-                c.max_rotational_damping_nm_s_per_rad,
-            ],
-        );
-        let mut report = ContactStiffness {
-            normal,
-            rotational,
-            normal_rejected: normal_ok.err(),
-            rotational_rejected: rotational_ok.err(),
-            normal_checked_n_per_m: k_lin,
-            rotational_checked_nm_per_rad: k_rot,
-            first_touch_damping: first_touch.damping(),
-            damping: first_touch.damping(),
-            phase_margin_deg: [None; 6],
-            timing,
+            Err(why) => {
+                self.note(
+                    false,
+                    format!(
+                        "contact stiffness, rotational: not measured ({why}, {} samples); \
+                         the rotational axes stay checked against {:.3e} N·m/rad",
+                        rotational.samples, report.rotational_checked_nm_per_rad
+                    ),
+                );
+                None
+            }
         };
+        let Some(k_rot) = raise else {
+            self.contact_stiffness = Some(report);
+            return Ok(());
+        };
+        let current = self.controller.gains();
+        let chosen = gains_for_margin(
+            &current,
+            report.normal_checked_n_per_m,
+            k_rot,
+            &report.timing,
+            c.min_phase_margin_deg,
+            self.damping_limits(),
+        );
         match chosen {
             Ok((gains, margins)) => {
-                // Never below the first touch on an axis whose fit was not used.
-                let mut damping = gains.damping();
-                for (i, d) in damping.iter_mut().enumerate() {
-                    let measured = if i < 3 {
-                        normal_ok.is_ok()
-                    } else {
-                        rotational_ok.is_ok()
-                    };
-                    if !measured {
-                        *d = first_touch.damping()[i];
-                    }
-                }
-                let gains = Gains::new(gains.mass(), damping, gains.stiffness())
-                    .expect("invariant: damping taken from valid gains");
                 self.controller.set_gains(gains);
-                report.damping = damping;
+                report.rotational_checked_nm_per_rad = k_rot;
+                report.damping = gains.damping();
                 report.phase_margin_deg = margins;
                 self.note(
                     false,
                     format!(
-                        "contact gains: damping {} for {k_lin:.3e} N/m, {k_rot:.3e} N·m/rad \
-                         (phase margin ≥ {:.0}°)",
-                        fmt_damping(&damping),
-                        c.min_phase_margin_deg
+                        "contact gains: damping {} for the rotation measured",
+                        fmt_damping(&gains.damping())
                     ),
                 );
                 self.contact_stiffness = Some(report);
                 Ok(())
             }
             Err(u) => {
-                let measured = if u.axis.starts_with('r') {
-                    rotational_ok.is_ok() || normal_ok.is_ok()
-                } else {
-                    normal_ok.is_ok()
-                };
                 self.contact_stiffness = Some(report);
-                Err(self.unstable(u, measured))
+                Err(self.unstable(u, true))
             }
         }
     }
 
-    /// The probe's result and the gains after it (`None` before the probe ended).
+    /// The probe's result and the gains after it (`None` before the first touch).
     pub fn contact_stiffness(&self) -> Option<&ContactStiffness> {
         self.contact_stiffness.as_ref()
     }

@@ -119,15 +119,70 @@ impl<C: ContactController> Task<C> {
         let tangent = Vector3::new(cos - phi * sin, sin + phi * cos, 0.0).normalize();
         let here = self.tip_in_hole(&obs.base_from_flange).translation.vector;
         let lateral = tangent * speed + (target - here) * TRACK_GAIN_PER_S;
+        let twist = self.with_tip_lateral(obs, &control.twist_cmd_in_base, &lateral);
+        self.output(twist, depth_m)
+    }
 
-        // The controller's tip velocity, with its entry-plane components replaced.
-        let adm = control.twist_cmd_in_base;
+    /// The controller's twist with the tip's velocity in the taught entry plane replaced by
+    /// `lateral_in_hole` (x, y of the hole frame; z ignored): the axial push and the rotation
+    /// stay the admittance law's.
+    pub(super) fn with_tip_lateral(
+        &self,
+        obs: &Observation,
+        adm: &Twist,
+        lateral_in_hole: &Vector3<f64>,
+    ) -> Twist {
         let r = obs.base_from_flange.rotation * self.geometry.flange_from_tip.translation.vector;
         let hole_rotation = self.geometry.base_from_hole.rotation;
         let tip_in_hole = hole_rotation.inverse() * (adm.linear + adm.angular.cross(&r));
-        let tip_cmd_in_hole = Vector3::new(lateral.x, lateral.y, tip_in_hole.z);
+        let tip_cmd_in_hole = Vector3::new(lateral_in_hole.x, lateral_in_hole.y, tip_in_hole.z);
         let linear = hole_rotation * tip_cmd_in_hole - adm.angular.cross(&r);
-        self.output(Twist::new(linear, adm.angular), depth_m)
+        Twist::new(linear, adm.angular)
+    }
+
+    /// Steering off a rim: a peg whose face rests on the hole's edge (beyond the chamfer, or
+    /// tipped onto the rim) feels the contact as an axial force off its axis, with no lateral
+    /// force to slide it. The moment about the tip then points at the hole: the contact force
+    /// `F` (from the part onto the surface, along +z of {T}) at `p` in the face makes
+    /// `τ = p × F`, so the support lies at `p = (−τ_y, τ_x)/F` and the hole's centre on the
+    /// far side of the tip, along `(τ_y, −τ_x)`. While the tip is less than
+    /// `insertion_progress_m` below the surface it met, the torque exceeds `settled_torque_nm`,
+    /// the lateral force is below `settled_lateral_force_n` and the axial force is above half
+    /// `contact_force_n`, the tip moves that way at `steer_speed_m_per_s`, at most
+    /// `search_radius_m` from where it first steered. `None`: no steering this cycle.
+    pub(super) fn steer_off_the_rim(
+        &mut self,
+        depth_m: f64,
+        obs: &Observation,
+        adm: &Twist,
+    ) -> Option<Twist> {
+        let c = &self.config;
+        if c.steer_speed_m_per_s <= 0.0 || depth_m - self.contact_depth_m > c.insertion_progress_m
+        {
+            return None;
+        }
+        let w = self.contact_filtered;
+        let axial_n = w.force.z;
+        let torque = w.torque.xy();
+        if axial_n < 0.5 * c.contact_force_n
+            || torque.norm() < c.settled_torque_nm
+            || w.force.xy().norm() > c.settled_lateral_force_n
+        {
+            return None;
+        }
+        let speed = c.steer_speed_m_per_s;
+        let radius_m = c.search_radius_m;
+        let hole_from_tip = self.tip_in_hole(&obs.base_from_flange);
+        let toward_in_tool = Vector3::new(torque.y, -torque.x, 0.0);
+        let toward_in_hole = (hole_from_tip.rotation * toward_in_tool).xy();
+        let direction = toward_in_hole.try_normalize(1e-12)?;
+        let here = hole_from_tip.translation.vector.xy();
+        let origin = *self.steer_origin_in_hole.get_or_insert(here);
+        if (here - origin).norm() > radius_m {
+            return None;
+        }
+        let lateral = direction * speed;
+        Some(self.with_tip_lateral(obs, adm, &Vector3::new(lateral.x, lateral.y, 0.0)))
     }
 
     pub(super) fn start_search(&mut self, now_s: f64, depth_m: f64, obs: &Observation) {
