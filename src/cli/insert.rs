@@ -52,6 +52,11 @@ pub struct Args {
     /// Seed of the simulated sensor noise.
     #[arg(long, default_value_t = 0)]
     pub seed: u64,
+    /// Seed of the simulated calibration's sensor noise (default: `--seed`). A sweep
+    /// calibrates once with its base seed: `peghole sweep --print-run` gives the value that
+    /// replays one of its runs exactly.
+    #[arg(long, value_name = "SEED", conflicts_with = "calibration")]
+    pub calibration_seed: Option<u64>,
     /// Print a JSON summary instead of the table.
     #[arg(long)]
     pub json: bool,
@@ -124,7 +129,9 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
              `peghole calibrate --plan 24` with `peghole calibrate --samples FILE.csv -o \
              cal.json`) and pass `--calibration cal.json`"
         ),
-        (None, None) => simulated_calibration(&scenario, args.seed)?,
+        (None, None) => {
+            simulated_calibration(&scenario, args.calibration_seed.unwrap_or(args.seed))?
+        }
     };
 
     let command = if robot.is_some() {

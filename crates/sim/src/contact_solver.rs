@@ -171,6 +171,11 @@ impl ExactContactSolver {
         }
     }
 
+    /// Substeps per step.
+    pub(crate) fn substeps(&self) -> u32 {
+        self.settings.substeps
+    }
+
     /// The contact state of the last step.
     pub(crate) fn summary(&self) -> ContactSummary {
         self.summary
@@ -183,9 +188,15 @@ impl ExactContactSolver {
         self.summary = ContactSummary::default();
     }
 
-    /// Advance the tool by one step under the constant external force and torque (about the
-    /// centre of mass, base) and the bore's contacts.
-    pub(crate) fn step(&mut self, state: &mut ToolState, force: Vector, torque_at_com: Vector) {
+    /// Advance the tool by one step under the bore's contacts and an external force and
+    /// torque (about the centre of mass, base) that `external` gives for the tool's state at
+    /// the start of each substep (and the substep's index): a spring between the moving flange
+    /// and the tool is then integrated at the substep, not held over the whole step.
+    pub(crate) fn step(
+        &mut self,
+        state: &mut ToolState,
+        mut external: impl FnMut(&ToolState, u32) -> (Vector, Vector),
+    ) {
         let s = self.settings;
         let h = s.dt_s / s.substeps as f64;
         let rotation0 = state.pose.rotation;
@@ -209,7 +220,6 @@ impl ExactContactSolver {
 
         self.generate(state, &minv);
 
-        let dv_ext = minv * to6(force, torque_at_com) * h;
         let erp_inv_dt = s.softness.erp_inv_dt(h);
         let cfm = s.softness.cfm_coeff(h);
         let inv_h = 1.0 / h;
@@ -217,8 +227,15 @@ impl ExactContactSolver {
         let mut v = to6(state.linvel, state.angvel);
         let mut com = state.pose * state.local_com;
         let mut rotation = rotation0;
-        for _ in 0..s.substeps {
+        for k in 0..s.substeps {
             // 1. External impulse and the friction warm start.
+            let mut at = *state;
+            at.pose.rotation = rotation;
+            at.pose.translation = com - rotation * state.local_com;
+            at.linvel = Vector::new(v[0], v[1], v[2]);
+            at.angvel = Vector::new(v[3], v[4], v[5]);
+            let (force, torque_at_com) = external(&at, k);
+            let dv_ext = minv * to6(force, torque_at_com) * h;
             let mut v_pre = v + dv_ext;
             for row in &self.rows {
                 v_pre += row.minv_jt[0] * row.lambda_t[0] + row.minv_jt[1] * row.lambda_t[1];

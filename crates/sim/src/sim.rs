@@ -122,6 +122,76 @@ pub struct Sim {
     rejected_commands: u64,
 }
 
+/// The flange pose after moving at `twist` (base) for `dt` from `base_from_flange`.
+fn advance(base_from_flange: &Isometry3<f64>, twist: &Twist, dt: f64) -> Isometry3<f64> {
+    let translation = base_from_flange.translation.vector + twist.linear * dt;
+    let mut rotation =
+        UnitQuaternion::from_scaled_axis(twist.angular * dt) * base_from_flange.rotation;
+    rotation.renormalize_fast();
+    Isometry3::from_parts(Translation3::from(translation), rotation)
+}
+
+/// The wrist compliance's spring-damper, for any flange and tool state.
+#[derive(Debug, Clone, Copy)]
+struct Wrist {
+    flange_from_compliance: Isometry3<f64>,
+    linear_stiffness: Vector3<f64>,
+    angular_stiffness: Vector3<f64>,
+    linear_damping: Vector3<f64>,
+    angular_damping: Vector3<f64>,
+}
+
+impl Wrist {
+    fn of(sim: &Sim) -> Self {
+        Self {
+            flange_from_compliance: sim.flange_from_compliance,
+            linear_stiffness: sim.linear_stiffness,
+            angular_stiffness: sim.angular_stiffness,
+            linear_damping: sim.linear_damping,
+            angular_damping: sim.angular_damping,
+        }
+    }
+
+    /// The wrench on the tool (body pose `base_from_tool`, centre of mass `com`, velocities
+    /// in base) from the flange at `base_from_flange` moving at `twist`.
+    fn spring(
+        &self,
+        base_from_flange: &Isometry3<f64>,
+        twist: &Twist,
+        base_from_tool: &Isometry3<f64>,
+        com: &Vector3<f64>,
+        linvel: &Vector3<f64>,
+        angvel: &Vector3<f64>,
+    ) -> Spring {
+        let flange_centre = base_from_flange * self.flange_from_compliance;
+        let tool_centre = base_from_tool * self.flange_from_compliance;
+        let r_fc = flange_centre.rotation;
+
+        let deflection =
+            r_fc.inverse() * (tool_centre.translation.vector - flange_centre.translation.vector);
+        let rotation = (r_fc.inverse() * tool_centre.rotation).scaled_axis();
+
+        let tool_point = tool_centre.translation.vector;
+        let v_tool = linvel + angvel.cross(&(tool_point - com));
+        let v_flange =
+            twist.linear + twist.angular.cross(&(tool_point - base_from_flange.translation.vector));
+        let v_rel = r_fc.inverse() * (v_tool - v_flange);
+        let w_rel = r_fc.inverse() * (angvel - twist.angular);
+
+        let f = -self.linear_stiffness.component_mul(&deflection)
+            - self.linear_damping.component_mul(&v_rel);
+        let tau = -self.angular_stiffness.component_mul(&rotation)
+            - self.angular_damping.component_mul(&w_rel);
+        Spring {
+            force_in_base: r_fc * f,
+            torque_at_centre_in_base: r_fc * tau,
+            centre_in_base: tool_point,
+            deflection_m: deflection,
+            rotation_rad: rotation,
+        }
+    }
+}
+
 /// The spring-damper state at one instant.
 #[derive(Debug, Clone, Copy, Default)]
 struct Spring {
@@ -337,55 +407,73 @@ impl Sim {
         };
         let twist = self.speedl.step(&cmd);
 
-        // Explicit wrist spring: the wrench at the start of the step, held over the step.
+        let dt = self.dt_s;
         let (linvel_before, angmom_before) = self.tool_momentum();
-        {
+        // The wrist spring's impulse on the tool over the step: force, torque about the centre
+        // of mass.
+        let mut impulse_force = Vector3::zeros();
+        let mut impulse_torque = Vector3::zeros();
+        let base_from_flange0 = self.base_from_flange;
+        let wrist = Wrist::of(self);
+        if let Some(solver) = &mut self.exact {
+            // The spring is evaluated at every substep, with the flange where the commanded
+            // twist has it then: a symplectic step of the wrist at h = dt/substeps. Held over
+            // the whole control step instead (explicit at dt), a stiff wrist on the tool's
+            // small effective mass at the tip (ω·dt > 1 at 2·10⁵ N/m) gains energy each step.
+            let h = dt / f64::from(solver.substeps());
+            let body = &mut self.world.bodies[self.tool];
+            let mut state = ToolState {
+                pose: *body.position(),
+                local_com: to_glam(&self.centroid_in_flange),
+                linvel: body.linvel(),
+                angvel: body.angvel(),
+            };
+            solver.step(&mut state, |at, k| {
+                let flange = advance(&base_from_flange0, &twist, h * f64::from(k));
+                let com = from_glam(at.pose * at.local_com);
+                let spring = wrist.spring(
+                    &flange,
+                    &twist,
+                    &Isometry3::from(at.pose),
+                    &com,
+                    &from_glam(at.linvel),
+                    &from_glam(at.angvel),
+                );
+                let torque_at_com = spring.torque_at_centre_in_base
+                    + (spring.centre_in_base - com).cross(&spring.force_in_base);
+                impulse_force += spring.force_in_base * h;
+                impulse_torque += torque_at_com * h;
+                (to_glam(&spring.force_in_base), to_glam(&torque_at_com))
+            });
+            body.set_position(state.pose, false);
+            body.set_linvel(state.linvel, false);
+            body.set_angvel(state.angvel, false);
+        } else {
+            // Rapier's pipeline substeps internally: the spring's wrench at the start of the
+            // step is held over it.
             let spring = self.spring;
             let body = &mut self.world.bodies[self.tool];
             let com = from_glam(body.center_of_mass());
             let torque_at_com = spring.torque_at_centre_in_base
                 + (spring.centre_in_base - com).cross(&spring.force_in_base);
-            if let Some(solver) = &mut self.exact {
-                let mut state = ToolState {
-                    pose: *body.position(),
-                    local_com: to_glam(&self.centroid_in_flange),
-                    linvel: body.linvel(),
-                    angvel: body.angvel(),
-                };
-                solver.step(
-                    &mut state,
-                    to_glam(&spring.force_in_base),
-                    to_glam(&torque_at_com),
-                );
-                body.set_position(state.pose, false);
-                body.set_linvel(state.linvel, false);
-                body.set_angvel(state.angvel, false);
-            } else {
-                body.reset_forces(false);
-                body.reset_torques(false);
-                body.add_force(to_glam(&spring.force_in_base), false);
-                body.add_torque(to_glam(&torque_at_com), false);
-                self.world.step();
-            }
+            impulse_force = spring.force_in_base * dt;
+            impulse_torque = torque_at_com * dt;
+            body.reset_forces(false);
+            body.reset_torques(false);
+            body.add_force(to_glam(&spring.force_in_base), false);
+            body.add_torque(to_glam(&torque_at_com), false);
+            self.world.step();
         }
 
         // The flange follows the commanded twist exactly (kinematic arm).
-        let dt = self.dt_s;
-        let translation = self.base_from_flange.translation.vector + twist.linear * dt;
-        let mut rotation =
-            UnitQuaternion::from_scaled_axis(twist.angular * dt) * self.base_from_flange.rotation;
-        rotation.renormalize_fast();
-        self.base_from_flange = Isometry3::from_parts(Translation3::from(translation), rotation);
+        self.base_from_flange = advance(&base_from_flange0, &twist, dt);
         self.twist_flange_in_base = twist;
         self.time_s += dt;
 
         // Contact wrench = momentum change minus the spring's impulse (no gravity on the tool).
         let (linvel_after, angmom_after) = self.tool_momentum();
-        let force = (linvel_after - linvel_before) * self.mass_kg / dt - self.spring.force_in_base;
-        let com = from_glam(self.world.bodies[self.tool].center_of_mass());
-        let spring_torque_at_com = self.spring.torque_at_centre_in_base
-            + (self.spring.centre_in_base - com).cross(&self.spring.force_in_base);
-        let torque = (angmom_after - angmom_before) / dt - spring_torque_at_com;
+        let force = (linvel_after - linvel_before) * self.mass_kg / dt - impulse_force / dt;
+        let torque = (angmom_after - angmom_before) / dt - impulse_torque / dt;
         self.contact_wrench_at_com = Wrench::new(force, torque);
 
         self.spring = self.compute_spring();
@@ -441,36 +529,14 @@ impl Sim {
 
     fn compute_spring(&self) -> Spring {
         let body = &self.world.bodies[self.tool];
-        let base_from_tool = self.base_from_tool_body();
-        let flange_centre = self.base_from_flange * self.flange_from_compliance;
-        let tool_centre = base_from_tool * self.flange_from_compliance;
-        let r_fc = flange_centre.rotation;
-
-        let deflection =
-            r_fc.inverse() * (tool_centre.translation.vector - flange_centre.translation.vector);
-        let rotation = (r_fc.inverse() * tool_centre.rotation).scaled_axis();
-
-        let tool_point = tool_centre.translation.vector;
-        let v_tool = from_glam(body.velocity_at_point(to_glam(&tool_point)));
-        let v_flange = self.twist_flange_in_base.linear
-            + self
-                .twist_flange_in_base
-                .angular
-                .cross(&(tool_point - self.base_from_flange.translation.vector));
-        let v_rel = r_fc.inverse() * (v_tool - v_flange);
-        let w_rel = r_fc.inverse() * (from_glam(body.angvel()) - self.twist_flange_in_base.angular);
-
-        let f = -self.linear_stiffness.component_mul(&deflection)
-            - self.linear_damping.component_mul(&v_rel);
-        let tau = -self.angular_stiffness.component_mul(&rotation)
-            - self.angular_damping.component_mul(&w_rel);
-        Spring {
-            force_in_base: r_fc * f,
-            torque_at_centre_in_base: r_fc * tau,
-            centre_in_base: tool_point,
-            deflection_m: deflection,
-            rotation_rad: rotation,
-        }
+        Wrist::of(self).spring(
+            &self.base_from_flange,
+            &self.twist_flange_in_base,
+            &self.base_from_tool_body(),
+            &from_glam(body.center_of_mass()),
+            &from_glam(body.linvel()),
+            &from_glam(body.angvel()),
+        )
     }
 
     /// (solver contact points that carried force in the last step, deepest penetration

@@ -170,8 +170,8 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
             .ok_or_else(|| anyhow::anyhow!("--seed {} + --print-run {index} overflows", args.seed))?;
         let (scenario, ..) = draw(&base, &args, seed);
         println!(
-            "# run {index} of `peghole sweep --seed {}`: replay with `peghole insert --sim --scenario FILE --seed {seed}`",
-            args.seed
+            "# run {index} of `peghole sweep --seed {}`: replay with `peghole insert --sim --scenario FILE --seed {seed} --calibration-seed {}`",
+            args.seed, args.seed
         );
         print!("{}", scenario.to_toml()?);
         return Ok(ExitCode::SUCCESS);

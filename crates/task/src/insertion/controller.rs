@@ -146,8 +146,15 @@ impl<C: ContactController> Task<C> {
                 }
                 let since = self.settled_since_s.unwrap_or(now_s);
                 if now_s - since >= self.config.settled_hold_s {
+                    // A peg sinking freely moves F_d/B along the axis: with the damping a stiff
+                    // contact needs that can be a fraction of a millimetre over the hold, so
+                    // "not sinking" is judged against it as well as against the drop.
+                    let free_sink_m = self.full_setpoint.map_or(f64::INFINITY, |sp| {
+                        sp.wrench_desired().force.norm() / self.controller.gains().damping()[2]
+                    }) * self.config.settled_hold_s;
+                    let still_m = self.config.search_drop_m.min(0.3 * free_sink_m);
                     let resting = depth_m - self.contact_depth_m < self.config.insertion_progress_m
-                        && (depth_m - self.settled_depth_m).abs() < self.config.search_drop_m;
+                        && (depth_m - self.settled_depth_m).abs() < still_m;
                     if resting && self.config.search_radius_m > 0.0 {
                         // Pressing on a flat surface with nothing pushing sideways and not
                         // sinking: the peg is beside the hole, not in it.
