@@ -407,16 +407,16 @@ mod tests {
     use crate::insertion::test_support::*;
     use crate::insertion::{Outcome, Phase, TaskConfig, TaskOutput};
 
-    /// A surface at the entry that pushes back like a spring of `k` N/m (plus an offset so the
-    /// contact is declared at once), the flange pushed into it at 0.2 mm/s.
+    /// A flat surface at the entry that pushes back like a spring of `k` N/m; the approach
+    /// starts 1 mm above it and the scripted controller pushes on at 0.2 mm/s once in contact.
     fn spring_run(config: TaskConfig, k: f64) -> (Task<ScriptedController>, Vec<TaskOutput>) {
         let g = geometry();
         let mut task = Task::new(config, g, controller_pushing(0.0002));
         let mut plant = FakePlant {
             time_s: 0.0,
-            base_from_flange: flange_at_depth(&g, 0.0),
+            base_from_flange: flange_at_depth(&g, -0.001),
             wrench_ext_in_sensor: move |_, depth: f64| {
-                push_back_at_tip_in_sensor(&g, 4.0 + k * depth.max(0.0))
+                push_back_at_tip_in_sensor(&g, k * depth.max(0.0))
             },
         };
         let outputs = run(&mut task, &mut plant, 2_000);
@@ -424,11 +424,11 @@ mod tests {
     }
 
     #[test]
-    fn the_probe_measures_the_spring_and_raises_only_the_damping_it_needs() {
+    fn the_first_touch_measures_the_spring_and_raises_only_the_damping_it_needs() {
         let config = TaskConfig::default();
-        for k in [5e3, 5e4, 2e5] {
-            let (mut task, _) = spring_run(config.clone(), k);
-            let cs = task.contact_stiffness().expect("the probe ended").clone();
+        for k in [2e3, 5e4, 2e5] {
+            let (mut task, outputs) = spring_run(config.clone(), k);
+            let cs = task.contact_stiffness().expect("touched").clone();
             assert!(
                 (cs.normal.stiffness / k - 1.0).abs() < 1e-6,
                 "{k}: {:?}",
@@ -436,27 +436,35 @@ mod tests {
             );
             assert!(cs.normal.r_squared > 0.999 && cs.normal_rejected.is_none());
             assert!(cs.normal.samples >= config.stiffness_min_samples as usize);
-            // The first touch had the worst case's damping; after the probe the linear axes
-            // have what k × the safety factor needs: less than the worst case, and 45° kept.
+            // The flat surface's normal is the hole axis.
+            assert!((cs.normal_direction_in_hole[2] - 1.0).abs() < 1e-9, "{cs:?}");
             let checked = k * config.stiffness_safety_factor;
             assert!((cs.normal_checked_n_per_m / checked - 1.0).abs() < 1e-6);
-            for i in 0..3 {
-                // Below the worst case less damping than the first touch, above it more.
-                let softer = checked <= config.worst_case_stiffness_n_per_m;
-                assert_eq!(cs.damping[i] <= cs.first_touch_damping[i], softer, "{k}");
-                assert!(cs.phase_margin_deg[i].is_none_or(|p| p >= 45.0 - 1e-6));
+            let rot = checked * config.rotational_stiffness_per_linear_m2;
+            assert!((cs.rotational_checked_nm_per_rad / rot - 1.0).abs() < 1e-6);
+            let paper = peghole_admittance::Gains::paper().damping();
+            for i in 0..6 {
+                // Never below the configured damping; raised exactly as far as 45° needs.
+                assert!(cs.damping[i] >= paper[i], "{k}: {:?}", cs.damping);
+                match cs.phase_margin_deg[i] {
+                    Some(p) if cs.damping[i] > paper[i] => {
+                        assert!((p - 45.0).abs() < 0.01, "{k} {i}: {p}")
+                    }
+                    Some(p) => assert!(p >= 45.0 - 1e-6, "{k} {i}: {p}"),
+                    None => {}
+                }
             }
-            // No rotation in this probe: the rotational fit is rejected, the rotational worst
-            // case is scaled by the normal measurement, and the log says so.
-            assert!(cs.rotational_rejected.is_some());
-            let scaled = config.worst_case_rotational_stiffness_nm_per_rad * checked
-                / config.worst_case_stiffness_n_per_m;
-            assert!((cs.rotational_checked_nm_per_rad / scaled - 1.0).abs() < 1e-6);
+            // The soft spring keeps the paper's linear damping, the stiff ones need more.
+            assert_eq!(cs.damping[2] > paper[2], k > 1e4, "{k}: {:?}", cs.damping);
+            // The gains were set on the contact cycle, before the law's first step.
+            assert!(outputs.iter().any(|o| o.phase != Phase::Approach));
+            assert_eq!(task.controller.gains_set_at_step, Some(0));
+            assert_eq!(cs.first_touch_damping, cs.damping);
             let notes = task.take_notes();
             assert!(
                 notes
                     .iter()
-                    .any(|n| n.warning && n.message.contains("rotational: not usable")),
+                    .any(|n| !n.warning && n.message.contains("contact stiffness, normal")),
                 "{notes:?}"
             );
             assert_eq!(
@@ -465,6 +473,24 @@ mod tests {
                 "the controller runs with the reported gains"
             );
         }
+    }
+
+    #[test]
+    fn a_chamfer_reads_the_wrist_along_its_normal_not_half_of_it_along_the_axis() {
+        // A 45° face: the tip slides down it as the wrist compresses, so the force along the
+        // axis grows at k/2 per metre of flange travel while the force is k·d/√2 along the
+        // normal (x + z)/√2 and the travel along it d/√2.
+        let (tip, force): (Vec<_>, Vec<_>) = (0..20)
+            .map(|i| {
+                let d = 1e-5 * f64::from(i);
+                let k = 4e4;
+                let f = k * d / 2.0;
+                (Vector3::new(0.0, 0.0, d), Vector3::new(f, 0.0, f))
+            })
+            .unzip();
+        let (fit, direction) = normal_fit(&tip, &force);
+        assert!((fit.stiffness / 4e4 - 1.0).abs() < 1e-9, "{fit:?}");
+        assert!((direction - Vector3::new(1.0, 0.0, 1.0).normalize()).norm() < 1e-12);
     }
 
     #[test]
@@ -494,19 +520,19 @@ mod tests {
         assert_eq!(damping_max, 1000.0);
         assert_eq!(task.outcome(), Some(Outcome::UnstableContact));
         assert_eq!(last.twist_cmd_in_base, peghole_spatial::Twist::zero());
-        // Stopped at the end of the probe, well before F_d reached its full value.
-        let contact = outputs
-            .iter()
-            .position(|o| o.phase == Phase::OrientationAdjustment)
-            .expect("contact");
-        let probe_s = (outputs.len() - 1 - contact) as f64 * PERIOD_S;
-        assert!((probe_s - config.stiffness_probe_s).abs() <= 2.0 * PERIOD_S);
+        // Stopped on the contact cycle: the law never took over.
+        assert!(
+            outputs[..outputs.len() - 1]
+                .iter()
+                .all(|o| o.phase == Phase::Approach)
+        );
+        assert_eq!(task.controller.steps, 0);
         let message = last
             .failure
             .as_ref()
             .map(ToString::to_string)
             .unwrap_or_default();
-        assert!(message.contains("5.0000e5 N/m"), "{message}");
+        assert!(message.contains("3.0000e5 N/m"), "{message}");
     }
 
     #[test]
@@ -527,25 +553,37 @@ mod tests {
     }
 
     #[test]
-    fn a_flat_or_nan_force_keeps_the_worst_case_gains_and_says_so() {
+    fn a_jump_or_nan_force_takes_the_worst_case_gains_and_says_so() {
         let g = geometry();
-        for force in [5.0, f64::NAN] {
-            let mut task = Task::new(TaskConfig::default(), g, controller_pushing(0.0002));
+        let config = TaskConfig::default();
+        // A force that jumps to 5 N (no loading branch: too few samples), and one that jumps
+        // to 6 N and then falls as the flange presses on (a slope that is not positive).
+        for falling in [0.0, 2e4] {
+            let mut task = Task::new(config.clone(), g, controller_pushing(0.0002));
             let mut plant = FakePlant {
                 time_s: 0.0,
-                base_from_flange: flange_at_depth(&g, 0.0),
-                wrench_ext_in_sensor: move |t: f64, _| {
-                    // Contact for the detector, then a reading that carries no stiffness.
-                    push_back_at_tip_in_sensor(&g, if t < 0.02 { 5.0 } else { force })
+                base_from_flange: flange_at_depth(&g, -0.001),
+                wrench_ext_in_sensor: move |_, depth: f64| {
+                    let f = if depth < 0.0 {
+                        0.0
+                    } else if falling > 0.0 {
+                        6.0 - falling * depth
+                    } else {
+                        5.0
+                    };
+                    push_back_at_tip_in_sensor(&g, f)
                 },
             };
-            // The scripted controller does not latch a NaN as the real one would: the probe
-            // itself must end with the worst case, not a NaN gain.
             let _ = run(&mut task, &mut plant, 1_000);
-            let cs = task.contact_stiffness().expect("probe ended").clone();
-            assert!(cs.normal_rejected.is_some(), "{force}: {cs:?}");
-            assert_eq!(cs.damping, cs.first_touch_damping);
+            let cs = task.contact_stiffness().expect("touched").clone();
+            assert!(cs.normal_rejected.is_some(), "{falling}: {cs:?}");
+            assert_eq!(
+                cs.normal_checked_n_per_m, config.worst_case_stiffness_n_per_m,
+                "{falling}"
+            );
             assert!(cs.damping.iter().all(|d| d.is_finite()));
+            let worst = task.probe.worst_case.expect("computed").damping();
+            assert_eq!(cs.damping, worst);
             let notes = task.take_notes();
             assert!(
                 notes

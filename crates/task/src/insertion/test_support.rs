@@ -22,6 +22,8 @@ pub(crate) struct ScriptedController {
     pub(crate) setpoint_history: Vec<f64>,
     pub(crate) gains: Option<Gains>,
     pub(crate) gains_history: Vec<Gains>,
+    /// `steps` when the gains were first set.
+    pub(crate) gains_set_at_step: Option<u32>,
 }
 
 impl ContactController for ScriptedController {
@@ -42,6 +44,7 @@ impl ContactController for ScriptedController {
     fn set_gains(&mut self, gains: Gains) {
         self.gains = Some(gains);
         self.gains_history.push(gains);
+        self.gains_set_at_step.get_or_insert(self.steps);
     }
     fn period_s(&self) -> f64 {
         PERIOD_S
