@@ -812,20 +812,24 @@ fn print_table(s: &Summary, report: &RunReport) {
         println!("search       {:.2} s", s.search_time_s);
     }
     if let Some(cs) = &report.contact_stiffness {
-        let line = |fit: &peghole_task::StiffnessFit,
-                    rejected: Option<peghole_task::FitRejection>,
-                    unit: &str| match rejected {
+        let normal = match cs.normal_rejected {
             None => format!(
-                "{:.3e} {unit} (R² {:.3}, {} samples)",
-                fit.stiffness, fit.r_squared, fit.samples
+                "{:.3e} N/m (R² {:.3}, {} samples)",
+                cs.normal.stiffness, cs.normal.r_squared, cs.normal.samples
             ),
-            Some(why) => format!("not usable ({why}, {} samples): worst case", fit.samples),
+            Some(why) => format!(
+                "not usable ({why}, {} samples): the worst case's gains",
+                cs.normal.samples
+            ),
         };
-        println!(
-            "stiffness    {}; rotation {}",
-            line(&cs.normal, cs.normal_rejected, "N/m"),
-            line(&cs.rotational, cs.rotational_rejected, "N·m/rad")
-        );
+        let rotation = match cs.rotational_rejected {
+            None => format!(
+                "{:.3e} N·m/rad (R² {:.3}, {} samples)",
+                cs.rotational.stiffness, cs.rotational.r_squared, cs.rotational.samples
+            ),
+            Some(why) => format!("not measured ({why}, {} samples)", cs.rotational.samples),
+        };
+        println!("stiffness    {normal}; rotation {rotation}");
         let d = &cs.damping;
         let pm = cs
             .phase_margin_deg
