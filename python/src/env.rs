@@ -5,7 +5,7 @@
 use nalgebra::{Isometry3, UnitQuaternion, Vector3};
 use numpy::{PyArray1, PyArray2, PyReadonlyArray1, PyReadonlyArray2};
 use peghole_ft_calib::Calibration;
-use peghole_scenario::{Scenario, SimPlant};
+use peghole_scenario::{Scenario, SimPlant, SweepRanges};
 use peghole_spatial::Twist;
 use peghole_task::{AdmittanceController, InsertionSetup, Observation, Plant, Task, TaskOutput};
 use pyo3::prelude::*;
@@ -13,7 +13,7 @@ use rand::{Rng, RngCore, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use rayon::prelude::*;
 
-use crate::sim::{PyScenario, Ranges, draw};
+use crate::sim::PyScenario;
 use crate::{peghole_err, value_err};
 
 /// Length of the observation vector.
@@ -32,7 +32,7 @@ const REWARD_TERMINAL: f64 = 10.0;
 /// How a reset draws its cell: the sweep's ranges and a wrist-stiffness scale range.
 #[derive(Clone, Copy)]
 struct Randomization {
-    ranges: Ranges,
+    ranges: SweepRanges,
     stiffness_scale: (f64, f64),
 }
 
@@ -101,8 +101,7 @@ impl EnvCore {
     /// A fresh cell drawn from `seed` (the sweep's draw for run seed `seed`, plus the wrist
     /// stiffness scale from its own stream), one control cycle run.
     fn reset(&mut self, seed: u64) -> Result<(), String> {
-        let (mut scenario, lateral, tilt, friction) =
-            draw(&self.base, &self.randomization.ranges, seed);
+        let (mut scenario, drawn) = self.randomization.ranges.draw(&self.base, seed);
         let (lo, hi) = self.randomization.stiffness_scale;
         let mut stiffness_rng = ChaCha8Rng::seed_from_u64(seed ^ 0x5354_4946_464e_4553);
         let scale = lo + (hi - lo) * stiffness_rng.random::<f64>();
@@ -113,7 +112,7 @@ impl EnvCore {
         for k in wrist.angular_stiffness_n_m_per_rad.iter_mut() {
             *k *= scale;
         }
-        self.draw = [lateral, tilt, friction, scale];
+        self.draw = [drawn.lateral_error_m, drawn.tilt_rad, drawn.friction, scale];
         self.seeds = ChaCha8Rng::seed_from_u64(seed.wrapping_add(0x9E37_79B9_7F4A_7C15));
         let plant = SimPlant::new(&scenario.sim_config(), seed)
             .map_err(|e| format!("building the simulated cell: {}", crate::chain(&e)))?;
@@ -279,7 +278,7 @@ fn randomization(
         )));
     }
     Ok(Randomization {
-        ranges: Ranges {
+        ranges: SweepRanges {
             lateral_max_mm,
             tilt_max_deg,
             friction_min: friction.0,

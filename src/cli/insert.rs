@@ -12,17 +12,16 @@ use std::sync::atomic::AtomicBool;
 use anyhow::{Context, bail};
 use peghole_ft_calib::{Calibration, FitOptions};
 use peghole_log::{LogSummary, Logger, RunMeta, SceneGeometry};
-use serde::Serialize;
 
 use nalgebra::{Isometry3, Vector3};
 use peghole_log::LogSink;
 use peghole_robot::{CountsSource, RobotConfig, RobotPlant, SensorConfig};
-use peghole_scenario::Scenario;
 use peghole_scenario::run_sim_insertion;
 use peghole_scenario::{CalibSimOptions, calib_sim};
+use peghole_scenario::{CalibrationSummary, InsertSummary, LogFileSummary, Scenario};
 use peghole_spatial::pose_array;
 use peghole_task::TaskGeometry;
-use peghole_task::{Phase, PhaseSpan, RunReport, RunSink, run_insertion};
+use peghole_task::{Phase, RunReport, RunSink, run_insertion};
 
 use crate::cli::live::{LiveArgs, LiveReport, LiveView, PaceArgs, RunSinks};
 
@@ -204,7 +203,7 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
         }
     };
 
-    let mut out = Summary::new(
+    let mut out = insert_summary(
         command,
         &report,
         diagnostics.as_ref(),
@@ -212,7 +211,7 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
         summary.as_ref(),
         args.seed,
     );
-    out.live = live;
+    out.extra = live;
     if args.json {
         println!("{}", serde_json::to_string_pretty(&out)?);
     } else {
@@ -614,130 +613,30 @@ pub(crate) fn run_meta(
     })
 }
 
-/// The `--json` output.
-#[derive(Debug, Serialize)]
-struct Summary {
-    command: String,
-    success: bool,
-    /// What happened to the part: inserted, hole_not_found, jammed, wedged, over_force_abort,
-    /// fault.
-    outcome: &'static str,
-    failure: Option<String>,
-    /// Insertion depth: the tip's depth below where it met the surface (from the measured
-    /// flange pose), m.
-    final_depth_m: f64,
-    /// The tip's depth below the taught hole entry, m.
-    final_tip_depth_m: f64,
-    /// Where the tip first met a surface, m below the taught entry; `None`: no contact.
-    surface_depth_m: Option<f64>,
-    /// Time spent searching for the hole, s.
-    search_time_s: f64,
-    /// The simulator's true tip depth (the wrist deflection makes it differ), m; sim only.
-    true_depth_m: Option<f64>,
-    /// Largest compensated external force magnitude, N.
-    max_force_n: f64,
-    max_force_time_s: f64,
-    final_force_n: f64,
-    max_torque_at_tip_nm: f64,
-    /// The simulator's true final tilt of the peg from the hole axis, deg; sim only.
-    final_tilt_deg: Option<f64>,
-    /// The simulator's deepest contact penetration over the run, m; sim only.
-    max_penetration_m: Option<f64>,
-    phases: Vec<PhaseSpan>,
-    /// Plant time of the run (simulated time in `--sim`), s.
-    sim_time_s: f64,
-    wall_time_s: f64,
-    realtime_factor: f64,
-    steps: u64,
+/// The `--json` output: the shared insertion summary, with the live view's fields (`live_url`,
+/// `live_clients`, `live_dropped`, `live_garbage_clients`) when `--live` ran.
+type Summary = InsertSummary<Option<LiveReport>>;
+
+fn insert_summary(
+    command: &str,
+    r: &RunReport,
+    truth: Option<&peghole_sim::Diagnostics>,
+    cal: &CalibrationSource,
+    log: Option<&LogSummary>,
     seed: u64,
-    calibration: CalibrationSummary,
-    log: Option<LogOut>,
-    /// The live view (`live_url`, `live_clients`, `live_dropped`, `live_garbage_clients`),
-    /// with `--live`.
-    #[serde(flatten)]
-    live: Option<LiveReport>,
-    /// Bit pattern of the final flange pose `[x, y, z, qx, qy, qz, qw]`, for determinism checks.
-    final_pose_bits: [u64; 7],
-}
-
-#[derive(Debug, Serialize)]
-struct CalibrationSummary {
-    source: String,
-    mounting_angle_deg: f64,
-    mass_kg: f64,
-    true_mounting_angle_deg: Option<f64>,
-    true_mass_kg: Option<f64>,
-    residual_rms_force_n: Option<f64>,
-}
-
-#[derive(Debug, Serialize)]
-struct LogOut {
-    path: PathBuf,
-    cycles_written: u64,
-    dropped: u64,
-}
-
-impl Summary {
-    fn new(
-        command: &str,
-        r: &RunReport,
-        truth: Option<&peghole_sim::Diagnostics>,
-        cal: &CalibrationSource,
-        log: Option<&LogSummary>,
-        seed: u64,
-    ) -> Self {
-        let c = cal.get();
-        let calibration = match cal {
-            CalibrationSource::Simulated(s) => CalibrationSummary {
-                source: "simulated".to_owned(),
-                mounting_angle_deg: c.mounting_angle_rad().to_degrees(),
-                mass_kg: c.mass_kg(),
-                true_mounting_angle_deg: Some(s.truth.theta_rad.to_degrees()),
-                true_mass_kg: Some(s.truth.mass_kg),
-                residual_rms_force_n: Some(s.report.residual_rms_force_n),
-            },
-            CalibrationSource::File { path, .. } => CalibrationSummary {
-                source: path.display().to_string(),
-                mounting_angle_deg: c.mounting_angle_rad().to_degrees(),
-                mass_kg: c.mass_kg(),
-                true_mounting_angle_deg: None,
-                true_mass_kg: None,
-                residual_rms_force_n: None,
-            },
-        };
-        let pose = pose_array(&r.final_base_from_flange);
-        Self {
-            command: command.to_owned(),
-            success: r.success,
-            outcome: r.outcome.name(),
-            failure: r.failure.as_ref().map(ToString::to_string),
-            final_depth_m: r.final_depth_m,
-            final_tip_depth_m: r.final_tip_depth_m,
-            surface_depth_m: r.surface_depth_m,
-            search_time_s: r.search_time_s,
-            true_depth_m: truth.map(|d| d.inserted_depth_m),
-            max_force_n: r.max_force_n,
-            max_force_time_s: r.max_force_time_s,
-            final_force_n: r.final_force_n,
-            max_torque_at_tip_nm: r.max_torque_at_tip_nm,
-            final_tilt_deg: truth.map(|d| d.tilt_rad.to_degrees()),
-            max_penetration_m: truth.map(|d| d.max_penetration_m),
-            phases: r.phases.clone(),
-            sim_time_s: r.plant_time_s,
-            wall_time_s: r.wall_time_s,
-            realtime_factor: r.plant_time_s / r.wall_time_s.max(1e-9),
-            steps: r.steps,
-            seed,
-            calibration,
-            log: log.map(|l| LogOut {
-                path: l.path.clone(),
-                cycles_written: l.cycles_written,
-                dropped: l.dropped,
-            }),
-            final_pose_bits: pose.map(f64::to_bits),
-            live: None,
+) -> Summary {
+    let calibration = match cal {
+        CalibrationSource::Simulated(s) => CalibrationSummary::simulated(s),
+        CalibrationSource::File { path, calibration } => {
+            CalibrationSummary::given(path.display().to_string(), calibration)
         }
-    }
+    };
+    let log = log.map(|l| LogFileSummary {
+        path: l.path.clone(),
+        cycles_written: l.cycles_written,
+        dropped: l.dropped,
+    });
+    InsertSummary::new(command, r, truth, calibration, log, seed)
 }
 
 fn print_table(s: &Summary, report: &RunReport) {

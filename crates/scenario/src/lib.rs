@@ -7,7 +7,9 @@
 //! cell. [`SimPlant`] puts `peghole_sim::Sim` behind `peghole_task`'s [`Plant`] seam, so the
 //! same run loop drives rapier, the wire-level emulator and a real arm; [`calib_sim`]
 //! calibrates the simulated sensor the way a real calibration does, so a simulated insertion
-//! compensates with identified, not true, parameters.
+//! compensates with identified, not true, parameters. [`InsertSummary`] and [`sweep_run`] /
+//! [`SweepSummary`] are the JSON reports of an insertion and of a sweep, one definition for the
+//! CLI and the Python package.
 //!
 //! This crate sits above both `peghole-sim` and `peghole-task`, which never depend on each
 //! other (see `docs/ARCHITECTURE.md`); it has no CLI, async runtime or robot I/O.
@@ -28,7 +30,14 @@
 pub mod calib_sim;
 mod scenario;
 mod sim_plant;
+mod summary;
+mod sweep;
 
 pub use calib_sim::{CalibSimError, CalibSimOptions, SimCalibration, truth_calibration};
 pub use scenario::{CellConfig, PoseSpec, Scenario, ScenarioError};
 pub use sim_plant::{SimPlant, SimRun, SimRunError, run_sim_insertion};
+pub use summary::{CalibrationSummary, InsertSummary, LogFileSummary};
+pub use sweep::{
+    Band, ForceStats, SearchStats, SweepDraw, SweepRanges, SweepRun, SweepRunError, SweepSummary,
+    sweep_run,
+};

@@ -22,19 +22,14 @@ use std::process::ExitCode;
 use anyhow::{Context, bail};
 use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
 use peghole_ft_calib::FitOptions;
-use rand::{Rng, SeedableRng};
-use rand_chacha::ChaCha8Rng;
 use rayon::prelude::*;
-
-use peghole_log::LogSink;
 
 mod shard_env;
 mod shard_file;
 mod stats;
 
-use peghole_scenario::Scenario;
-use peghole_scenario::run_sim_insertion;
 use peghole_scenario::{CalibSimOptions, calib_sim};
+use peghole_scenario::{Scenario, SweepRanges, sweep_run};
 pub use shard_env::{Shard, ShardArg};
 use shard_env::{parse_shard_arg, shard_from_env};
 use shard_file::{
@@ -196,31 +191,17 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
             .unwrap_or_else(|_| ProgressStyle::default_bar()),
     );
     let started = std::time::Instant::now();
+    let ranges = SweepRanges {
+        lateral_max_mm: args.lateral_max_mm,
+        tilt_max_deg: args.tilt_max_deg,
+        friction_min: args.friction_min,
+        friction_max: args.friction_max,
+    };
     let results: Vec<anyhow::Result<RunResult>> = indices
         .par_iter()
         .map(|&index| {
-            let seed = args.seed.wrapping_add(index as u64);
-            let (scenario, lateral, tilt, friction) = draw(&base, &args, seed);
-            let run =
-                run_sim_insertion(&scenario, seed, &calibration, &mut LogSink::default(), None)
-                    .with_context(|| format!("sweep run {index} (seed {seed})"))?;
+            let result = sweep_run(&base, &ranges, &calibration, args.seed, index)?;
             progress.inc(1);
-            let r = &run.report;
-            let result = RunResult {
-                index,
-                seed,
-                lateral_error_m: lateral,
-                tilt_deg: tilt.to_degrees(),
-                friction,
-                success: r.success,
-                outcome: r.outcome.name().to_owned(),
-                failure: r.failure.as_ref().map(ToString::to_string),
-                max_force_n: r.max_force_n,
-                final_depth_m: r.final_depth_m,
-                search_time_s: r.search_time_s,
-                sim_time_s: r.plant_time_s,
-                wall_time_s: r.wall_time_s,
-            };
             if let Some(out) = &out {
                 out.write_run(&result)?;
             }
@@ -265,26 +246,4 @@ fn merge(args: &MergeArgs) -> anyhow::Result<ExitCode> {
     let output = summarize(&identity, runs, None, Some(args.files.len()))?;
     print_output(&output, args.json)?;
     Ok(ExitCode::SUCCESS)
-}
-
-/// The scenario of one run: the base with drawn initial errors and friction.
-fn draw(base: &Scenario, args: &Args, seed: u64) -> (Scenario, f64, f64, f64) {
-    let mut rng = ChaCha8Rng::seed_from_u64(seed);
-    let tau = std::f64::consts::TAU;
-    // Uniform over the disc: radius ∝ √u.
-    let lateral = args.lateral_max_mm * 1e-3 * rng.random::<f64>().sqrt();
-    let lateral_azimuth = tau * rng.random::<f64>();
-    let tilt = args.tilt_max_deg.to_radians() * rng.random::<f64>();
-    let tilt_azimuth = tau * rng.random::<f64>();
-    let friction =
-        args.friction_min + (args.friction_max - args.friction_min) * rng.random::<f64>();
-    let mut scenario = base.clone();
-    scenario.sim.initial.lateral_error_in_base_m = [
-        lateral * lateral_azimuth.cos(),
-        lateral * lateral_azimuth.sin(),
-    ];
-    scenario.sim.initial.tilt_rad = tilt;
-    scenario.sim.initial.tilt_axis_azimuth_rad = tilt_azimuth;
-    scenario.sim.contact.friction = friction;
-    (scenario, lateral, tilt, friction)
 }

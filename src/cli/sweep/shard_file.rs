@@ -15,25 +15,7 @@ use serde::{Deserialize, Serialize};
 use super::shard_env::Shard;
 
 /// One insertion of the sweep: a line of a shard file, and an entry of `runs` in the JSON.
-#[derive(Debug, Clone, Serialize, Deserialize)]
-pub(super) struct RunResult {
-    pub(super) index: usize,
-    pub(super) seed: u64,
-    pub(super) lateral_error_m: f64,
-    pub(super) tilt_deg: f64,
-    pub(super) friction: f64,
-    pub(super) success: bool,
-    /// inserted, hole_not_found, jammed, wedged, over_force_abort, fault.
-    pub(super) outcome: String,
-    pub(super) failure: Option<String>,
-    pub(super) max_force_n: f64,
-    pub(super) final_depth_m: f64,
-    /// Time the run spent searching for the hole, s of plant time.
-    pub(super) search_time_s: f64,
-    pub(super) sim_time_s: f64,
-    /// The only field that depends on the machine: not part of the summary.
-    pub(super) wall_time_s: f64,
-}
+pub(super) use peghole_scenario::SweepRun as RunResult;
 
 /// Everything a run's result depends on besides its index. Two shard files merge only if
 /// theirs are equal.

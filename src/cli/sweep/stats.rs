@@ -3,77 +3,12 @@
 //! sweep and the merge of its shards print the same numbers to the bit.
 
 use anyhow::Context;
-use serde::Serialize;
-
-use peghole_scenario::Scenario;
+use peghole_scenario::{Scenario, SweepSummary};
 
 use super::shard_file::{RunResult, SweepIdentity};
 
-/// Success and peak force of the runs in one band of one variable.
-#[derive(Debug, Clone, Serialize)]
-pub(super) struct Band {
-    pub(super) variable: &'static str,
-    pub(super) range: String,
-    pub(super) runs: usize,
-    pub(super) successes: usize,
-    pub(super) success_rate: f64,
-}
-
-#[derive(Debug, Clone, Serialize)]
-pub(super) struct ForceStats {
-    pub(super) mean_n: f64,
-    p50_n: f64,
-    p95_n: f64,
-    pub(super) max_n: f64,
-}
-
-/// How long the runs that searched for the hole searched, s of plant time.
-#[derive(Debug, Clone, Serialize)]
-pub(super) struct SearchStats {
-    /// Runs that searched.
-    pub(super) runs: usize,
-    /// Of those, the ones that ended inserted.
-    pub(super) inserted: usize,
-    pub(super) mean_s: f64,
-    pub(super) max_s: f64,
-}
-
-pub(super) fn search_stats(runs: &[RunResult]) -> SearchStats {
-    let searched: Vec<&RunResult> = runs.iter().filter(|r| r.search_time_s > 0.0).collect();
-    let total: f64 = searched.iter().map(|r| r.search_time_s).sum();
-    SearchStats {
-        runs: searched.len(),
-        inserted: searched.iter().filter(|r| r.success).count(),
-        mean_s: if searched.is_empty() {
-            0.0
-        } else {
-            total / searched.len() as f64
-        },
-        max_s: searched.iter().map(|r| r.search_time_s).fold(0.0, f64::max),
-    }
-}
-
-/// The `--json` output. Everything but `wall_time_s`, `threads`, `merged_files` and the runs'
-/// `wall_time_s` is a function of the runs' results in index order: identical between a sweep
-/// and the merge of its shards.
-#[derive(Debug, Serialize)]
-pub(super) struct Output {
-    pub(super) n: usize,
-    pub(super) seed: u64,
-    pub(super) successes: usize,
-    pub(super) success_rate: f64,
-    pub(super) peak_force: ForceStats,
-    /// Search time over the runs that searched for the hole.
-    pub(super) search: SearchStats,
-    pub(super) bands: Vec<Band>,
-    /// Wall time of the sweep; `null` for a merge (the shards ran elsewhere).
-    pub(super) wall_time_s: Option<f64>,
-    /// Worker threads of the sweep; `null` for a merge.
-    pub(super) threads: Option<usize>,
-    /// Files a merge read; `null` for a sweep run here.
-    pub(super) merged_files: Option<usize>,
-    pub(super) runs: Vec<RunResult>,
-}
+/// The `--json` output (peghole-scenario's, shared with the Python package).
+pub(super) type Output = SweepSummary;
 
 /// The summary of a whole sweep: `runs` must be every run, in index order (the sums and the
 /// quantiles then come out the same to the bit however the runs were computed).
@@ -83,25 +18,18 @@ pub(super) fn summarize(
     wall_time_s: Option<f64>,
     merged_files: Option<usize>,
 ) -> anyhow::Result<Output> {
-    debug_assert!(runs.iter().enumerate().all(|(i, r)| r.index == i));
     // The band edges come from the scenario as the header records it, so a sweep and a merge
     // (which has only the header) use the very same numbers.
     let base = Scenario::from_toml_str(&identity.scenario_toml)
         .context("the sweep's base scenario does not parse")?;
-    let successes = runs.iter().filter(|r| r.success).count();
-    Ok(Output {
-        n: runs.len(),
-        seed: identity.seed,
-        successes,
-        success_rate: successes as f64 / runs.len() as f64,
-        peak_force: force_stats(&runs),
-        search: search_stats(&runs),
-        bands: bands(&runs, &base),
-        wall_time_s,
-        threads: wall_time_s.map(|_| rayon::current_num_threads()),
-        merged_files,
+    Ok(SweepSummary::new(
+        &base,
+        identity.seed,
         runs,
-    })
+        wall_time_s,
+        wall_time_s.map(|_| rayon::current_num_threads()),
+        merged_files,
+    ))
 }
 
 pub(super) fn print_output(output: &Output, json: bool) -> anyhow::Result<()> {
@@ -111,76 +39,6 @@ pub(super) fn print_output(output: &Output, json: bool) -> anyhow::Result<()> {
         print_table(output);
     }
     Ok(())
-}
-
-pub(super) fn force_stats(runs: &[RunResult]) -> ForceStats {
-    let mut peaks: Vec<f64> = runs.iter().map(|r| r.max_force_n).collect();
-    peaks.sort_by(f64::total_cmp);
-    let quantile = |q: f64| peaks[((peaks.len() - 1) as f64 * q).round() as usize];
-    ForceStats {
-        mean_n: peaks.iter().sum::<f64>() / peaks.len() as f64,
-        p50_n: quantile(0.5),
-        p95_n: quantile(0.95),
-        max_n: peaks[peaks.len() - 1],
-    }
-}
-
-/// Success rate by band. The band edges are the theory's: lateral error against the half
-/// clearance and the chamfer (entry without a search needs ε₀ < (D − d)/2 + chamfer,
-/// docs/contact.md §11.2); tilt against the wedging-free limit c/μ (§11.3, at the mean friction).
-pub(super) fn bands(runs: &[RunResult], base: &Scenario) -> Vec<Band> {
-    let g = &base.sim.geometry;
-    let half_clearance = 0.5 * (g.hole_diameter_m - g.peg_diameter_m);
-    let chamfer_limit = half_clearance + g.chamfer_m;
-    let c = (g.hole_diameter_m - g.peg_diameter_m) / g.hole_diameter_m;
-    let mut out = Vec::new();
-    let mut band = |variable: &'static str, range: String, pick: &dyn Fn(&RunResult) -> bool| {
-        let members: Vec<&RunResult> = runs.iter().filter(|r| pick(r)).collect();
-        let successes = members.iter().filter(|r| r.success).count();
-        out.push(Band {
-            variable,
-            range,
-            runs: members.len(),
-            successes,
-            success_rate: if members.is_empty() {
-                f64::NAN
-            } else {
-                successes as f64 / members.len() as f64
-            },
-        });
-    };
-    let mm = |m: f64| m * 1e3;
-    band(
-        "lateral",
-        format!("< {:.3} mm (inside the clearance)", mm(half_clearance)),
-        &|r| r.lateral_error_m < half_clearance,
-    );
-    band(
-        "lateral",
-        format!(
-            "{:.3}–{:.3} mm (on the chamfer)",
-            mm(half_clearance),
-            mm(chamfer_limit)
-        ),
-        &|r| r.lateral_error_m >= half_clearance && r.lateral_error_m < chamfer_limit,
-    );
-    band(
-        "lateral",
-        format!("≥ {:.3} mm (beyond the chamfer)", mm(chamfer_limit)),
-        &|r| r.lateral_error_m >= chamfer_limit,
-    );
-    band("tilt", "< c/μ (wedging-free)".to_owned(), &|r| {
-        r.tilt_deg.to_radians() < c / r.friction.max(1e-9)
-    });
-    band("tilt", "≥ c/μ".to_owned(), &|r| {
-        r.tilt_deg.to_radians() >= c / r.friction.max(1e-9)
-    });
-    band("friction", "< 0.3".to_owned(), &|r| r.friction < 0.3);
-    band("friction", "0.3–0.4".to_owned(), &|r| {
-        (0.3..0.4).contains(&r.friction)
-    });
-    band("friction", "≥ 0.4".to_owned(), &|r| r.friction >= 0.4);
-    out
 }
 
 pub(super) fn print_table(o: &Output) {

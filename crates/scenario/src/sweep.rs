@@ -1,0 +1,415 @@
+//! A Monte Carlo sweep's runs and summary, as `peghole sweep --sim` computes them and the
+//! Python package's `sweep` returns them.
+//!
+//! Run `i` of a sweep seeded `s` draws its initial lateral error (uniform over a disc), tilt
+//! (uniform, about a uniformly random horizontal axis) and friction coefficient (uniform) from
+//! its own ChaCha8 generator seeded `s + i`, so its result depends on its index only, never on
+//! the thread count or the process that ran it. The summary is a function of the runs in index
+//! order (plain sequential sums, sorted quantiles), so a sweep and the merge of its shards
+//! (docs/cluster.md) give the same numbers to the bit. Band edges are the theory's
+//! (docs/contact.md §11.2–11.3): lateral error against the half clearance and the chamfer, tilt
+//! against the wedging-free limit c/μ.
+
+use peghole_ft_calib::Calibration;
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+use serde::{Deserialize, Serialize};
+
+use crate::{Scenario, SimRunError, run_sim_insertion};
+
+/// What a sweep draws from: the `peghole sweep` flags of the same names.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct SweepRanges {
+    /// Largest lateral error of the tip from the hole axis, mm (uniform over the disc).
+    pub lateral_max_mm: f64,
+    /// Largest initial tilt, degrees (uniform), about a random horizontal axis.
+    pub tilt_max_deg: f64,
+    /// Smallest friction coefficient (uniform).
+    pub friction_min: f64,
+    /// Largest friction coefficient (uniform).
+    pub friction_max: f64,
+}
+
+/// The values one run drew.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct SweepDraw {
+    /// Lateral error of the tip from the hole axis, m.
+    pub lateral_error_m: f64,
+    /// Initial tilt, rad.
+    pub tilt_rad: f64,
+    /// Friction coefficient.
+    pub friction: f64,
+}
+
+impl SweepRanges {
+    /// The scenario of the run seeded `seed`: `base` with its initial errors and friction
+    /// replaced by the draws of a ChaCha8 generator seeded `seed`.
+    pub fn draw(&self, base: &Scenario, seed: u64) -> (Scenario, SweepDraw) {
+        let mut rng = ChaCha8Rng::seed_from_u64(seed);
+        let tau = std::f64::consts::TAU;
+        // Uniform over the disc: radius ∝ √u.
+        let lateral = self.lateral_max_mm * 1e-3 * rng.random::<f64>().sqrt();
+        let lateral_azimuth = tau * rng.random::<f64>();
+        let tilt = self.tilt_max_deg.to_radians() * rng.random::<f64>();
+        let tilt_azimuth = tau * rng.random::<f64>();
+        let friction =
+            self.friction_min + (self.friction_max - self.friction_min) * rng.random::<f64>();
+        let mut scenario = base.clone();
+        scenario.sim.initial.lateral_error_in_base_m = [
+            lateral * lateral_azimuth.cos(),
+            lateral * lateral_azimuth.sin(),
+        ];
+        scenario.sim.initial.tilt_rad = tilt;
+        scenario.sim.initial.tilt_axis_azimuth_rad = tilt_azimuth;
+        scenario.sim.contact.friction = friction;
+        let draw = SweepDraw {
+            lateral_error_m: lateral,
+            tilt_rad: tilt,
+            friction,
+        };
+        (scenario, draw)
+    }
+}
+
+/// One insertion of a sweep: an entry of `runs` in `sweep --json`, and a line of a shard file.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct SweepRun {
+    /// The run's index in the sweep.
+    pub index: usize,
+    /// The run's seed: the sweep's seed plus the index (wrapping).
+    pub seed: u64,
+    /// Drawn lateral error, m.
+    pub lateral_error_m: f64,
+    /// Drawn tilt, deg.
+    pub tilt_deg: f64,
+    /// Drawn friction coefficient.
+    pub friction: f64,
+    /// Whether the peg reached the target depth.
+    pub success: bool,
+    /// inserted, hole_not_found, jammed, wedged, over_force_abort, fault.
+    pub outcome: String,
+    /// Why the run failed, if it did.
+    pub failure: Option<String>,
+    /// Largest compensated external force magnitude, N.
+    pub max_force_n: f64,
+    /// Insertion depth below where the tip met the surface, m.
+    pub final_depth_m: f64,
+    /// Time the run spent searching for the hole, s of plant time.
+    pub search_time_s: f64,
+    /// Plant time of the run, s.
+    pub sim_time_s: f64,
+    /// The only field that depends on the machine: not part of the summary.
+    pub wall_time_s: f64,
+}
+
+/// A sweep run that could not run to an outcome.
+#[derive(Debug, thiserror::Error)]
+#[error("sweep run {index} (seed {seed})")]
+pub struct SweepRunError {
+    /// The run's index.
+    pub index: usize,
+    /// The run's seed.
+    pub seed: u64,
+    /// Why.
+    #[source]
+    pub source: SimRunError,
+}
+
+/// Runs index `index` of the sweep seeded `seed_base` over `base`, compensated with
+/// `calibration` (the sweep's one simulated calibration), logging nothing.
+pub fn sweep_run(
+    base: &Scenario,
+    ranges: &SweepRanges,
+    calibration: &Calibration,
+    seed_base: u64,
+    index: usize,
+) -> Result<SweepRun, SweepRunError> {
+    let seed = seed_base.wrapping_add(index as u64);
+    let (scenario, draw) = ranges.draw(base, seed);
+    let run = run_sim_insertion(&scenario, seed, calibration, &mut (), None).map_err(|source| {
+        SweepRunError {
+            index,
+            seed,
+            source,
+        }
+    })?;
+    let r = &run.report;
+    Ok(SweepRun {
+        index,
+        seed,
+        lateral_error_m: draw.lateral_error_m,
+        tilt_deg: draw.tilt_rad.to_degrees(),
+        friction: draw.friction,
+        success: r.success,
+        outcome: r.outcome.name().to_owned(),
+        failure: r.failure.as_ref().map(ToString::to_string),
+        max_force_n: r.max_force_n,
+        final_depth_m: r.final_depth_m,
+        search_time_s: r.search_time_s,
+        sim_time_s: r.plant_time_s,
+        wall_time_s: r.wall_time_s,
+    })
+}
+
+/// Success and peak force of the runs in one band of one variable.
+#[derive(Debug, Clone, Serialize)]
+pub struct Band {
+    /// `lateral`, `tilt` or `friction`.
+    pub variable: &'static str,
+    /// The band, in words.
+    pub range: String,
+    /// Runs in the band.
+    pub runs: usize,
+    /// Of those, the successful ones.
+    pub successes: usize,
+    /// `successes / runs`; NaN (JSON `null`) for an empty band.
+    pub success_rate: f64,
+}
+
+/// Peak-force statistics over the runs, N.
+#[derive(Debug, Clone, Serialize)]
+pub struct ForceStats {
+    /// Mean of the runs' peak forces.
+    pub mean_n: f64,
+    /// Median (nearest rank).
+    pub p50_n: f64,
+    /// 95th percentile (nearest rank).
+    pub p95_n: f64,
+    /// Largest.
+    pub max_n: f64,
+}
+
+/// How long the runs that searched for the hole searched, s of plant time.
+#[derive(Debug, Clone, Serialize)]
+pub struct SearchStats {
+    /// Runs that searched.
+    pub runs: usize,
+    /// Of those, the ones that ended inserted.
+    pub inserted: usize,
+    /// Mean search time; 0 if none searched.
+    pub mean_s: f64,
+    /// Longest search time; 0 if none searched.
+    pub max_s: f64,
+}
+
+/// `peghole sweep --json`. Everything but `wall_time_s`, `threads`, `merged_files` and the
+/// runs' `wall_time_s` is a function of the runs' results in index order: identical between a
+/// sweep and the merge of its shards.
+#[derive(Debug, Serialize)]
+pub struct SweepSummary {
+    /// Runs.
+    pub n: usize,
+    /// The sweep's seed base.
+    pub seed: u64,
+    /// Successful runs.
+    pub successes: usize,
+    /// `successes / n`.
+    pub success_rate: f64,
+    /// Peak force over the runs.
+    pub peak_force: ForceStats,
+    /// Search time over the runs that searched for the hole.
+    pub search: SearchStats,
+    /// Success by band of each drawn variable.
+    pub bands: Vec<Band>,
+    /// Wall time of the sweep; `null` for a merge (the shards ran elsewhere).
+    pub wall_time_s: Option<f64>,
+    /// Worker threads of the sweep; `null` for a merge.
+    pub threads: Option<usize>,
+    /// Files a merge read; `null` for a sweep run here.
+    pub merged_files: Option<usize>,
+    /// Every run, in index order.
+    pub runs: Vec<SweepRun>,
+}
+
+impl SweepSummary {
+    /// The summary of a whole sweep over `base` seeded `seed`: `runs` must be every run, in
+    /// index order (the sums and the quantiles then come out the same to the bit however the
+    /// runs were computed), and not empty.
+    pub fn new(
+        base: &Scenario,
+        seed: u64,
+        runs: Vec<SweepRun>,
+        wall_time_s: Option<f64>,
+        threads: Option<usize>,
+        merged_files: Option<usize>,
+    ) -> Self {
+        debug_assert!(runs.iter().enumerate().all(|(i, r)| r.index == i));
+        let successes = runs.iter().filter(|r| r.success).count();
+        Self {
+            n: runs.len(),
+            seed,
+            successes,
+            success_rate: successes as f64 / runs.len() as f64,
+            peak_force: force_stats(&runs),
+            search: search_stats(&runs),
+            bands: bands(&runs, base),
+            wall_time_s,
+            threads,
+            merged_files,
+            runs,
+        }
+    }
+}
+
+fn search_stats(runs: &[SweepRun]) -> SearchStats {
+    let searched: Vec<&SweepRun> = runs.iter().filter(|r| r.search_time_s > 0.0).collect();
+    let total: f64 = searched.iter().map(|r| r.search_time_s).sum();
+    SearchStats {
+        runs: searched.len(),
+        inserted: searched.iter().filter(|r| r.success).count(),
+        mean_s: if searched.is_empty() {
+            0.0
+        } else {
+            total / searched.len() as f64
+        },
+        max_s: searched.iter().map(|r| r.search_time_s).fold(0.0, f64::max),
+    }
+}
+
+fn force_stats(runs: &[SweepRun]) -> ForceStats {
+    let mut peaks: Vec<f64> = runs.iter().map(|r| r.max_force_n).collect();
+    peaks.sort_by(f64::total_cmp);
+    // An empty sweep has no statistics; NaN rather than a panic on indexing.
+    let quantile = |q: f64| {
+        let last = peaks.len().saturating_sub(1);
+        peaks
+            .get((last as f64 * q).round() as usize)
+            .copied()
+            .unwrap_or(f64::NAN)
+    };
+    ForceStats {
+        mean_n: peaks.iter().sum::<f64>() / peaks.len() as f64,
+        p50_n: quantile(0.5),
+        p95_n: quantile(0.95),
+        max_n: peaks.last().copied().unwrap_or(f64::NAN),
+    }
+}
+
+/// Success rate by band. Entry without a search needs ε₀ < (D − d)/2 + chamfer
+/// (docs/contact.md §11.2); wedging is impossible below the tilt c/μ (§11.3).
+fn bands(runs: &[SweepRun], base: &Scenario) -> Vec<Band> {
+    let g = &base.sim.geometry;
+    let half_clearance = 0.5 * (g.hole_diameter_m - g.peg_diameter_m);
+    let chamfer_limit = half_clearance + g.chamfer_m;
+    let c = (g.hole_diameter_m - g.peg_diameter_m) / g.hole_diameter_m;
+    let mut out = Vec::new();
+    let mut band = |variable: &'static str, range: String, pick: &dyn Fn(&SweepRun) -> bool| {
+        let members: Vec<&SweepRun> = runs.iter().filter(|r| pick(r)).collect();
+        let successes = members.iter().filter(|r| r.success).count();
+        out.push(Band {
+            variable,
+            range,
+            runs: members.len(),
+            successes,
+            success_rate: if members.is_empty() {
+                f64::NAN
+            } else {
+                successes as f64 / members.len() as f64
+            },
+        });
+    };
+    let mm = |m: f64| m * 1e3;
+    band(
+        "lateral",
+        format!("< {:.3} mm (inside the clearance)", mm(half_clearance)),
+        &|r| r.lateral_error_m < half_clearance,
+    );
+    band(
+        "lateral",
+        format!(
+            "{:.3}–{:.3} mm (on the chamfer)",
+            mm(half_clearance),
+            mm(chamfer_limit)
+        ),
+        &|r| r.lateral_error_m >= half_clearance && r.lateral_error_m < chamfer_limit,
+    );
+    band(
+        "lateral",
+        format!("≥ {:.3} mm (beyond the chamfer)", mm(chamfer_limit)),
+        &|r| r.lateral_error_m >= chamfer_limit,
+    );
+    band("tilt", "< c/μ (wedging-free)".to_owned(), &|r| {
+        r.tilt_deg.to_radians() < c / r.friction.max(1e-9)
+    });
+    band("tilt", "≥ c/μ".to_owned(), &|r| {
+        r.tilt_deg.to_radians() >= c / r.friction.max(1e-9)
+    });
+    band("friction", "< 0.3".to_owned(), &|r| r.friction < 0.3);
+    band("friction", "0.3–0.4".to_owned(), &|r| {
+        (0.3..0.4).contains(&r.friction)
+    });
+    band("friction", "≥ 0.4".to_owned(), &|r| r.friction >= 0.4);
+    out
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn ranges() -> SweepRanges {
+        SweepRanges {
+            lateral_max_mm: 0.6,
+            tilt_max_deg: 3.0,
+            friction_min: 0.2,
+            friction_max: 0.5,
+        }
+    }
+
+    #[test]
+    fn a_draw_depends_on_its_seed_only_and_stays_in_range() {
+        let base = Scenario::default();
+        let r = ranges();
+        let (a, da) = r.draw(&base, 11);
+        let (b, db) = r.draw(&base, 11);
+        assert_eq!(da, db);
+        assert_eq!(a.to_toml().expect("toml"), b.to_toml().expect("toml"));
+        let (_, dc) = r.draw(&base, 12);
+        assert_ne!(da, dc);
+        for seed in 0..200 {
+            let (s, d) = r.draw(&base, seed);
+            assert!((0.0..=0.6e-3).contains(&d.lateral_error_m), "{d:?}");
+            assert!((0.0..=3f64.to_radians()).contains(&d.tilt_rad), "{d:?}");
+            assert!((0.2..=0.5).contains(&d.friction), "{d:?}");
+            let [x, y] = s.sim.initial.lateral_error_in_base_m;
+            assert!((x.hypot(y) - d.lateral_error_m).abs() < 1e-15);
+            assert_eq!(s.sim.contact.friction, d.friction);
+        }
+    }
+
+    fn run(index: usize, success: bool, max_force_n: f64, search_time_s: f64) -> SweepRun {
+        SweepRun {
+            index,
+            seed: index as u64,
+            lateral_error_m: 0.0,
+            tilt_deg: 0.0,
+            friction: 0.25,
+            success,
+            outcome: if success { "inserted" } else { "jammed" }.to_owned(),
+            failure: None,
+            max_force_n,
+            final_depth_m: 0.0,
+            search_time_s,
+            sim_time_s: 1.0,
+            wall_time_s: 0.1,
+        }
+    }
+
+    #[test]
+    fn the_summary_counts_quantiles_and_empty_bands() {
+        let runs = vec![
+            run(0, true, 30.0, 0.0),
+            run(1, false, 10.0, 2.0),
+            run(2, true, 20.0, 4.0),
+        ];
+        let s = SweepSummary::new(&Scenario::default(), 5, runs, None, None, Some(2));
+        assert_eq!((s.n, s.seed, s.successes), (3, 5, 2));
+        assert_eq!(s.peak_force.p50_n, 20.0);
+        assert_eq!(s.peak_force.max_n, 30.0);
+        assert_eq!(s.peak_force.mean_n, 20.0);
+        assert_eq!((s.search.runs, s.search.inserted), (2, 1));
+        assert_eq!((s.search.mean_s, s.search.max_s), (3.0, 4.0));
+        let high_friction = s.bands.iter().find(|b| b.range == "≥ 0.4").expect("band");
+        assert_eq!(high_friction.runs, 0);
+        assert!(high_friction.success_rate.is_nan());
+    }
+}
