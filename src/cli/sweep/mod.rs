@@ -22,19 +22,14 @@ use std::process::ExitCode;
 use anyhow::{Context, bail};
 use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
 use peghole_ft_calib::FitOptions;
-use rand::{Rng, SeedableRng};
-use rand_chacha::ChaCha8Rng;
 use rayon::prelude::*;
-
-use peghole_log::LogSink;
 
 mod shard_env;
 mod shard_file;
 mod stats;
 
-use peghole_scenario::Scenario;
-use peghole_scenario::run_sim_insertion;
 use peghole_scenario::{CalibSimOptions, calib_sim};
+use peghole_scenario::{Scenario, SweepRanges, sweep_run};
 pub use shard_env::{Shard, ShardArg};
 use shard_env::{parse_shard_arg, shard_from_env};
 use shard_file::{
@@ -84,9 +79,9 @@ pub struct Args {
     /// Largest wrist stiffness, N/m (see `--stiffness-min`).
     #[arg(long, value_name = "N/m", requires = "stiffness_min")]
     pub stiffness_max: Option<f64>,
-    /// Print the scenario run I of this sweep draws (a valid scenario file, with a first
-    /// comment line giving the `peghole insert` command that replays it) and exit: a failure
-    /// in a sweep's table can be rerun, logged and plotted on its own.
+    /// Print the scenario run I of this sweep draws (a valid scenario file, whose first
+    /// comment line gives the `peghole insert` command that replays the run exactly) and exit:
+    /// a failure in a sweep's table can be rerun, logged and plotted on its own.
     #[arg(long, value_name = "I", conflicts_with_all = ["shard", "out", "json"])]
     pub print_run: Option<u64>,
     /// Run only shard K of N: the runs whose index is K−1 modulo N (K counts from 1). `auto`
@@ -149,29 +144,40 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
             args.friction_max
         );
     }
-    if let (Some(lo), Some(hi)) = (args.stiffness_min, args.stiffness_max) {
-        for (flag, value) in [("--stiffness-min", lo), ("--stiffness-max", hi)] {
-            if !(value.is_finite() && value > 0.0 && value <= 1e9) {
-                bail!("{flag} must be finite and in (0, 1e9] N/m, got {value}");
+    let stiffness_n_per_m = match (args.stiffness_min, args.stiffness_max) {
+        (Some(lo), Some(hi)) => {
+            for (flag, value) in [("--stiffness-min", lo), ("--stiffness-max", hi)] {
+                if !(value.is_finite() && value > 0.0 && value <= 1e9) {
+                    bail!("{flag} must be finite and in (0, 1e9] N/m, got {value}");
+                }
             }
+            if lo > hi {
+                bail!("--stiffness-min {lo} is larger than --stiffness-max {hi}");
+            }
+            Some([lo, hi])
         }
-        if lo > hi {
-            bail!("--stiffness-min {lo} is larger than --stiffness-max {hi}");
-        }
-    }
+        _ => None,
+    };
+    let ranges = SweepRanges {
+        lateral_max_mm: args.lateral_max_mm,
+        tilt_max_deg: args.tilt_max_deg,
+        friction_min: args.friction_min,
+        friction_max: args.friction_max,
+        stiffness_n_per_m,
+    };
     if let Some(index) = args.print_run {
         let base = match &args.scenario {
             Some(path) => Scenario::load(path)?,
             None => Scenario::default(),
         };
-        let seed = args
-            .seed
-            .checked_add(index)
-            .ok_or_else(|| anyhow::anyhow!("--seed {} + --print-run {index} overflows", args.seed))?;
-        let (scenario, ..) = draw(&base, &args, seed);
+        let seed = args.seed.checked_add(index).ok_or_else(|| {
+            anyhow::anyhow!("--seed {} + --print-run {index} overflows", args.seed)
+        })?;
+        let (scenario, _) = ranges.draw(&base, seed);
         println!(
-            "# run {index} of `peghole sweep --seed {}`: replay with `peghole insert --sim --scenario FILE --seed {seed} --calibration-seed {}`",
-            args.seed, args.seed
+            "# run {index} of `peghole sweep --seed {base_seed}`: replay with \
+             `peghole insert --sim --scenario FILE --seed {seed} --calibration-seed {base_seed}`",
+            base_seed = args.seed
         );
         print!("{}", scenario.to_toml()?);
         return Ok(ExitCode::SUCCESS);
@@ -241,34 +247,8 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
     let results: Vec<anyhow::Result<RunResult>> = indices
         .par_iter()
         .map(|&index| {
-            let seed = args.seed.wrapping_add(index as u64);
-            let (scenario, lateral, tilt, friction, stiffness) = draw(&base, &args, seed);
-            let run =
-                run_sim_insertion(&scenario, seed, &calibration, &mut LogSink::default(), None)
-                    .with_context(|| format!("sweep run {index} (seed {seed})"))?;
+            let result = sweep_run(&base, &ranges, &calibration, args.seed, index)?;
             progress.inc(1);
-            let r = &run.report;
-            let result = RunResult {
-                index,
-                seed,
-                lateral_error_m: lateral,
-                tilt_deg: tilt.to_degrees(),
-                friction,
-                success: r.success,
-                outcome: r.outcome.name().to_owned(),
-                failure: r.failure.as_ref().map(ToString::to_string),
-                max_force_n: r.max_force_n,
-                final_depth_m: r.final_depth_m,
-                search_time_s: r.search_time_s,
-                sim_time_s: r.plant_time_s,
-                wall_time_s: r.wall_time_s,
-                wrist_stiffness_n_per_m: stiffness,
-                measured_stiffness_n_per_m: r
-                    .contact_stiffness
-                    .as_ref()
-                    .filter(|c| c.normal_rejected.is_none())
-                    .map(|c| c.normal.stiffness),
-            };
             if let Some(out) = &out {
                 out.write_run(&result)?;
             }
@@ -313,40 +293,4 @@ fn merge(args: &MergeArgs) -> anyhow::Result<ExitCode> {
     let output = summarize(&identity, runs, None, Some(args.files.len()))?;
     print_output(&output, args.json)?;
     Ok(ExitCode::SUCCESS)
-}
-
-/// The scenario of one run: the base with drawn initial errors and friction (and wrist
-/// stiffness, drawn last so that a sweep without it draws what it always drew).
-fn draw(base: &Scenario, args: &Args, seed: u64) -> (Scenario, f64, f64, f64, Option<f64>) {
-    let mut rng = ChaCha8Rng::seed_from_u64(seed);
-    let tau = std::f64::consts::TAU;
-    // Uniform over the disc: radius ∝ √u.
-    let lateral = args.lateral_max_mm * 1e-3 * rng.random::<f64>().sqrt();
-    let lateral_azimuth = tau * rng.random::<f64>();
-    let tilt = args.tilt_max_deg.to_radians() * rng.random::<f64>();
-    let tilt_azimuth = tau * rng.random::<f64>();
-    let friction =
-        args.friction_min + (args.friction_max - args.friction_min) * rng.random::<f64>();
-    let mut scenario = base.clone();
-    scenario.sim.initial.lateral_error_in_base_m = [
-        lateral * lateral_azimuth.cos(),
-        lateral * lateral_azimuth.sin(),
-    ];
-    scenario.sim.initial.tilt_rad = tilt;
-    scenario.sim.initial.tilt_axis_azimuth_rad = tilt_azimuth;
-    scenario.sim.contact.friction = friction;
-    let stiffness = match (args.stiffness_min, args.stiffness_max) {
-        (Some(lo), Some(hi)) => {
-            let k = (lo.ln() + (hi.ln() - lo.ln()) * rng.random::<f64>()).exp();
-            let wrist = &mut scenario.sim.wrist;
-            let scale = k / base.sim.wrist.linear_stiffness_n_per_m[2];
-            wrist.linear_stiffness_n_per_m = [k; 3];
-            for a in &mut wrist.angular_stiffness_n_m_per_rad {
-                *a *= scale;
-            }
-            Some(k)
-        }
-        _ => None,
-    };
-    (scenario, lateral, tilt, friction, stiffness)
 }
