@@ -32,7 +32,10 @@ fn a_stiff_cell_over_the_wire_measures_its_stiffness_and_inserts() {
     let _emulator = robot_rig::start_emulator(
         HOST,
         120.0,
-        [std::ffi::OsStr::new("--scenario"), scenario_path.as_os_str()],
+        [
+            std::ffi::OsStr::new("--scenario"),
+            scenario_path.as_os_str(),
+        ],
     );
     let output = Command::cargo_bin("peghole")
         .expect("binary")
@@ -70,7 +73,10 @@ fn a_stiff_cell_over_the_wire_measures_its_stiffness_and_inserts() {
         (0.7 * WRIST_N_PER_M..=1.15 * WRIST_N_PER_M).contains(&k),
         "measured {k} N/m for a {WRIST_N_PER_M} N/m wrist"
     );
-    assert!(j["contact_stiffness_r2"].as_f64().expect("r2") > 0.9, "{j:#}");
+    assert!(
+        j["contact_stiffness_r2"].as_f64().expect("r2") > 0.9,
+        "{j:#}"
+    );
     // The damping was raised above the paper's 160 N·s/m and keeps 45° on every axis.
     let cs = &j["contact_stiffness"];
     let damping: Vec<f64> = cs["damping"]
@@ -81,7 +87,10 @@ fn a_stiff_cell_over_the_wire_measures_its_stiffness_and_inserts() {
         .collect();
     assert!(damping[..3].iter().all(|&d| d > 160.0), "{damping:?}");
     for pm in cs["phase_margin_deg"].as_array().expect("margins") {
-        assert!(pm.is_null() || pm.as_f64().expect("deg") >= 45.0 - 1e-6, "{cs:#}");
+        assert!(
+            pm.is_null() || pm.as_f64().expect("deg") >= 45.0 - 1e-6,
+            "{cs:#}"
+        );
     }
     // No over-force: the peak stays far below the abort limits.
     assert!(j["max_force_n"].as_f64().expect("force") < 50.0, "{j:#}");

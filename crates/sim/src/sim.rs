@@ -173,8 +173,10 @@ impl Wrist {
 
         let tool_point = tool_centre.translation.vector;
         let v_tool = linvel + angvel.cross(&(tool_point - com));
-        let v_flange =
-            twist.linear + twist.angular.cross(&(tool_point - base_from_flange.translation.vector));
+        let v_flange = twist.linear
+            + twist
+                .angular
+                .cross(&(tool_point - base_from_flange.translation.vector));
         let v_rel = r_fc.inverse() * (v_tool - v_flange);
         let w_rel = r_fc.inverse() * (angvel - twist.angular);
 

@@ -116,9 +116,11 @@ pub struct TaskConfig {
     pub verify_travel_m: f64,
     /// Sideways speed of that check, m/s. 2 mm/s.
     pub verify_speed_m_per_s: f64,
-    /// The phase margin every axis of the contact loop must keep, degrees, in (0, 90). 45°: the
+    /// The phase margin every axis of the contact loop must keep, degrees, in [0, 90). 45°: the
     /// usual design margin (a step response with little overshoot); the damping is raised until
-    /// each axis has it against the stiffness below (docs/stiffness.md).
+    /// each axis has it against the stiffness below (docs/stiffness.md). 0 keeps the configured
+    /// gains whatever the contact (the paper's fixed gains): the stiffness is still measured
+    /// and each axis's margin reported.
     pub min_phase_margin_deg: f64,
     /// The stiffest contact the first touch must be stable against, N/m, before any has been
     /// measured: the gains the controller takes over with are chosen for it. 3·10⁵ N/m covers
@@ -321,8 +323,8 @@ impl TaskConfig {
         out_of_range(
             "min_phase_margin_deg",
             pm,
-            pm > 0.0 && pm < 90.0,
-            "in (0, 90) degrees",
+            (0.0..90.0).contains(&pm),
+            "in [0, 90) degrees",
         )?;
         let sf = self.stiffness_safety_factor;
         out_of_range(
@@ -412,7 +414,7 @@ mod tests {
                     min_phase_margin_deg: 95.0,
                     ..TaskConfig::default()
                 },
-                "task.min_phase_margin_deg must be in (0, 90) degrees, got 95",
+                "task.min_phase_margin_deg must be in [0, 90) degrees, got 95",
             ),
             (
                 TaskConfig {

@@ -437,7 +437,10 @@ mod tests {
             assert!(cs.normal.r_squared > 0.999 && cs.normal_rejected.is_none());
             assert!(cs.normal.samples >= config.stiffness_min_samples as usize);
             // The flat surface's normal is the hole axis.
-            assert!((cs.normal_direction_in_hole[2] - 1.0).abs() < 1e-9, "{cs:?}");
+            assert!(
+                (cs.normal_direction_in_hole[2] - 1.0).abs() < 1e-9,
+                "{cs:?}"
+            );
             let checked = k * config.stiffness_safety_factor;
             assert!((cs.normal_checked_n_per_m / checked - 1.0).abs() < 1e-6);
             let rot = checked * config.rotational_stiffness_per_linear_m2;

@@ -157,8 +157,7 @@ impl<C: ContactController> Task<C> {
         adm: &Twist,
     ) -> Option<Twist> {
         let c = &self.config;
-        if c.steer_speed_m_per_s <= 0.0 || depth_m - self.contact_depth_m > c.insertion_progress_m
-        {
+        if c.steer_speed_m_per_s <= 0.0 || depth_m - self.contact_depth_m > c.insertion_progress_m {
             return None;
         }
         let w = self.contact_filtered;

@@ -74,9 +74,14 @@ pub(crate) fn gains_for_margin(
             timing.force_filter_s,
         )
         .map_err(|_| unreachable(None))?;
-        let needed =
+        // A margin of 0 keeps the configured gains whatever the contact (the paper's fixed
+        // gains); the margins they have are still reported.
+        let needed = if min_phase_margin_deg == 0.0 {
+            b[i]
+        } else {
             stability::damping_for_phase_margin(Model::Spring, &params, min_phase_margin_deg)
-                .ok_or_else(|| unreachable(None))?;
+                .ok_or_else(|| unreachable(None))?
+        };
         if needed > b_max && needed > b[i] {
             return Err(unreachable(Some(needed)));
         }
