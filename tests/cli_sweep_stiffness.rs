@@ -1,0 +1,57 @@
+//! `peghole sweep --stiffness-min/-max` across the range the task is built for (5·10³–2·10⁵
+//! N/m, docs/stiffness.md): the runs insert with no over-force abort, each run's measured
+//! stiffness is close to the drawn wrist's, and the summary reports success per band.
+
+use assert_cmd::Command;
+
+#[test]
+fn a_sweep_across_wrist_stiffness_inserts_and_measures_each_wrist() {
+    let output = Command::cargo_bin("peghole")
+        .expect("binary")
+        .args([
+            "sweep",
+            "--sim",
+            "--n",
+            "24",
+            "--seed",
+            "31337",
+            "--stiffness-min",
+            "5e3",
+            "--stiffness-max",
+            "2e5",
+            "--json",
+        ])
+        .output()
+        .expect("runs");
+    assert!(
+        output.status.success(),
+        "{}",
+        String::from_utf8_lossy(&output.stderr)
+    );
+    let j: serde_json::Value = serde_json::from_slice(&output.stdout).expect("json");
+    let runs = j["runs"].as_array().expect("runs");
+    assert_eq!(runs.len(), 24);
+    let inserted = runs.iter().filter(|r| r["success"] == true).count();
+    // docs/stiffness.md measures 499/500; one failure in 24 is allowed here.
+    assert!(inserted >= 23, "{inserted}/24 inserted: {j:#}");
+    for r in runs {
+        assert_ne!(r["outcome"], "over_force_abort", "{r:#}");
+        let wrist = r["wrist_stiffness_n_per_m"].as_f64().expect("drawn");
+        assert!((5e3..=2e5).contains(&wrist), "{r:#}");
+        // On a chamfer, sliding with friction, the fit reads (1 + μ²)/(1 + μ) of the wrist;
+        // on the flat, the wrist itself.
+        if let Some(k) = r["measured_stiffness_n_per_m"].as_f64() {
+            let ratio = k / wrist;
+            assert!((0.7..=1.15).contains(&ratio), "measured {k} for {wrist}: {r:#}");
+        }
+    }
+    let bands: Vec<&serde_json::Value> = j["bands"]
+        .as_array()
+        .expect("bands")
+        .iter()
+        .filter(|b| b["variable"] == "stiffness")
+        .collect();
+    assert_eq!(bands.len(), 5, "half-decade bands 5e3…2e5: {bands:?}");
+    let counted: u64 = bands.iter().map(|b| b["runs"].as_u64().expect("runs")).sum();
+    assert_eq!(counted, 24);
+}
