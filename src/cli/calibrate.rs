@@ -85,6 +85,18 @@ pub struct Args {
     #[arg(long, requires = "driven")]
     pub no_log: bool,
 
+    /// With --robot: the cell as taught (`peghole teach -o cell.toml`), for the sensor's
+    /// origin in the flange: after the fit the controller's payload is set from the
+    /// calibration's mass and centroid carried into the flange frame. Without it no payload
+    /// is set (the report says why): nothing physical comes from a default.
+    #[arg(long, value_name = "FILE", requires = "robot")]
+    pub cell: Option<PathBuf>,
+
+    /// With --robot: do not set the controller's payload after the fit; the integrator has
+    /// set it (the report says so).
+    #[arg(long, requires = "robot")]
+    pub keep_payload: bool,
+
     /// With --robot: also write the static samples as a CSV (`--samples` format), to re-fit
     /// later without moving the arm again.
     #[arg(long, value_name = "FILE.csv", requires = "robot")]
@@ -339,7 +351,7 @@ fn run_robot(
     drive.validate()?;
     // The plan is checked before anything connects: a bad --poses never moves the arm.
     peghole_ft_calib::plan_poses(args.poses).context("pose plan")?;
-    let scenario = match &args.scenario {
+    let mut scenario = match &args.scenario {
         Some(path) => Scenario::load(path)?,
         None => Scenario::default(),
     };
@@ -347,6 +359,11 @@ fn run_robot(
         args.pace.pace.is_none(),
         "--pace is for simulated runs; a robot runs in real time"
     );
+    if let Some(path) = &args.cell {
+        scenario
+            .set_cell(Scenario::load_cell(path)?)
+            .with_context(|| format!("the scenario with the cell of {}", path.display()))?;
+    }
     let log_path = crate::cli::insert::log_path(args.log.as_deref(), args.no_log, "calibrate")?;
     let mut meta = crate::cli::insert::run_meta(&scenario, "calibrate --robot", 0, None, true)?;
     meta.phase_names = peghole_task::calib_drive::CalibPhase::NAMES
@@ -372,7 +389,33 @@ fn run_robot(
     let result = match live.as_ref().map(|v| v.wait(stop.flag())) {
         Some(Err(e)) => Err(e),
         _ => sources::calibrate_on_robot(&config, &drive, feeds.clone(), stop.flag()),
-    };
+    }
+    // The fit and the payload come while the plant (and its log) still stand, so that the
+    // payload command is on `/log`; the arm is stopped by then.
+    .and_then(|(samples, mut plant)| {
+        let fit: Vec<Sample> = samples.iter().map(|s| s.sample).collect();
+        let report =
+            peghole_ft_calib::fit(&fit, &args.fit_options()).context("calibration failed")?;
+        let payload = if args.keep_payload {
+            sources::PayloadOut::not_sent(
+                "--keep-payload: the controller keeps the payload the integrator set",
+            )
+        } else if args.cell.is_none() {
+            sources::PayloadOut::not_sent(
+                "no --cell: the sensor's origin in the flange is unknown, so the centre of \
+                 gravity in the flange frame is too (pass the taught cell to set it)",
+            )
+        } else {
+            let cal = &report.calibration;
+            let p = sources::payload_from(cal, &scenario.flange_from_sensor(cal))?;
+            let command = plant
+                .set_payload(p)
+                .context("setting the payload on the controller")?;
+            sources::PayloadOut::sent(&p, command)
+        };
+        Ok((samples, report, payload))
+    });
+
     drop(feeds);
     crate::cli::live::finish(live, logger.as_ref().map(Logger::handle).as_ref())?;
     // Finish the log whatever happened: every sample and cycle recorded so far is kept.
@@ -384,14 +427,34 @@ fn run_robot(
         }
         None => String::new(),
     };
-    let samples = result.with_context(|| format!("calibration on the robot aborted{log_note}"))?;
+    let (samples, report, payload) =
+        result.with_context(|| format!("calibration on the robot aborted{log_note}"))?;
     if let Some(path) = &args.samples_out {
         write_atomically(path, samples_csv(&samples).as_bytes())
             .with_context(|| format!("cannot write {}", path.display()))?;
     }
-    let fit: Vec<Sample> = samples.iter().map(|s| s.sample).collect();
-    let report = peghole_ft_calib::fit(&fit, &args.fit_options()).context("calibration failed")?;
-    report_and_write(&report, args, None)?;
+    if let Some(path) = &args.output {
+        let text = report_json(&report)?;
+        write_atomically(path, text.as_bytes())
+            .with_context(|| format!("cannot write {}", path.display()))?;
+    }
+    if args.json {
+        let mut value = serde_json::to_value(&report).context("cannot encode the report")?;
+        if let serde_json::Value::Object(map) = &mut value {
+            map.insert(
+                "payload".into(),
+                serde_json::to_value(&payload).context("cannot encode the payload")?,
+            );
+        }
+        let mut text = serde_json::to_string_pretty(&value).context("cannot encode the report")?;
+        text.push('\n');
+        std::io::stdout()
+            .write_all(text.as_bytes())
+            .context("cannot write to stdout")?;
+    } else {
+        print_report(&report, false, None)?;
+        println!("{}", payload.line());
+    }
     Ok(ExitCode::SUCCESS)
 }
 

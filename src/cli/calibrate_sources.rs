@@ -15,12 +15,76 @@ use crate::cli::live::Feeds;
 use peghole_sim::Sim;
 use peghole_spatial::Twist;
 
-use peghole_robot::{RobotConfig, RobotPlant};
+use peghole_robot::{Payload, PayloadCommand, RobotConfig, RobotPlant};
 use peghole_scenario::Scenario;
 use peghole_scenario::{CalibSimOptions, calib_sim};
 use peghole_spatial::pose_array;
 use peghole_task::Observation;
 use peghole_task::calib_drive::{self, CalibPhase, DriveObserver, DriveOptions, DrivenSample};
+
+/// The payload a robot run tells the controller, from a calibration: its mass, and its
+/// centroid (identified in the sensor frame {S}) carried into the flange frame {W} through
+/// the mounting (`flange_from_sensor`: the calibration's `R_SW` and the cell's sensor origin).
+pub fn payload_from(
+    calibration: &Calibration,
+    flange_from_sensor: &nalgebra::Isometry3<f64>,
+) -> anyhow::Result<Payload> {
+    let cog = flange_from_sensor * nalgebra::Point3::from(*calibration.centroid_in_sensor_m());
+    Payload::new(calibration.mass_kg(), [cog.x, cog.y, cog.z])
+        .context("the calibration's tool is not a payload a UR arm can be told")
+}
+
+/// What a robot run did about the controller's payload, for the report (`payload` in
+/// `--json`) and the table.
+#[derive(Debug, Clone, serde::Serialize)]
+pub struct PayloadOut {
+    /// The mass sent, kg; `None`: nothing was sent.
+    pub mass_kg: Option<f64>,
+    /// The centre of gravity sent, in the flange frame, m.
+    pub cog_in_flange_m: Option<[f64; 3]>,
+    /// The URScript function sent (`set_target_payload` or `set_payload`); `None`: none.
+    pub command: Option<&'static str>,
+    /// Why nothing was sent, when nothing was.
+    pub not_set_because: Option<String>,
+}
+
+impl PayloadOut {
+    /// `payload` was sent with `command`.
+    pub fn sent(payload: &Payload, command: PayloadCommand) -> Self {
+        PayloadOut {
+            mass_kg: Some(payload.mass_kg),
+            cog_in_flange_m: Some(payload.cog_in_flange_m),
+            command: Some(command.name()),
+            not_set_because: None,
+        }
+    }
+
+    /// Nothing was sent, because of `reason` (also logged, so it is on `/log`).
+    pub fn not_sent(reason: impl Into<String>) -> Self {
+        let reason = reason.into();
+        tracing::warn!(%reason, "payload not set on the controller");
+        PayloadOut {
+            mass_kg: None,
+            cog_in_flange_m: None,
+            command: None,
+            not_set_because: Some(reason),
+        }
+    }
+
+    /// One line for the readable report.
+    pub fn line(&self) -> String {
+        match (self.command, self.mass_kg, self.cog_in_flange_m) {
+            (Some(command), Some(m), Some(c)) => format!(
+                "payload      {command}({m:.4} kg, cog [{:.4}, {:.4}, {:.4}] m in the flange)",
+                c[0], c[1], c[2]
+            ),
+            _ => format!(
+                "payload      not set: {}",
+                self.not_set_because.as_deref().unwrap_or("unknown")
+            ),
+        }
+    }
+}
 
 /// A simulated calibration's result with the simulator's truth beside it.
 pub struct SimCalibrationRun {
@@ -80,13 +144,14 @@ pub fn calibrate_in_sim(
 }
 
 /// Connects to the robot and the sensor, drives the arm through the plan and returns the static
-/// samples; every cycle and sample goes to `log` (when given). The arm is stopped on return.
+/// samples with the plant (for the payload after the fit); every cycle and sample goes to
+/// `log` (when given). The arm is stopped on return.
 pub fn calibrate_on_robot(
     config: &RobotConfig,
     drive: &DriveOptions,
     log: Feeds,
     interrupt: &AtomicBool,
-) -> anyhow::Result<Vec<DrivenSample>> {
+) -> anyhow::Result<(Vec<DrivenSample>, RobotPlant)> {
     let mut plant = RobotPlant::connect(config.clone()).with_context(|| {
         format!(
             "connecting to the robot at {} and {}",
@@ -105,7 +170,7 @@ pub fn calibrate_on_robot(
         drive.poses, drive.settle_s, drive.measure_s
     ));
     let samples = calib_drive::collect_samples(&mut plant, drive, Some(interrupt), &mut observer)?;
-    Ok(samples)
+    Ok((samples, plant))
 }
 
 /// Logs a driven calibration: every cycle on `/control/cycle`, samples on `/calib/sample`,

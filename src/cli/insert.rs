@@ -16,7 +16,9 @@ use serde::Serialize;
 
 use nalgebra::{Isometry3, Vector3};
 use peghole_log::LogSink;
-use peghole_robot::{CountsSource, RobotConfig, RobotPlant, SensorConfig};
+use peghole_robot::{CountsSource, PayloadCommand, RobotConfig, RobotPlant, SensorConfig};
+
+use crate::cli::calibrate_sources::{PayloadOut, payload_from};
 use peghole_scenario::Scenario;
 use peghole_scenario::run_sim_insertion;
 use peghole_scenario::{CalibSimOptions, calib_sim};
@@ -77,6 +79,10 @@ pub struct Args {
     /// The pace of a simulated run.
     #[command(flatten)]
     pub pace: PaceArgs,
+    /// With `--robot`: do not set the controller's payload from the calibration; the
+    /// integrator has set it (the report says so).
+    #[arg(long, requires = "robot")]
+    pub keep_payload: bool,
 }
 
 /// Runs `peghole insert`.
@@ -89,7 +95,7 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
         print!("{}", scenario.to_toml()?);
         return Ok(ExitCode::SUCCESS);
     }
-    let robot = match (&args.robot, &args.ft) {
+    let mut robot = match (&args.robot, &args.ft) {
         (Some(robot), Some(ft)) => Some(robot_config(&args.ports, robot, ft)?),
         _ => None,
     };
@@ -125,6 +131,17 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
              cal.json`) and pass `--calibration cal.json`"
         ),
         (None, None) => simulated_calibration(&scenario, args.seed)?,
+    };
+    // The controller is told the tool before anything moves (set at connect), from the
+    // calibration and the cell's mounting; `--keep-payload` leaves it to the integrator.
+    let payload = match &mut robot {
+        Some(config) if !args.keep_payload => {
+            let cal = calibration.get();
+            let p = payload_from(cal, &scenario.flange_from_sensor(cal))?;
+            config.payload = Some(p);
+            Some(p)
+        }
+        _ => None,
     };
 
     let command = if robot.is_some() {
@@ -165,6 +182,12 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
 
     let stop = crate::cli::signals::StopSignals::install()?;
     let _events_to_log = crate::cli::diagnostics::attach_run_log(sinks.log.handle.clone());
+    let mut payload_out = None;
+    if robot.is_some() && args.keep_payload {
+        payload_out = Some(PayloadOut::not_sent(
+            "--keep-payload: the controller keeps the payload the integrator set",
+        ));
+    }
     let result = match live.as_ref().map(|v| v.wait(stop.flag())) {
         Some(Err(e)) => Err(e),
         _ => match &robot {
@@ -174,7 +197,13 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
                 calibration.get(),
                 &mut sinks,
                 stop.flag(),
-            ),
+            )
+            .map(|(report, diagnostics, command)| {
+                if let (Some(p), Some(command)) = (&payload, command) {
+                    payload_out = Some(PayloadOut::sent(p, command));
+                }
+                (report, diagnostics)
+            }),
             None => run_sim_insertion(
                 &scenario,
                 args.seed,
@@ -213,6 +242,7 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
         args.seed,
     );
     out.live = live;
+    out.payload = payload_out;
     if args.json {
         println!("{}", serde_json::to_string_pretty(&out)?);
     } else {
@@ -464,7 +494,11 @@ fn run_robot(
     calibration: &Calibration,
     sink: &mut dyn RunSink,
     interrupt: &AtomicBool,
-) -> anyhow::Result<(RunReport, Option<peghole_sim::Diagnostics>)> {
+) -> anyhow::Result<(
+    RunReport,
+    Option<peghole_sim::Diagnostics>,
+    Option<PayloadCommand>,
+)> {
     let mut plant = RobotPlant::connect(config.clone()).with_context(|| {
         format!(
             "connecting to the robot at {} and {}",
@@ -474,7 +508,7 @@ fn run_robot(
     })?;
     let setup = scenario.insertion_setup(calibration)?;
     let report = run_insertion(&mut plant, &setup, calibration, sink, Some(interrupt))?;
-    Ok((report, None))
+    Ok((report, None, plant.payload_command()))
 }
 
 /// Where the compensation came from.
@@ -651,6 +685,8 @@ struct Summary {
     steps: u64,
     seed: u64,
     calibration: CalibrationSummary,
+    /// What the controller was told about the tool (`--robot`); `None` in simulation.
+    payload: Option<PayloadOut>,
     log: Option<LogOut>,
     /// The live view (`live_url`, `live_clients`, `live_dropped`, `live_garbage_clients`),
     /// with `--live`.
@@ -736,6 +772,7 @@ impl Summary {
             }),
             final_pose_bits: pose.map(f64::to_bits),
             live: None,
+            payload: None,
         }
     }
 }
@@ -752,6 +789,9 @@ fn print_table(s: &Summary, report: &RunReport) {
             "calibration  {}: θ {:.2}°, tool {:.4} kg",
             c.source, c.mounting_angle_deg, c.mass_kg
         ),
+    }
+    if let Some(p) = &s.payload {
+        println!("{}", p.line());
     }
     println!("phases");
     for p in &report.phases {

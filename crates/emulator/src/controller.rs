@@ -6,7 +6,9 @@
 
 use peghole_ur_io::dashboard::{DashboardCommand, RobotMode, SafetyMode};
 use peghole_ur_io::rtde::{ControllerVersion, Value};
-use peghole_ur_io::script::{self, ControlMode, ControlProgramParams, Program, Statement};
+use peghole_ur_io::script::{
+    self, ControlMode, ControlProgramParams, PayloadCommand, Program, Statement,
+};
 
 use super::physics::{ArmPhysics, ArmState, MotionCommand};
 use super::ur_rtde_control::{Outcome, UrRtdeControl};
@@ -16,6 +18,14 @@ use peghole_ur_io::rtde::runtime_state;
 /// The controller clock at power-up, s. URCL's `isRobotBooted()` waits a second unless
 /// `timestamp ≥ 40` (docs/protocols.md §1.7 rule 9), so the emulated controller has been up 40 s.
 pub const BOOT_TIMESTAMP_S: f64 = 40.0;
+
+/// The heaviest payload the emulated arm accepts, kg: the UR5's (and UR5e's) rated payload
+/// (Universal Robots technical specifications).
+pub const MAX_PAYLOAD_KG: f64 = 5.0;
+
+/// The farthest centre of gravity from the flange the emulated arm accepts, m: beyond this a
+/// value is a unit or frame mistake for any tool a UR5 can hold, not a tool.
+pub const MAX_PAYLOAD_COG_M: f64 = 1.0;
 
 /// What the controller is running.
 #[derive(Debug, Clone, PartialEq)]
@@ -57,6 +67,10 @@ pub struct Controller {
     safety_mode: SafetyMode,
     /// When peghole's program first started, controller time s (the fault plan's clock).
     first_program_start_s: Option<f64>,
+    /// The payload the controller was told (RTDE `payload`, `payload_cog`): kg, and m in the
+    /// flange frame. Zero until a script sets it.
+    payload_kg: f64,
+    payload_cog_m: [f64; 3],
     /// Scripts received, for logs and tests.
     pub scripts_received: u64,
     /// Why the last program stopped, for the log.
@@ -99,6 +113,10 @@ pub struct Snapshot {
     pub output_int: [i32; 48],
     /// Output double registers.
     pub output_double: [f64; 48],
+    /// `payload`, kg.
+    pub payload_kg: f64,
+    /// `payload_cog`, m in the flange frame.
+    pub payload_cog_m: [f64; 3],
     /// `runtime_state`.
     pub runtime_state: u32,
     /// `robot_mode`.
@@ -140,6 +158,8 @@ impl Controller {
             accel: 1.0,
             safety_mode: SafetyMode::Normal,
             first_program_start_s: None,
+            payload_kg: 0.0,
+            payload_cog_m: [0.0; 3],
             scripts_received: 0,
             last_stop_reason: None,
         }
@@ -213,6 +233,11 @@ impl Controller {
             Ok(Program::Statement(Statement::Stopl { a })) => {
                 self.running = Some(Running::Stopl { a });
             }
+            Ok(Program::Statement(Statement::SetPayload {
+                command,
+                mass_kg,
+                cog_m,
+            })) => self.set_payload(command, mass_kg, cog_m),
             Ok(Program::RtdeControl) => {
                 tracing::info!("emulator: ur_rtde control program started (register handshake)");
                 self.stop_program("replaced by a new program");
@@ -229,6 +254,55 @@ impl Controller {
                 self.running = Some(Running::Other);
             }
             Err(e) => tracing::warn!(error = %e, "emulator: script ignored"),
+        }
+    }
+
+    /// Applies a payload script line as the controller would, or refuses it with a logged
+    /// error (the controller's runtime exception) and keeps the payload it had: a function
+    /// this controller version lacks, a negative mass or one above the UR5's rated
+    /// [`MAX_PAYLOAD_KG`], a centre of gravity farther than [`MAX_PAYLOAD_COG_M`] from the
+    /// flange.
+    fn set_payload(&mut self, command: PayloadCommand, mass_kg: f64, cog_m: [f64; 3]) {
+        let v = self.version;
+        let refusal = if command != PayloadCommand::for_version(v.major, v.minor)
+            && command == PayloadCommand::SetTargetPayload
+        {
+            Some(format!(
+                "{} is not a function on controller {}.{}.{} (PolyScope 5.10 or later)",
+                command.name(),
+                v.major,
+                v.minor,
+                v.bugfix
+            ))
+        } else if !(0.0..=MAX_PAYLOAD_KG).contains(&mass_kg) {
+            Some(format!(
+                "payload mass {mass_kg} kg outside 0–{MAX_PAYLOAD_KG} kg (UR5 rated payload)"
+            ))
+        } else {
+            let distance = cog_m.iter().map(|c| c * c).sum::<f64>().sqrt();
+            (distance > MAX_PAYLOAD_COG_M).then(|| {
+                format!(
+                    "payload centre of gravity {cog_m:?} m is {distance} m from the flange \
+                     (at most {MAX_PAYLOAD_COG_M} m)"
+                )
+            })
+        };
+        match refusal {
+            Some(reason) => tracing::error!(
+                function = command.name(),
+                %reason,
+                "emulator: payload refused; the controller keeps its previous payload"
+            ),
+            None => {
+                tracing::info!(
+                    function = command.name(),
+                    mass_kg,
+                    ?cog_m,
+                    "emulator: payload set"
+                );
+                self.payload_kg = mass_kg;
+                self.payload_cog_m = cog_m;
+            }
         }
     }
 
@@ -424,6 +498,8 @@ impl Controller {
             input_double: self.input_double,
             output_int: self.output_int,
             output_double: self.output_double,
+            payload_kg: self.payload_kg,
+            payload_cog_m: self.payload_cog_m,
             runtime_state: if program_running {
                 runtime_state::PLAYING
             } else {
@@ -546,6 +622,8 @@ impl Snapshot {
             "speed_scaling" | "target_speed_fraction" => Value::Double(self.speed_scaling),
             "joint_mode" => Value::Vector6Int32([253; 6]), // JOINT_RUNNING_MODE (URCL datatypes.h)
             "actual_main_voltage" | "actual_robot_voltage" => Value::Double(48.0),
+            "payload" => Value::Double(self.payload_kg),
+            "payload_cog" => Value::Vector3d(self.payload_cog_m),
             _ => data_type.zero(),
         })
     }
@@ -677,6 +755,59 @@ mod tests {
     }
 
     #[test]
+    fn payload_is_applied_and_absurd_values_are_refused() {
+        let mut c = controller();
+        let v = c.version();
+        let command = PayloadCommand::for_version(v.major, v.minor);
+        c.load_script(&script::payload_program(
+            command,
+            1.25,
+            &[0.01, -0.02, 0.08],
+        ));
+        let s = c.snapshot();
+        assert_eq!(s.value("payload"), Some(Value::Double(1.25)));
+        assert_eq!(
+            s.value("payload_cog"),
+            Some(Value::Vector3d([0.01, -0.02, 0.08]))
+        );
+        // Refused: the previous payload stays.
+        for (m, cog) in [(-0.1, [0.0; 3]), (5.5, [0.0; 3]), (1.0, [0.0, 0.0, 1.5])] {
+            c.load_script(&script::payload_program(command, m, &cog));
+            assert_eq!(c.snapshot().payload_kg, 1.25, "{m} kg at {cog:?}");
+        }
+        // A payload line does not replace the running program.
+        c.load_script(&script::control_program(&ControlProgramParams::default()));
+        c.load_script(&script::payload_program(command, 2.0, &[0.0; 3]));
+        assert!(c.is_running());
+        assert_eq!(c.snapshot().payload_kg, 2.0);
+    }
+
+    #[test]
+    fn set_target_payload_needs_5_10() {
+        let mut c = Controller::new(
+            Box::new(KinematicArm::new(0.002, KinematicArm::default_pose())),
+            ControllerVersion {
+                major: 5,
+                minor: 9,
+                bugfix: 0,
+                build: 0,
+            },
+        );
+        c.load_script(&script::payload_program(
+            PayloadCommand::SetTargetPayload,
+            1.0,
+            &[0.0; 3],
+        ));
+        assert_eq!(c.snapshot().payload_kg, 0.0);
+        c.load_script(&script::payload_program(
+            PayloadCommand::SetPayload,
+            1.0,
+            &[0.0; 3],
+        ));
+        assert_eq!(c.snapshot().payload_kg, 1.0);
+    }
+
+    #[test]
     fn snapshot_values_have_their_table_types() {
         let c = controller();
         let s = c.snapshot();
@@ -687,6 +818,7 @@ mod tests {
             "runtime_state",
             "actual_digital_input_bits",
             "payload_cog",
+            "payload",
             "output_int_register_24",
         ] {
             let v = s.value(name).expect("known output");

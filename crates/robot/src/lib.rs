@@ -60,8 +60,8 @@ mod realtime;
 
 pub use host_stall::{StallCause, classify_stall};
 pub use plant::{
-    ConnectError, CountsSource, LatencyHistogram, LoopStats, RobotConfig, RobotPlant, SensorConfig,
-    ft_stall_limit_s,
+    ConnectError, CountsSource, LatencyHistogram, LoopStats, MAX_PAYLOAD_COG_M, MAX_PAYLOAD_KG,
+    Payload, RobotConfig, RobotPlant, SensorConfig, ft_stall_limit_s,
 };
 pub use realtime::{PreviousScheduling, RealtimeError, set_current_thread_fifo};
 
@@ -76,4 +76,4 @@ pub use peghole_ur_io::ClientError;
 pub use peghole_ur_io::dashboard::{RobotMode, SafetyMode};
 pub use peghole_ur_io::netft::CountsPerUnit;
 pub use peghole_ur_io::rtde::ControllerVersion;
-pub use peghole_ur_io::script::ControlProgramParams;
+pub use peghole_ur_io::script::{ControlProgramParams, PayloadCommand};

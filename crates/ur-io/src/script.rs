@@ -159,6 +159,52 @@ pub fn stopl_line(a: f64) -> String {
     format!("stopl({})\n", fmt_f64(a))
 }
 
+/// The URScript function that tells the controller its payload (URScript manual, "Module
+/// interfaces"): `set_target_payload(m, cog)` from PolyScope 5.10 (e-Series) and in
+/// PolyScope X; `set_payload(m, cog)` before (CB3 and 5.0–5.9), deprecated from 5.10.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum PayloadCommand {
+    /// `set_target_payload(m, cog)`: 5.10 and later.
+    SetTargetPayload,
+    /// `set_payload(m, cog)`: before 5.10.
+    SetPayload,
+}
+
+impl PayloadCommand {
+    /// The function a controller of software version `major.minor` has.
+    pub fn for_version(major: u32, minor: u32) -> Self {
+        if major > 5 || (major == 5 && minor >= 10) {
+            PayloadCommand::SetTargetPayload
+        } else {
+            PayloadCommand::SetPayload
+        }
+    }
+
+    /// The URScript function name.
+    pub fn name(self) -> &'static str {
+        match self {
+            PayloadCommand::SetTargetPayload => "set_target_payload",
+            PayloadCommand::SetPayload => "set_payload",
+        }
+    }
+}
+
+/// The name of the secondary program [`payload_program`] sends.
+pub const PAYLOAD_PROGRAM_NAME: &str = "peghole_payload";
+
+/// A secondary program (`sec`, docs/protocols.md §2.1: it runs beside the primary program
+/// without replacing it) that sets the payload: mass `mass_kg`, centre of gravity `cog_m` in
+/// the tool flange frame.
+pub fn payload_program(command: PayloadCommand, mass_kg: f64, cog_m: &[f64; 3]) -> String {
+    let cog: Vec<String> = cog_m.iter().map(|x| fmt_f64(*x)).collect();
+    format!(
+        "sec {PAYLOAD_PROGRAM_NAME}():\n  {}({}, [{}])\nend\n",
+        command.name(),
+        fmt_f64(mass_kg),
+        cog.join(", ")
+    )
+}
+
 /// What a received script is (docs/protocols.md §2.4).
 #[derive(Debug, Clone, PartialEq)]
 pub enum Program {
@@ -192,6 +238,17 @@ pub enum Statement {
     Stopl {
         /// Deceleration, m/s².
         a: f64,
+    },
+    /// `set_target_payload(m, cog)` or `set_payload(m, cog)`, the two-argument form (the
+    /// optional inertia and transition time are refused as not understood). Numbers only:
+    /// whether they make sense is the controller's call.
+    SetPayload {
+        /// Which function.
+        command: PayloadCommand,
+        /// Payload mass, kg.
+        mass_kg: f64,
+        /// Centre of gravity in the tool flange frame, m.
+        cog_m: [f64; 3],
     },
 }
 
@@ -236,6 +293,14 @@ pub fn classify(text: &str) -> Result<Program, ScriptError> {
         .or_else(|| first.strip_prefix("sec "))
     {
         let name = rest.split('(').next().unwrap_or("").trim().to_string();
+        if name == PAYLOAD_PROGRAM_NAME {
+            let body = text
+                .lines()
+                .map(str::trim)
+                .find(|l| l.starts_with("set_"))
+                .unwrap_or("");
+            return parse_statement(body).map(Program::Statement);
+        }
         if text.lines().any(|l| l.trim() == CONTROL_PROGRAM_MARKER) {
             return Ok(Program::PegholeControl(parse_params(text)));
         }
@@ -319,6 +384,37 @@ pub fn parse_statement(line: &str) -> Result<Statement, ScriptError> {
                     detail: "missing deceleration".into(),
                 })?;
             Ok(Statement::Stopl { a })
+        }
+        "set_target_payload" | "set_payload" => {
+            let (command, function) = if function == "set_payload" {
+                (PayloadCommand::SetPayload, "set_payload")
+            } else {
+                (PayloadCommand::SetTargetPayload, "set_target_payload")
+            };
+            let (mass, rest) = args.split_once(',').ok_or(ScriptError::BadArguments {
+                function,
+                detail: "expected (mass, [x, y, z])".into(),
+            })?;
+            let mass_kg = parse_number(mass, function)?;
+            let (vector, extra) = split_vector(rest, function)?;
+            let cog_m: [f64; 3] =
+                vector
+                    .try_into()
+                    .map_err(|v: Vec<f64>| ScriptError::BadArguments {
+                        function,
+                        detail: format!("cog has {} components, expected 3", v.len()),
+                    })?;
+            if !extra.is_empty() {
+                return Err(ScriptError::BadArguments {
+                    function,
+                    detail: "only (mass, [x, y, z]) is understood".into(),
+                });
+            }
+            Ok(Statement::SetPayload {
+                command,
+                mass_kg,
+                cog_m,
+            })
         }
         other => Err(ScriptError::Unsupported {
             detail: format!("function {other:?}"),
@@ -428,6 +524,62 @@ mod tests {
                 t: Some(2.0)
             })
         );
+    }
+
+    #[test]
+    fn payload_program_round_trips_and_follows_the_version() {
+        assert_eq!(
+            PayloadCommand::for_version(5, 10),
+            PayloadCommand::SetTargetPayload
+        );
+        assert_eq!(
+            PayloadCommand::for_version(10, 7),
+            PayloadCommand::SetTargetPayload
+        );
+        assert_eq!(
+            PayloadCommand::for_version(5, 9),
+            PayloadCommand::SetPayload
+        );
+        assert_eq!(
+            PayloadCommand::for_version(3, 15),
+            PayloadCommand::SetPayload
+        );
+        let text = payload_program(
+            PayloadCommand::SetTargetPayload,
+            0.98,
+            &[0.002, -0.001, 0.075],
+        );
+        assert_eq!(
+            text,
+            "sec peghole_payload():\n  set_target_payload(0.98, [0.002, -0.001, 0.075])\nend\n"
+        );
+        assert_eq!(
+            classify(&text),
+            Ok(Program::Statement(Statement::SetPayload {
+                command: PayloadCommand::SetTargetPayload,
+                mass_kg: 0.98,
+                cog_m: [0.002, -0.001, 0.075],
+            }))
+        );
+        assert_eq!(
+            parse_statement("set_payload(1.5, [0, 0, 0.1])"),
+            Ok(Statement::SetPayload {
+                command: PayloadCommand::SetPayload,
+                mass_kg: 1.5,
+                cog_m: [0.0, 0.0, 0.1],
+            })
+        );
+        for bad in [
+            "set_payload(1.5)",
+            "set_payload(1.5, [0, 0])",
+            "set_payload(nan, [0, 0, 0.1])",
+            "set_target_payload(1.5, [0, 0, 0.1], [0, 0, 0, 0, 0, 0], 3)",
+        ] {
+            assert!(
+                matches!(parse_statement(bad), Err(ScriptError::BadArguments { .. })),
+                "{bad}"
+            );
+        }
     }
 
     #[test]

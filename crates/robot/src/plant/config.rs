@@ -104,6 +104,47 @@ pub fn ft_stall_limit_s(nominal_rate_hz: f64) -> f64 {
     }
 }
 
+/// The heaviest payload a robot run may declare, kg: the largest rated payload of a UR arm
+/// (UR30, 30 kg; Universal Robots technical specifications). Above it the number is a mistake.
+pub const MAX_PAYLOAD_KG: f64 = 30.0;
+
+/// The farthest centre of gravity from the flange a robot run may declare, m.
+pub const MAX_PAYLOAD_COG_M: f64 = 1.0;
+
+/// The tool as the controller is told it (URScript `set_target_payload` / `set_payload`): the
+/// controller's dynamics model and collision detection assume it.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Payload {
+    /// Mass, kg: in (0, [`MAX_PAYLOAD_KG`]].
+    pub mass_kg: f64,
+    /// Centre of gravity in the tool flange frame {W}, m: within [`MAX_PAYLOAD_COG_M`].
+    pub cog_in_flange_m: [f64; 3],
+}
+
+impl Payload {
+    /// Refuses a mass or centre of gravity that no UR tool has (NaN, ≤ 0, absurd).
+    pub fn new(mass_kg: f64, cog_in_flange_m: [f64; 3]) -> Result<Payload, ConnectError> {
+        let distance = cog_in_flange_m.iter().map(|c| c * c).sum::<f64>().sqrt();
+        if !(mass_kg > 0.0 && mass_kg <= MAX_PAYLOAD_KG) {
+            return Err(ConnectError::InvalidConfig {
+                detail: format!("payload mass {mass_kg} kg is outside (0, {MAX_PAYLOAD_KG}] kg"),
+            });
+        }
+        if !(distance <= MAX_PAYLOAD_COG_M) {
+            return Err(ConnectError::InvalidConfig {
+                detail: format!(
+                    "payload centre of gravity {cog_in_flange_m:?} m is farther than \
+                     {MAX_PAYLOAD_COG_M} m from the flange (or not finite)"
+                ),
+            });
+        }
+        Ok(Payload {
+            mass_kg,
+            cog_in_flange_m,
+        })
+    }
+}
+
 /// How to reach and supervise the robot and the sensor.
 #[derive(Debug, Clone, PartialEq)]
 pub struct RobotConfig {
@@ -143,6 +184,10 @@ pub struct RobotConfig {
     /// threads, which inherit it (the sensor reader, the hold thread, the scheduling probe). A failed connect
     /// restores the thread's previous policy. `None` keeps the normal policy.
     pub rt_priority: Option<i32>,
+    /// The payload to set before the control program starts, with the function the
+    /// controller's version has ([`PayloadCommand::for_version`](peghole_ur_io::script::PayloadCommand::for_version)).
+    /// `None` sends nothing: the controller keeps whatever payload it had.
+    pub payload: Option<Payload>,
 }
 
 impl RobotConfig {
@@ -164,6 +209,7 @@ impl RobotConfig {
             connect_timeout: Duration::from_secs(2),
             require_remote_control: true,
             rt_priority: None,
+            payload: None,
         }
     }
 
@@ -183,6 +229,9 @@ impl RobotConfig {
             || self.rtde_stall_cycles == 0
         {
             return invalid("stall limits must be positive".into());
+        }
+        if let Some(p) = self.payload {
+            Payload::new(p.mass_kg, p.cog_in_flange_m)?;
         }
         if let SensorConfig::NetFt { rate_hz, .. } = &self.sensor
             && !(rate_hz.is_finite() && *rate_hz > 0.0 && *rate_hz <= 7000.0)

@@ -36,7 +36,10 @@ mod runtime;
 mod setup;
 mod stats;
 
-pub use config::{CountsSource, RobotConfig, SensorConfig, ft_stall_limit_s};
+pub use config::{
+    CountsSource, MAX_PAYLOAD_COG_M, MAX_PAYLOAD_KG, Payload, RobotConfig, SensorConfig,
+    ft_stall_limit_s,
+};
 pub use error::ConnectError;
 pub use stats::{LatencyHistogram, LoopStats};
 
@@ -48,7 +51,7 @@ use peghole_spatial::{Twist, Wrench, ur_pose_to_isometry};
 use peghole_task::{Observation, Plant, PlantError};
 use peghole_ur_io::dashboard::{RobotMode, SafetyMode};
 use peghole_ur_io::rtde::{ControllerVersion, Recipe};
-use peghole_ur_io::script::{self, ControlMode};
+use peghole_ur_io::script::{self, ControlMode, PayloadCommand};
 use peghole_ur_io::sensor::{RtdeFtSensor, SensorError, SensorInfo, StreamCounts, WristSensor};
 use peghole_ur_io::{BlockingRtdeReader, BlockingRtdeWriter, ClientError, ScriptClient};
 
@@ -109,6 +112,7 @@ pub struct RobotPlant {
     epoch: Instant,
     stopped: Arc<AtomicBool>,
     version: ControllerVersion,
+    payload_sent: Option<PayloadCommand>,
     stats: LoopStats,
     /// `(robot_mode, safety_mode)` of the previous state package: a change is a `tracing`
     /// event (two integer compares a cycle; the event itself only on a change).
@@ -181,6 +185,7 @@ impl RobotPlant {
             sensor,
             script,
             frequency_hz,
+            payload_sent,
         } = rt
             .block_on(setup::run(config.clone(), custom))
             .map_err(spawn("setup thread"))??;
@@ -244,6 +249,7 @@ impl RobotPlant {
             epoch,
             stopped: Arc::new(AtomicBool::new(false)),
             version,
+            payload_sent,
             stats: LoopStats::default(),
             modes: None,
         })
@@ -252,6 +258,40 @@ impl RobotPlant {
     /// The controller version.
     pub fn controller_version(&self) -> ControllerVersion {
         self.version
+    }
+
+    /// The payload function sent at connect ([`RobotConfig::payload`]), or by the last
+    /// [`set_payload`](Self::set_payload); `None` if none was.
+    pub fn payload_command(&self) -> Option<PayloadCommand> {
+        self.payload_sent
+    }
+
+    /// Tells the controller a new payload (after a calibration's fit), as a secondary
+    /// program beside the running control program, with the function the controller's
+    /// version has. Call it with the arm at rest.
+    pub fn set_payload(&mut self, payload: Payload) -> Result<PayloadCommand, ConnectError> {
+        let payload = Payload::new(payload.mass_kg, payload.cog_in_flange_m)?;
+        let command = PayloadCommand::for_version(self.version.major, self.version.minor);
+        let text = script::payload_program(command, payload.mass_kg, &payload.cog_in_flange_m);
+        let script = &mut self.script;
+        match self.rt.block_on(script.send(&text)) {
+            Ok(Ok(())) => {}
+            Ok(Err(e)) => return Err(error::client("payload script")(e)),
+            Err(source) => {
+                return Err(ConnectError::Spawn {
+                    what: "payload script",
+                    source,
+                });
+            }
+        }
+        tracing::info!(
+            function = command.name(),
+            mass_kg = payload.mass_kg,
+            cog_in_flange_m = ?payload.cog_in_flange_m,
+            "payload set on the controller"
+        );
+        self.payload_sent = Some(command);
+        Ok(command)
     }
 
     /// Loop-timing figures so far.

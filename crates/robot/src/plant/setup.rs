@@ -5,7 +5,10 @@
 //!    Robotiq URCap stream; or the caller's sensor); the e-Series sensor rides in RTDE;
 //! 3. RTDE v2: the controller version, the output recipe at the controller's rate (with
 //!    `ft_raw_wrench` for the e-Series sensor), the input recipe, a first stop package, start;
-//! 4. the control program upload, then RTDE state packages (each answered with stop, which
+//! 4. the payload, if configured, as a secondary program with the function the controller's
+//!    version has (`set_target_payload` from 5.10, `set_payload` before), so that it is set
+//!    before the control program starts and anything moves;
+//! 5. the control program upload, then RTDE state packages (each answered with stop, which
 //!    feeds the program's watchdog) until its `runtime_state` is playing, and the sensor's
 //!    first reading.
 //!
@@ -15,7 +18,7 @@ use std::time::{Duration, Instant};
 
 use peghole_ur_io::dashboard::{RobotMode, SafetyMode};
 use peghole_ur_io::rtde::{ControllerVersion, Recipe, RecipeError, runtime_state};
-use peghole_ur_io::script::{self, ControlMode};
+use peghole_ur_io::script::{self, ControlMode, PayloadCommand};
 use peghole_ur_io::sensor::{RtdeFtSensor, WristSensor};
 use peghole_ur_io::{
     BlockingRtdeReader, BlockingRtdeWriter, ClientError, DashboardClient, NetFtClient, NetFtSensor,
@@ -45,6 +48,8 @@ pub(super) struct Setup {
     pub(super) script: ScriptClient,
     /// The RTDE output rate, Hz: the control loop's rate.
     pub(super) frequency_hz: f64,
+    /// The payload command sent (step 4), if any.
+    pub(super) payload_sent: Option<PayloadCommand>,
 }
 
 /// Runs the setup steps against the robot of `c`, with the caller's sensor if `custom`.
@@ -63,7 +68,8 @@ pub(super) async fn run(
             rtde_setup.frequency_hz,
         )),
     };
-    let (script, mut sensor) = upload_program(&c, &mut rtde, &rtde_setup, sensor, t).await?;
+    let (script, mut sensor, payload_sent) =
+        upload_program(&c, &mut rtde, &rtde_setup, sensor, t).await?;
     let (reader, writer) = rtde.into_blocking().map_err(client("RTDE"))?;
     // The first reading, or why there is none (a NaN ft_raw_wrench, a dead stream).
     if let Err(e) = sensor.get().latest() {
@@ -88,6 +94,7 @@ pub(super) async fn run(
         sensor,
         script,
         frequency_hz,
+        payload_sent,
     })
 }
 
@@ -251,18 +258,40 @@ async fn negotiate_rtde(
     ))
 }
 
-/// Step 4: upload the control program and wait until it runs, feeding its watchdog; the
-/// e-Series sensor is fed from the packages read meanwhile.
+/// Steps 4 and 5: set the payload (if configured), upload the control program and wait until
+/// it runs, feeding its watchdog; the e-Series sensor is fed from the packages read meanwhile.
 async fn upload_program(
     c: &RobotConfig,
     rtde: &mut RtdeClient,
     recipes: &RtdeSetup,
     mut sensor: Sensor,
     t: Duration,
-) -> Result<(ScriptClient, Sensor), ConnectError> {
+) -> Result<(ScriptClient, Sensor, Option<PayloadCommand>), ConnectError> {
     let mut script = ScriptClient::connect(&c.robot_host, c.script_port, t)
         .await
         .map_err(client("script port"))?;
+    let payload_sent = match c.payload {
+        Some(p) => {
+            let v = recipes.version;
+            let command = PayloadCommand::for_version(v.major, v.minor);
+            script
+                .send(&script::payload_program(
+                    command,
+                    p.mass_kg,
+                    &p.cog_in_flange_m,
+                ))
+                .await
+                .map_err(client("payload script"))?;
+            tracing::info!(
+                function = command.name(),
+                mass_kg = p.mass_kg,
+                cog_in_flange_m = ?p.cog_in_flange_m,
+                "payload set on the controller"
+            );
+            Some(command)
+        }
+        None => None,
+    };
     script
         .send(&script::control_program(&c.program))
         .await
@@ -276,7 +305,7 @@ async fn upload_program(
             sensor.push(w, s.arrival);
         }
         if s.runtime_state == runtime_state::PLAYING {
-            return Ok((script, sensor));
+            return Ok((script, sensor, payload_sent));
         }
         if tokio::time::Instant::now() > deadline {
             return Err(ConnectError::ProgramNotRunning {
