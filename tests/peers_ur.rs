@@ -18,6 +18,8 @@ use std::time::{Duration, Instant};
 
 use peghole_emulator::KinematicArm;
 
+mod robot_rig;
+
 /// Standard gravity (the kinematic arm's 1 kg tool weighs this many newtons).
 const G: f64 = 9.806_65;
 
@@ -360,4 +362,89 @@ fn an_ft300_ros_style_client_parses_the_robotiq_stream_and_zeroes_it() {
         out["single_tuple_recvs"].as_u64().is_some_and(|n| n > 0),
         "{out}"
     );
+}
+
+/// `calibrate --robot --cell` sets the controller's payload after its fit; ur_rtde's
+/// `getPayload()` / `getPayloadCog()` read back exactly what the report says was sent (the
+/// emulator applies the script line and serves RTDE `payload` and `payload_cog`), and the
+/// mass is the simulated tool's within 1 % (the calibration's accuracy, cli_calibrate_robot.rs).
+#[test]
+fn ur_rtde_reads_back_the_payload_calibrate_sets() {
+    let host = "127.0.0.27";
+    let dir = tempfile::tempdir().expect("tempdir");
+    let scenario = peghole_scenario::Scenario::default();
+    let cell = robot_rig::write_cell(&scenario, dir.path());
+    let _emulator = robot_rig::start_emulator(host, 240.0, ["--sensor", "ati"]);
+    let before = run_peer("ur_rtde_payload.py", &[host], Duration::from_secs(30));
+    assert_eq!(f(&before["mass_kg"]), 0.0, "no payload before: {before}");
+    let mut args: Vec<&str> = vec![
+        "calibrate",
+        "--robot",
+        host,
+        "--ft",
+        host,
+        "--netft-tcp-port",
+        "49151",
+        "--poses",
+        "8",
+        "--lift-m",
+        "0.3",
+        "--max-speed",
+        "0.3",
+        "--max-rot-speed-deg",
+        "90",
+        "--settle-s",
+        "0.3",
+        "--measure-s",
+        "0.2",
+        "--json",
+        "--no-log",
+        "--cell",
+        cell.to_str().expect("utf-8 path"),
+    ];
+    args.extend(robot_rig::LOADED_MACHINE_LIMITS);
+    let out = Command::new(env!("CARGO_BIN_EXE_peghole"))
+        .args(&args)
+        .output()
+        .expect("calibrate runs");
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    assert!(
+        out.status.success(),
+        "calibrate failed: {stdout}\n{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let report: serde_json::Value = serde_json::from_str(&stdout).expect("calibrate --json");
+    let payload = &report["payload"];
+    assert_eq!(payload["command"], "set_target_payload", "{payload}");
+    let mass = f(&payload["mass_kg"]);
+    let truth = scenario.sim.tool.mass_kg;
+    assert!(
+        (mass - truth).abs() < 0.01 * truth,
+        "mass {mass} vs {truth}"
+    );
+    let cog: Vec<f64> = payload["cog_in_flange_m"]
+        .as_array()
+        .expect("cog")
+        .iter()
+        .map(f)
+        .collect();
+    // The emulator applies the script as it arrives; poll until the peer sees it.
+    let deadline = Instant::now() + Duration::from_secs(20);
+    loop {
+        let read = run_peer("ur_rtde_payload.py", &[host], Duration::from_secs(30));
+        let read_cog: Vec<f64> = read["cog_m"]
+            .as_array()
+            .expect("cog")
+            .iter()
+            .map(f)
+            .collect();
+        if f(&read["mass_kg"]) == mass && read_cog == cog {
+            break;
+        }
+        assert!(
+            Instant::now() < deadline,
+            "ur_rtde reads {read}, calibrate sent {payload}"
+        );
+        std::thread::sleep(Duration::from_millis(100));
+    }
 }
