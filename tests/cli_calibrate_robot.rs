@@ -66,7 +66,12 @@ fn robot_calibration_against_the_emulator_identifies_the_sensor_and_carries_the_
             .iter()
             .map(|s| (*s).to_owned()),
     );
-    for (flag, path) in [("-o", &cal), ("--samples-out", &csv), ("--log", &log)] {
+    for (flag, path) in [
+        ("-o", &cal),
+        ("--samples-out", &csv),
+        ("--log", &log),
+        ("--cell", &cell),
+    ] {
         args.push(flag.to_owned());
         args.push(path.to_str().expect("utf-8 path").to_owned());
     }
@@ -79,6 +84,20 @@ fn robot_calibration_against_the_emulator_identifies_the_sensor_and_carries_the_
     let j = json(&out);
     let stderr = String::from_utf8_lossy(&out.stderr);
     assert!(stderr.contains("pose 8 of 8"), "{stderr}");
+
+    // After the fit the controller is told the tool: the fitted mass, and the centroid carried
+    // into the flange frame, with the function the emulated 5.x controller (5.10 or later)
+    // has; the run log's `/log` says so too.
+    let payload = &j["payload"];
+    assert_eq!(payload["command"], "set_target_payload", "{payload}");
+    assert_eq!(payload["mass_kg"], j["mass_kg"], "{payload}");
+    assert!(payload["not_set_because"].is_null(), "{payload}");
+    assert!(
+        robot_rig::log_lines(&log).iter().any(
+            |l| l.contains("payload set on the controller") && l.contains("set_target_payload")
+        ),
+        "no payload line on /log"
+    );
 
     // Identified against the emulated sensor's truth.
     let scenario = Scenario::default();
@@ -152,6 +171,13 @@ fn robot_calibration_against_the_emulator_identifies_the_sensor_and_carries_the_
         .expect("runs");
     let run = json(&out);
     assert_eq!(run["success"], true, "{run}");
+    // insert --robot sets the same payload at connect, before the control program runs.
+    assert_eq!(run["payload"]["command"], "set_target_payload", "{run}");
+    assert_eq!(run["payload"]["mass_kg"], j["mass_kg"], "{run}");
+    assert_eq!(
+        run["payload"]["cog_in_flange_m"], payload["cog_in_flange_m"],
+        "{run}"
+    );
 }
 
 #[test]
@@ -180,6 +206,32 @@ fn robot_calibration_refuses_bad_drive_flags_before_connecting() {
         let stderr = String::from_utf8_lossy(&out.stderr);
         assert!(stderr.contains(needle), "{arg}: {stderr}");
     }
+}
+
+/// Without the cell there is no centre of gravity in the flange frame to tell the controller:
+/// `calibrate --robot` refuses before connecting (nothing listens on this address, so a
+/// connect attempt would fail differently) unless `--keep-payload` leaves the payload to the
+/// integrator.
+#[test]
+fn robot_calibration_without_the_cell_is_refused_before_connecting() {
+    let out = Command::cargo_bin("peghole")
+        .expect("binary")
+        .args([
+            "calibrate",
+            "--robot",
+            "127.0.0.65",
+            "--ft",
+            "127.0.0.65",
+            "--no-log",
+        ])
+        .output()
+        .expect("runs");
+    assert_eq!(out.status.code(), Some(1));
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    for needle in ["payload", "--cell", "--keep-payload"] {
+        assert!(stderr.contains(needle), "{needle:?} missing: {stderr}");
+    }
+    assert!(!stderr.contains("connecting"), "{stderr}");
 }
 
 /// `calibrate --robot` then `insert --robot` against an emulator serving `sensor`, read with
@@ -214,8 +266,10 @@ fn calibrate_and_insert_with(host: &str, sensor: &str, ft: &str, ft_extra: &[&st
     ];
     args.extend(ft_extra);
     args.extend(robot_rig::LOADED_MACHINE_LIMITS);
-    args.push("-o");
-    args.push(cal.to_str().expect("utf-8 path"));
+    for (flag, path) in [("-o", &cal), ("--cell", &cell)] {
+        args.push(flag);
+        args.push(path.to_str().expect("utf-8 path"));
+    }
     let out = Command::cargo_bin("peghole")
         .expect("binary")
         .args(&args)
@@ -322,6 +376,7 @@ fn ft_ur_on_a_controller_without_ft_raw_wrench_is_refused_saying_why() {
             "--ft",
             "ur",
             "--no-log",
+            "--keep-payload",
             "--poses",
             "8",
         ])

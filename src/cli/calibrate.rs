@@ -87,8 +87,8 @@ pub struct Args {
 
     /// With --robot: the cell as taught (`peghole teach -o cell.toml`), for the sensor's
     /// origin in the flange: after the fit the controller's payload is set from the
-    /// calibration's mass and centroid carried into the flange frame. Without it no payload
-    /// is set (the report says why): nothing physical comes from a default.
+    /// calibration's mass and centroid carried into the flange frame. Required unless
+    /// `--keep-payload`: nothing physical comes from a built-in default.
     #[arg(long, value_name = "FILE", requires = "robot")]
     pub cell: Option<PathBuf>,
 
@@ -359,10 +359,17 @@ fn run_robot(
         args.pace.pace.is_none(),
         "--pace is for simulated runs; a robot runs in real time"
     );
-    if let Some(path) = &args.cell {
-        scenario
+    match &args.cell {
+        Some(path) => scenario
             .set_cell(Scenario::load_cell(path)?)
-            .with_context(|| format!("the scenario with the cell of {}", path.display()))?;
+            .with_context(|| format!("the scenario with the cell of {}", path.display()))?,
+        // Refused before anything connects: without the cell the sensor's origin in the
+        // flange, and so the tool's centre of gravity there, would be the built-in tool's,
+        // and a real arm must not be told a made-up payload (docs/protocols.md §2.5).
+        None if !args.keep_payload => bail!(
+            "calibrate --robot sets the controller's payload after the fit and needs the cell              for the sensor's origin in the flange: pass the taught cell (`--cell cell.toml`,              from `peghole teach`), or `--keep-payload` to leave the payload to the integrator"
+        ),
+        None => {}
     }
     let log_path = crate::cli::insert::log_path(args.log.as_deref(), args.no_log, "calibrate")?;
     let mut meta = crate::cli::insert::run_meta(&scenario, "calibrate --robot", 0, None, true)?;
@@ -399,11 +406,6 @@ fn run_robot(
         let payload = if args.keep_payload {
             sources::PayloadOut::not_sent(
                 "--keep-payload: the controller keeps the payload the integrator set",
-            )
-        } else if args.cell.is_none() {
-            sources::PayloadOut::not_sent(
-                "no --cell: the sensor's origin in the flange is unknown, so the centre of \
-                 gravity in the flange frame is too (pass the taught cell to set it)",
             )
         } else {
             let cal = &report.calibration;

@@ -20,8 +20,14 @@ def main() -> int:
     if not r.isConnected():
         print("RTDEReceiveInterface did not connect", file=sys.stderr)
         return 1
-    # One package at least after the connection.
-    time.sleep(0.1)
+    # Wait, to a deadline, for a first state package (its timestamp is past the emulator's
+    # 40 s boot time, never 0) so that the values read are the controller's, not defaults.
+    deadline = time.monotonic() + 5.0
+    while r.getTimestamp() <= 0.0:
+        if time.monotonic() > deadline:
+            print("no state package within 5 s", file=sys.stderr)
+            return 1
+        time.sleep(0.01)
     out = {"mass_kg": r.getPayload(), "cog_m": list(r.getPayloadCog())}
     r.disconnect()
     print(json.dumps(out))

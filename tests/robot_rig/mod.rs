@@ -101,3 +101,15 @@ where
     assert!(line.contains("ready"), "emulator said {line:?}");
     KillOnDrop(child)
 }
+
+/// The text of every `/log` message of an MCAP file (`foxglove.Log`, protobuf: its message
+/// string is carried as plain UTF-8 bytes, so the lossy text of the record contains it).
+pub fn log_lines(path: &Path) -> Vec<String> {
+    let bytes = std::fs::read(path).expect("read the log");
+    mcap::MessageStream::new(&bytes)
+        .expect("an MCAP file")
+        .map(|m| m.expect("a readable message"))
+        .filter(|m| m.channel.topic == "/log")
+        .map(|m| String::from_utf8_lossy(&m.data).into_owned())
+        .collect()
+}

@@ -6,7 +6,7 @@ use std::time::{Duration, Instant};
 
 use nalgebra::Vector3;
 use peghole_emulator::{Emulator, EmulatorConfig, FaultPlan, KinematicArm, Ports, SensorKind};
-use peghole_robot::{CountsSource, RobotConfig, RobotPlant, SensorConfig};
+use peghole_robot::{CountsSource, Payload, PayloadCommand, RobotConfig, RobotPlant, SensorConfig};
 use peghole_robot::{Plant, PlantError};
 use peghole_spatial::Twist;
 
@@ -591,4 +591,60 @@ async fn the_plant_connects_stops_and_drops_inside_a_current_thread_runtime() {
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn the_plant_connects_stops_and_drops_inside_a_multi_thread_runtime() {
     connect_run_stop_and_drop_inside_a_runtime().await;
+}
+
+/// The payload of [`RobotConfig::payload`] is on the controller once `connect` returns (sent
+/// before the control program, so before anything moves), with the function the emulated
+/// 5.x controller has; `set_payload` changes it beside the running program, and the loop
+/// still runs.
+#[test]
+fn the_payload_is_set_at_connect_and_can_be_changed_while_the_program_runs() {
+    let e = start(FaultPlan::default());
+    let mut config = config_for(&e);
+    config.payload = Some(Payload::new(1.25, [0.001, -0.002, 0.06]).expect("a payload"));
+    let mut plant = RobotPlant::connect(config).expect("connects");
+    assert_eq!(
+        plant.payload_command(),
+        Some(PayloadCommand::SetTargetPayload)
+    );
+    poll_until(Duration::from_secs(5), "the payload is applied", || {
+        let s = e.snapshot();
+        s.payload_kg == 1.25 && s.payload_cog_m == [0.001, -0.002, 0.06]
+    });
+    let sent = plant
+        .set_payload(Payload::new(2.5, [0.0, 0.0, 0.08]).expect("a payload"))
+        .expect("sent");
+    assert_eq!(sent, PayloadCommand::SetTargetPayload);
+    poll_until(Duration::from_secs(5), "the new payload is applied", || {
+        let s = e.snapshot();
+        s.payload_kg == 2.5 && s.payload_cog_m == [0.0, 0.0, 0.08]
+    });
+    run(&mut plant, 50, &Twist::zero()).expect("the control program still runs");
+    plant.stop().expect("stop");
+}
+
+/// A mass or centre of gravity no UR tool has is refused when the payload is made, and a
+/// config carrying one (built field by field) is refused by `connect` before it sends
+/// anything.
+#[test]
+fn an_absurd_payload_is_refused() {
+    for (m, cog) in [
+        (0.0, [0.0; 3]),
+        (-1.0, [0.0; 3]),
+        (f64::NAN, [0.0; 3]),
+        (31.0, [0.0; 3]),
+        (1.0, [0.0, 0.0, 1.5]),
+        (1.0, [f64::INFINITY, 0.0, 0.0]),
+    ] {
+        assert!(Payload::new(m, cog).is_err(), "{m} kg at {cog:?}");
+    }
+    let e = start(FaultPlan::default());
+    let mut config = config_for(&e);
+    config.payload = Some(Payload {
+        mass_kg: 40.0,
+        cog_in_flange_m: [0.0; 3],
+    });
+    let err = RobotPlant::connect(config).expect_err("refused");
+    assert!(chain(&err).contains("payload mass"), "{}", chain(&err));
+    assert_eq!(e.snapshot().payload_kg, 0.0);
 }

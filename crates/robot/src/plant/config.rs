@@ -130,7 +130,7 @@ impl Payload {
                 detail: format!("payload mass {mass_kg} kg is outside (0, {MAX_PAYLOAD_KG}] kg"),
             });
         }
-        if !(distance <= MAX_PAYLOAD_COG_M) {
+        if !distance.is_finite() || distance > MAX_PAYLOAD_COG_M {
             return Err(ConnectError::InvalidConfig {
                 detail: format!(
                     "payload centre of gravity {cog_in_flange_m:?} m is farther than \
