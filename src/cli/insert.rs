@@ -15,7 +15,9 @@ use peghole_log::{LogSummary, Logger, RunMeta, SceneGeometry};
 
 use nalgebra::{Isometry3, Vector3};
 use peghole_log::LogSink;
-use peghole_robot::{CountsSource, RobotConfig, RobotPlant, SensorConfig};
+use peghole_robot::{CountsSource, PayloadCommand, RobotConfig, RobotPlant, SensorConfig};
+
+use crate::cli::calibrate_sources::{PayloadOut, payload_from};
 use peghole_scenario::run_sim_insertion;
 use peghole_scenario::{CalibSimOptions, calib_sim};
 use peghole_scenario::{CalibrationSummary, InsertSummary, LogFileSummary, Scenario};
@@ -76,6 +78,10 @@ pub struct Args {
     /// The pace of a simulated run.
     #[command(flatten)]
     pub pace: PaceArgs,
+    /// With `--robot`: do not set the controller's payload from the calibration; the
+    /// integrator has set it (the report says so).
+    #[arg(long, requires = "robot")]
+    pub keep_payload: bool,
 }
 
 /// Runs `peghole insert`.
@@ -88,7 +94,7 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
         print!("{}", scenario.to_toml()?);
         return Ok(ExitCode::SUCCESS);
     }
-    let robot = match (&args.robot, &args.ft) {
+    let mut robot = match (&args.robot, &args.ft) {
         (Some(robot), Some(ft)) => Some(robot_config(&args.ports, robot, ft)?),
         _ => None,
     };
@@ -124,6 +130,17 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
              cal.json`) and pass `--calibration cal.json`"
         ),
         (None, None) => simulated_calibration(&scenario, args.seed)?,
+    };
+    // The controller is told the tool before anything moves (set at connect), from the
+    // calibration and the cell's mounting; `--keep-payload` leaves it to the integrator.
+    let payload = match &mut robot {
+        Some(config) if !args.keep_payload => {
+            let cal = calibration.get();
+            let p = payload_from(cal, &scenario.flange_from_sensor(cal))?;
+            config.payload = Some(p);
+            Some(p)
+        }
+        _ => None,
     };
 
     let command = if robot.is_some() {
@@ -164,6 +181,12 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
 
     let stop = crate::cli::signals::StopSignals::install()?;
     let _events_to_log = crate::cli::diagnostics::attach_run_log(sinks.log.handle.clone());
+    let mut payload_out = None;
+    if robot.is_some() && args.keep_payload {
+        payload_out = Some(PayloadOut::not_sent(
+            "--keep-payload: the controller keeps the payload the integrator set",
+        ));
+    }
     let result = match live.as_ref().map(|v| v.wait(stop.flag())) {
         Some(Err(e)) => Err(e),
         _ => match &robot {
@@ -173,7 +196,13 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
                 calibration.get(),
                 &mut sinks,
                 stop.flag(),
-            ),
+            )
+            .map(|(report, diagnostics, command)| {
+                if let (Some(p), Some(command)) = (&payload, command) {
+                    payload_out = Some(PayloadOut::sent(p, command));
+                }
+                (report, diagnostics)
+            }),
             None => run_sim_insertion(
                 &scenario,
                 args.seed,
@@ -211,7 +240,10 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
         summary.as_ref(),
         args.seed,
     );
-    out.extra = live;
+    out.extra = CliExtra {
+        payload: payload_out,
+        live,
+    };
     if args.json {
         println!("{}", serde_json::to_string_pretty(&out)?);
     } else {
@@ -463,7 +495,11 @@ fn run_robot(
     calibration: &Calibration,
     sink: &mut dyn RunSink,
     interrupt: &AtomicBool,
-) -> anyhow::Result<(RunReport, Option<peghole_sim::Diagnostics>)> {
+) -> anyhow::Result<(
+    RunReport,
+    Option<peghole_sim::Diagnostics>,
+    Option<PayloadCommand>,
+)> {
     let mut plant = RobotPlant::connect(config.clone()).with_context(|| {
         format!(
             "connecting to the robot at {} and {}",
@@ -473,7 +509,7 @@ fn run_robot(
     })?;
     let setup = scenario.insertion_setup(calibration)?;
     let report = run_insertion(&mut plant, &setup, calibration, sink, Some(interrupt))?;
-    Ok((report, None))
+    Ok((report, None, plant.payload_command()))
 }
 
 /// Where the compensation came from.
@@ -615,7 +651,18 @@ pub(crate) fn run_meta(
 
 /// The `--json` output: the shared insertion summary, with the live view's fields (`live_url`,
 /// `live_clients`, `live_dropped`, `live_garbage_clients`) when `--live` ran.
-type Summary = InsertSummary<Option<LiveReport>>;
+type Summary = InsertSummary<CliExtra>;
+
+/// The fields only the CLI's summary has, flattened into it.
+#[derive(Debug, Default, serde::Serialize)]
+struct CliExtra {
+    /// What the controller was told about the tool (`--robot`); `None` in simulation.
+    payload: Option<PayloadOut>,
+    /// The live view (`live_url`, `live_clients`, `live_dropped`, `live_garbage_clients`),
+    /// with `--live`.
+    #[serde(flatten)]
+    live: Option<LiveReport>,
+}
 
 fn insert_summary(
     command: &str,
@@ -651,6 +698,9 @@ fn print_table(s: &Summary, report: &RunReport) {
             "calibration  {}: θ {:.2}°, tool {:.4} kg",
             c.source, c.mounting_angle_deg, c.mass_kg
         ),
+    }
+    if let Some(p) = &s.extra.payload {
+        println!("{}", p.line());
     }
     println!("phases");
     for p in &report.phases {
