@@ -367,7 +367,9 @@ fn run_robot(
         // flange, and so the tool's centre of gravity there, would be the built-in tool's,
         // and a real arm must not be told a made-up payload (docs/protocols.md §2.5).
         None if !args.keep_payload => bail!(
-            "calibrate --robot sets the controller's payload after the fit and needs the cell              for the sensor's origin in the flange: pass the taught cell (`--cell cell.toml`,              from `peghole teach`), or `--keep-payload` to leave the payload to the integrator"
+            "calibrate --robot sets the controller's payload after the fit and needs the cell \
+             for the sensor's origin in the flange: pass the taught cell (`--cell cell.toml`, \
+             from `peghole teach`), or `--keep-payload` to leave the payload to the integrator"
         ),
         None => {}
     }
