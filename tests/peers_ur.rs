@@ -259,6 +259,20 @@ fn ur_rtde_control_interface_drives_and_stops_the_arm() {
 }
 
 #[test]
+fn a_timed_fault_fires_for_a_ur_rtde_client() {
+    // The fault clock starts with ur_rtde's control script as with peghole's: a protective
+    // stop scheduled 0.5 s in reaches RTDEReceiveInterface.
+    let _e = emulate_kinematic("127.0.0.29", "18029", &["--protective-stop-after-s", "0.5"]);
+    let out = run_peer(
+        "ur_rtde_timed_fault.py",
+        &["127.0.0.29"],
+        Duration::from_secs(60),
+    );
+    assert_eq!(out["protective_stopped"], true, "{out}");
+    assert_eq!(out["safety_mode"], 3, "PROTECTIVE_STOP: {out}");
+}
+
+#[test]
 fn urx_reads_the_secondary_state_and_drives_the_arm() {
     let _e = emulate_kinematic("127.0.0.25", "18025", &[]);
     let out = run_peer("urx_secondary.py", &["127.0.0.25"], Duration::from_secs(60));

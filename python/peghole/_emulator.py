@@ -40,7 +40,8 @@ class Emulator:
     names: ``ft_drop_prob``, ``ft_corrupt_prob`` (0..1 per sample), ``ft_delay_ms``,
     ``ft_stall_after_s``, ``ft_saturate_after_s``, ``rtde_stall_after_s``, ``rtde_stall_ms``
     (2..10000), ``rtde_stall_every_s``, ``rtde_close_after_s``, ``protective_stop_after_s``
-    (times from the start of the control program). ``cb3=True`` impersonates a CB3 (125 Hz);
+    (times from the start of the first control program: peghole's, or the ``rtde_control``
+    script ur_rtde's ``RTDEControlInterface`` uploads). ``cb3=True`` impersonates a CB3 (125 Hz);
     ``controller_version="5.8.0"`` sets the reported version.
 
     A port already in use raises ``OSError`` naming the service and the address; a bad setting

@@ -122,3 +122,20 @@ def test_fault_injection_drops_the_sensor_stream():
         host, port = emu.addresses["netft_rdt"]
         assert rdt_records(host, port, 1.0) == 0
     assert not emu.running
+
+
+def test_timed_faults_fire_for_a_ur_rtde_client():
+    # The fault clock starts with the first control program: ur_rtde's own script counts, as
+    # peghole's does. A protective stop 0.3 s after RTDEControlInterface uploads it. (Not
+    # rtde_close_after_s here: ur_rtde 1.6.5 can crash the process when its connection closes
+    # while RTDEControlInterface is still being constructed.)
+    with start_emulator(kinematic=True, protective_stop_after_s=0.3) as emu:
+        c = rtde_control.RTDEControlInterface(emu.host)
+        r = rtde_receive.RTDEReceiveInterface(emu.host)
+        try:
+            wait_until(r.isProtectiveStopped)
+            assert r.getSafetyMode() == 3  # PROTECTIVE_STOP
+            assert emu.state()["safety_mode"] == 3
+        finally:
+            c.disconnect()
+            r.disconnect()

@@ -55,7 +55,8 @@ pub struct Controller {
     twist_cmd: [f64; 6],
     accel: f64,
     safety_mode: SafetyMode,
-    /// When peghole's program first started, controller time s (the fault plan's clock).
+    /// When the first control program (peghole's, or ur_rtde's `rtde_control` script)
+    /// started, controller time s (the fault plan's clock).
     first_program_start_s: Option<f64>,
     /// Scripts received, for logs and tests.
     pub scripts_received: u64,
@@ -111,8 +112,8 @@ pub struct Snapshot {
     pub robot_status_bits: u32,
     /// `speed_scaling`.
     pub speed_scaling: f64,
-    /// Seconds since peghole's control program first started (`None` before): the clock of
-    /// scheduled faults.
+    /// Seconds since the first control program (peghole's or ur_rtde's) started (`None`
+    /// before): the clock of scheduled faults.
     pub run_elapsed_s: Option<f64>,
     /// Whether an injected RTDE stall holds this cycle's package back (set by the ticker).
     pub rtde_stalled: bool,
@@ -216,6 +217,9 @@ impl Controller {
             Ok(Program::RtdeControl) => {
                 tracing::info!("emulator: ur_rtde control program started (register handshake)");
                 self.stop_program("replaced by a new program");
+                // ur_rtde's control script is a control program like peghole's: the fault
+                // plan's clock starts with it, or a ur_rtde client would never see a timed fault.
+                self.first_program_start_s.get_or_insert(now);
                 let program = UrRtdeControl::start();
                 self.output_int[0] = program.answer();
                 self.running = Some(Running::UrRtde(program));
@@ -651,6 +655,33 @@ mod tests {
         );
         c.dashboard(&DashboardCommand::UnlockProtectiveStop);
         assert_eq!(c.snapshot().safety_mode, 1);
+    }
+
+    #[test]
+    fn the_fault_clock_starts_with_the_first_control_program_peghole_or_ur_rtde() {
+        // ur_rtde's script starts it as peghole's does (timed faults fire for either client);
+        // a one-line speedl does not, and a later program does not restart it.
+        for first in [
+            script::control_program(&ControlProgramParams::default()),
+            "def rtde_control():\nend\n".to_owned(),
+        ] {
+            let mut c = controller();
+            c.load_script(&script::speedl_line(&[0.0; 6], 1.0, 0.01));
+            c.tick();
+            assert_eq!(
+                c.snapshot().run_elapsed_s,
+                None,
+                "speedl is no control program"
+            );
+            c.load_script(&first);
+            assert_eq!(c.snapshot().run_elapsed_s, Some(0.0), "{first}");
+            for _ in 0..10 {
+                c.tick();
+            }
+            c.load_script("def rtde_control():\nend\n");
+            let t = c.snapshot().run_elapsed_s.expect("clock runs");
+            assert!((t - 10.0 * c.period_s()).abs() < 1e-9, "{t}");
+        }
     }
 
     #[test]

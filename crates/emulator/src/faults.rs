@@ -1,7 +1,8 @@
 //! Fault injection: what a test asks the emulator to break, and when.
 //!
-//! A [`FaultPlan`] schedules faults in seconds of the run (from the start of peghole's
-//! control program); the controller ticker flips the matching [`FaultSwitches`] as the run's
+//! A [`FaultPlan`] schedules faults in seconds of the run: from the start of the first control
+//! program, peghole's or ur_rtde's `rtde_control` script (a one-line `speedl`, or a program the
+//! emulator does not interpret, does not start the clock); the controller ticker flips the matching [`FaultSwitches`] as the run's
 //! clock passes each time, and the servers read the switches on every package or datagram.
 //! A test may also flip the switches itself at a moment of its choosing
 //! ([`crate::Emulator::faults`]). Random faults (drops, corrupt records) draw from a
@@ -13,7 +14,8 @@ use std::time::Duration;
 use crate::netft_server::SplitMix64;
 use crate::ticker::Ticker;
 
-/// Faults to inject. Times are seconds after peghole's control program first starts.
+/// Faults to inject. Times are seconds after the first control program (peghole's or
+/// ur_rtde's) starts.
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
 pub struct FaultPlan {
     /// Probability of dropping each F/T datagram.
