@@ -68,6 +68,23 @@ pub(crate) struct BoreProfile {
     flat: Vec<bool>,
     /// The convex edges of the block that a peg can touch: circles (radius, z).
     edges: Vec<(f64, f64)>,
+    /// Segment i's end points and their differences, precomputed from `vertices`: the
+    /// distance query runs for every sample of every circle in every step, and the wrap-around
+    /// index and the differences are the same each time (the same numbers, so the same bits).
+    segments: Vec<Segment>,
+}
+
+/// Segment i of the profile, from vertex i to vertex i + 1 (wrapping).
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct Segment {
+    a: (f64, f64),
+    b: (f64, f64),
+    /// `b − a`.
+    e: (f64, f64),
+    /// `|b − a|²`.
+    len2: f64,
+    /// Index of vertex b.
+    next: usize,
 }
 
 /// A point's signed distance to the block (> 0 outside), the outward normal of the block at
@@ -117,11 +134,26 @@ impl BoreProfile {
             }
             flat[i] = a.1 == b.1;
         }
+        let segments = (0..n)
+            .map(|i| {
+                let next = (i + 1) % n;
+                let (a, b) = (vertices[i], vertices[next]);
+                let e = (b.0 - a.0, b.1 - a.1);
+                Segment {
+                    a,
+                    b,
+                    e,
+                    len2: e.0 * e.0 + e.1 * e.1,
+                    next,
+                }
+            })
+            .collect();
         Self {
             vertices,
             surface,
             flat,
             edges,
+            segments,
         }
     }
 
@@ -142,13 +174,11 @@ impl BoreProfile {
         let mut best_flat = false;
         let mut best_segment_normal = None;
         let inside = self.is_inside(rho, z);
-        for i in 0..n {
-            let (a, b) = (self.vertices[i], self.vertices[(i + 1) % n]);
+        for (i, seg) in self.segments.iter().enumerate() {
             if !self.surface[i] {
                 continue;
             }
-            let (ex, ez) = (b.0 - a.0, b.1 - a.1);
-            let len2 = ex * ex + ez * ez;
+            let (a, (ex, ez), len2) = (seg.a, seg.e, seg.len2);
             let t = (((rho - a.0) * ex + (z - a.1) * ez) / len2).clamp(0.0, 1.0);
             let q = (a.0 + t * ex, a.1 + t * ez);
             let d2 = (rho - q.0).powi(2) + (z - q.1).powi(2);
@@ -164,7 +194,7 @@ impl BoreProfile {
                     let len = len2.sqrt();
                     best_segment_normal = Some((ez / len, -ex / len));
                 } else {
-                    let v = if t <= 0.0 { i } else { (i + 1) % n };
+                    let v = if t <= 0.0 { i } else { seg.next };
                     best_feature = (n + v) as u32;
                     best_flat = false;
                     best_segment_normal = None;
@@ -222,10 +252,8 @@ impl BoreProfile {
     /// Crossing-number test of (ρ, z) against the polygon (the axis segment counts: it closes
     /// the polygon).
     fn is_inside(&self, rho: f64, z: f64) -> bool {
-        let n = self.vertices.len();
         let mut inside = false;
-        for i in 0..n {
-            let (a, b) = (self.vertices[i], self.vertices[(i + 1) % n]);
+        for &Segment { a, b, .. } in &self.segments {
             if (a.1 > z) != (b.1 > z) {
                 let x = a.0 + (z - a.1) * (b.0 - a.0) / (b.1 - a.1);
                 if rho < x {
