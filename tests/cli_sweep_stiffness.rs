@@ -42,7 +42,10 @@ fn a_sweep_across_wrist_stiffness_inserts_and_measures_each_wrist() {
         // on the flat, the wrist itself.
         if let Some(k) = r["measured_stiffness_n_per_m"].as_f64() {
             let ratio = k / wrist;
-            assert!((0.7..=1.15).contains(&ratio), "measured {k} for {wrist}: {r:#}");
+            assert!(
+                (0.7..=1.15).contains(&ratio),
+                "measured {k} for {wrist}: {r:#}"
+            );
         }
     }
     let bands: Vec<&serde_json::Value> = j["bands"]
@@ -52,6 +55,9 @@ fn a_sweep_across_wrist_stiffness_inserts_and_measures_each_wrist() {
         .filter(|b| b["variable"] == "stiffness")
         .collect();
     assert_eq!(bands.len(), 5, "half-decade bands 5e3…2e5: {bands:?}");
-    let counted: u64 = bands.iter().map(|b| b["runs"].as_u64().expect("runs")).sum();
+    let counted: u64 = bands
+        .iter()
+        .map(|b| b["runs"].as_u64().expect("runs"))
+        .sum();
     assert_eq!(counted, 24);
 }

@@ -283,6 +283,7 @@ fn randomization(
             tilt_max_deg,
             friction_min: friction.0,
             friction_max: friction.1,
+            stiffness_n_per_m: None,
         },
         stiffness_scale,
     })

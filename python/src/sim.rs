@@ -223,6 +223,7 @@ fn sweep_json(
         tilt_max_deg,
         friction_min,
         friction_max,
+        stiffness_n_per_m: None,
     };
     let base = scenario.inner.clone();
     py.detach(move || {

@@ -446,13 +446,17 @@ mod tests {
             let rot = checked * config.rotational_stiffness_per_linear_m2;
             assert!((cs.rotational_checked_nm_per_rad / rot - 1.0).abs() < 1e-6);
             let paper = peghole_admittance::Gains::paper().damping();
-            for i in 0..6 {
+            for (i, ((&d, &b), margin)) in cs
+                .damping
+                .iter()
+                .zip(&paper)
+                .zip(&cs.phase_margin_deg)
+                .enumerate()
+            {
                 // Never below the configured damping; raised exactly as far as 45° needs.
-                assert!(cs.damping[i] >= paper[i], "{k}: {:?}", cs.damping);
-                match cs.phase_margin_deg[i] {
-                    Some(p) if cs.damping[i] > paper[i] => {
-                        assert!((p - 45.0).abs() < 0.01, "{k} {i}: {p}")
-                    }
+                assert!(d >= b, "{k}: {:?}", cs.damping);
+                match *margin {
+                    Some(p) if d > b => assert!((p - 45.0).abs() < 0.01, "{k} {i}: {p}"),
                     Some(p) => assert!(p >= 45.0 - 1e-6, "{k} {i}: {p}"),
                     None => {}
                 }
