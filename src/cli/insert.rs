@@ -53,6 +53,11 @@ pub struct Args {
     /// Seed of the simulated sensor noise.
     #[arg(long, default_value_t = 0)]
     pub seed: u64,
+    /// Seed of the simulated calibration's sensor noise (default: `--seed`). A sweep
+    /// calibrates once with its base seed: `peghole sweep --print-run` gives the value that
+    /// replays one of its runs exactly.
+    #[arg(long, value_name = "SEED", conflicts_with = "calibration")]
+    pub calibration_seed: Option<u64>,
     /// Print a JSON summary instead of the table.
     #[arg(long)]
     pub json: bool,
@@ -129,7 +134,9 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
              `peghole calibrate --plan 24` with `peghole calibrate --samples FILE.csv -o \
              cal.json`) and pass `--calibration cal.json`"
         ),
-        (None, None) => simulated_calibration(&scenario, args.seed)?,
+        (None, None) => {
+            simulated_calibration(&scenario, args.calibration_seed.unwrap_or(args.seed))?
+        }
     };
     // The controller is told the tool before anything moves (set at connect), from the
     // calibration and the cell's mounting; `--keep-payload` leaves it to the integrator.
@@ -686,6 +693,47 @@ fn insert_summary(
     InsertSummary::new(command, r, truth, calibration, log, seed)
 }
 
+/// The stiffness and gains lines of the table (docs/stiffness.md, "Reading a report").
+fn print_stiffness(cs: &peghole_task::ContactStiffness) {
+    let normal = match cs.normal_rejected {
+        None => format!(
+            "{:.3e} N/m (R² {:.3}, {} samples)",
+            cs.normal.stiffness, cs.normal.r_squared, cs.normal.samples
+        ),
+        Some(why) => format!(
+            "not usable ({why}, {} samples): the worst case's gains",
+            cs.normal.samples
+        ),
+    };
+    let rotation = match cs.rotational_rejected {
+        None => format!(
+            "{:.3e} N·m/rad (R² {:.3}, {} samples)",
+            cs.rotational.stiffness, cs.rotational.r_squared, cs.rotational.samples
+        ),
+        Some(why) => format!("not measured ({why}, {} samples)", cs.rotational.samples),
+    };
+    println!("stiffness    {normal}; rotation {rotation}");
+    let d = &cs.damping;
+    let pm = cs
+        .phase_margin_deg
+        .iter()
+        .map(|p| p.map_or("∞".to_owned(), |p| format!("{p:.0}°")))
+        .collect::<Vec<_>>()
+        .join(" ");
+    println!(
+        "gains        damping [{:.0} {:.0} {:.0}] N·s/m [{:.2} {:.2} {:.2}] N·m·s/rad \
+         against {:.3e} N/m, {:.3e} N·m/rad; phase margins {pm}",
+        d[0],
+        d[1],
+        d[2],
+        d[3],
+        d[4],
+        d[5],
+        cs.normal_checked_n_per_m,
+        cs.rotational_checked_nm_per_rad
+    );
+}
+
 fn print_table(s: &Summary, report: &RunReport) {
     println!("peghole {} (seed {})", s.command, s.seed);
     let c = &s.calibration;
@@ -728,6 +776,9 @@ fn print_table(s: &Summary, report: &RunReport) {
     }
     if s.search_time_s > 0.0 {
         println!("search       {:.2} s", s.search_time_s);
+    }
+    if let Some(cs) = &s.contact_stiffness {
+        print_stiffness(cs);
     }
     let outcome = s.outcome.replace('_', " ").to_uppercase();
     match &s.failure {

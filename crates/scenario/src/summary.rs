@@ -11,7 +11,7 @@ use std::path::PathBuf;
 use peghole_ft_calib::Calibration;
 use peghole_sim::Diagnostics;
 use peghole_spatial::pose_array;
-use peghole_task::{PhaseSpan, RunReport};
+use peghole_task::{ContactStiffness, PhaseSpan, RunReport};
 use serde::Serialize;
 
 use crate::SimCalibration;
@@ -73,6 +73,23 @@ pub struct InsertSummary<Extra: Serialize = ()> {
     pub extra: Extra,
     /// Bit pattern of the final flange pose `[x, y, z, qx, qy, qz, qw]`, for determinism checks.
     pub final_pose_bits: [u64; 7],
+    /// The normal contact stiffness measured at the first touch, N/m (`None`: no contact, or
+    /// a fit that was not usable; `contact_stiffness.normal_rejected` says why).
+    pub contact_stiffness_n_per_m: Option<f64>,
+    /// `R²` of that fit (`None` with no contact or a non-finite fit).
+    pub contact_stiffness_r2: Option<f64>,
+    /// Samples in that fit.
+    pub contact_stiffness_samples: Option<usize>,
+    /// The rotational contact stiffness measured after the first touch, N·m/rad (`None`: not
+    /// measured, `contact_stiffness.rotational_rejected` says why).
+    pub contact_rotational_stiffness_nm_per_rad: Option<f64>,
+    /// `R²` of that fit.
+    pub contact_rotational_stiffness_r2: Option<f64>,
+    /// Samples in that fit.
+    pub contact_rotational_stiffness_samples: Option<usize>,
+    /// Both fits, the stiffness the margins were checked against, the damping per axis at the
+    /// contact and after the rotational probe, and each axis's phase margin.
+    pub contact_stiffness: Option<ContactStiffness>,
 }
 
 /// Which calibration compensated the run, and (when simulated) how close it came to the truth.
@@ -141,6 +158,8 @@ impl<Extra: Serialize + Default> InsertSummary<Extra> {
         log: Option<LogFileSummary>,
         seed: u64,
     ) -> Self {
+        let cs = r.contact_stiffness.as_ref();
+        let finite = |v: Option<f64>| v.filter(|v| v.is_finite());
         Self {
             command: command.to_owned(),
             success: r.success,
@@ -167,6 +186,17 @@ impl<Extra: Serialize + Default> InsertSummary<Extra> {
             log,
             extra: Extra::default(),
             final_pose_bits: pose_array(&r.final_base_from_flange).map(f64::to_bits),
+            contact_stiffness_n_per_m: cs
+                .filter(|c| c.normal_rejected.is_none())
+                .map(|c| c.normal.stiffness),
+            contact_stiffness_r2: finite(cs.map(|c| c.normal.r_squared)),
+            contact_stiffness_samples: cs.map(|c| c.normal.samples),
+            contact_rotational_stiffness_nm_per_rad: cs
+                .filter(|c| c.rotational_rejected.is_none())
+                .map(|c| c.rotational.stiffness),
+            contact_rotational_stiffness_r2: finite(cs.map(|c| c.rotational.r_squared)),
+            contact_rotational_stiffness_samples: cs.map(|c| c.rotational.samples),
+            contact_stiffness: cs.cloned(),
         }
     }
 }

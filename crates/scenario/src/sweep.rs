@@ -28,6 +28,10 @@ pub struct SweepRanges {
     pub friction_min: f64,
     /// Largest friction coefficient (uniform).
     pub friction_max: f64,
+    /// Smallest and largest wrist stiffness, N/m: each run draws the simulated wrist's linear
+    /// stiffness log-uniformly between them (its angular stiffness scaled by the same factor,
+    /// its damping kept); `None`: the base scenario's wrist.
+    pub stiffness_n_per_m: Option<[f64; 2]>,
 }
 
 /// The values one run drew.
@@ -39,11 +43,14 @@ pub struct SweepDraw {
     pub tilt_rad: f64,
     /// Friction coefficient.
     pub friction: f64,
+    /// The wrist's linear stiffness, N/m, when the sweep draws it.
+    pub wrist_stiffness_n_per_m: Option<f64>,
 }
 
 impl SweepRanges {
     /// The scenario of the run seeded `seed`: `base` with its initial errors and friction
-    /// replaced by the draws of a ChaCha8 generator seeded `seed`.
+    /// replaced by the draws of a ChaCha8 generator seeded `seed` (the wrist stiffness drawn
+    /// last, so a sweep without it draws what it always drew).
     pub fn draw(&self, base: &Scenario, seed: u64) -> (Scenario, SweepDraw) {
         let mut rng = ChaCha8Rng::seed_from_u64(seed);
         let tau = std::f64::consts::TAU;
@@ -62,10 +69,21 @@ impl SweepRanges {
         scenario.sim.initial.tilt_rad = tilt;
         scenario.sim.initial.tilt_axis_azimuth_rad = tilt_azimuth;
         scenario.sim.contact.friction = friction;
+        let wrist_stiffness_n_per_m = self.stiffness_n_per_m.map(|[lo, hi]| {
+            let k = (lo.ln() + (hi.ln() - lo.ln()) * rng.random::<f64>()).exp();
+            let wrist = &mut scenario.sim.wrist;
+            let scale = k / base.sim.wrist.linear_stiffness_n_per_m[2];
+            wrist.linear_stiffness_n_per_m = [k; 3];
+            for a in &mut wrist.angular_stiffness_n_m_per_rad {
+                *a *= scale;
+            }
+            k
+        });
         let draw = SweepDraw {
             lateral_error_m: lateral,
             tilt_rad: tilt,
             friction,
+            wrist_stiffness_n_per_m,
         };
         (scenario, draw)
     }
@@ -86,7 +104,7 @@ pub struct SweepRun {
     pub friction: f64,
     /// Whether the peg reached the target depth.
     pub success: bool,
-    /// inserted, hole_not_found, jammed, wedged, over_force_abort, fault.
+    /// inserted, hole_not_found, jammed, wedged, over_force_abort, unstable_contact, fault.
     pub outcome: String,
     /// Why the run failed, if it did.
     pub failure: Option<String>,
@@ -100,6 +118,13 @@ pub struct SweepRun {
     pub sim_time_s: f64,
     /// The only field that depends on the machine: not part of the summary.
     pub wall_time_s: f64,
+    /// The drawn wrist stiffness, N/m (absent unless the sweep draws it).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub wrist_stiffness_n_per_m: Option<f64>,
+    /// The normal contact stiffness the run measured at its first touch, N/m (absent: no
+    /// contact, or a fit that was not usable).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub measured_stiffness_n_per_m: Option<f64>,
 }
 
 /// A sweep run that could not run to an outcome.
@@ -148,6 +173,12 @@ pub fn sweep_run(
         search_time_s: r.search_time_s,
         sim_time_s: r.plant_time_s,
         wall_time_s: r.wall_time_s,
+        wrist_stiffness_n_per_m: draw.wrist_stiffness_n_per_m,
+        measured_stiffness_n_per_m: r
+            .contact_stiffness
+            .as_ref()
+            .filter(|c| c.normal_rejected.is_none())
+            .map(|c| c.normal.stiffness),
     })
 }
 
@@ -339,6 +370,35 @@ fn bands(runs: &[SweepRun], base: &Scenario) -> Vec<Band> {
         (0.3..0.4).contains(&r.friction)
     });
     band("friction", "≥ 0.4".to_owned(), &|r| r.friction >= 0.4);
+    // Half-decade bands of the drawn wrist stiffness (only when the sweep drew it): edges at
+    // 1, 2, 5 × 10ⁿ N/m, those that hold none of the runs' range left out.
+    let drawn: Vec<f64> = runs
+        .iter()
+        .filter_map(|r| r.wrist_stiffness_n_per_m)
+        .collect();
+    if let (Some(lo), Some(hi)) = (
+        drawn.iter().copied().reduce(f64::min),
+        drawn.iter().copied().reduce(f64::max),
+    ) {
+        let mut edges = Vec::new();
+        let mut decade = 10f64.powi(lo.log10().floor() as i32);
+        while decade <= hi {
+            for m in [1.0, 2.0, 5.0] {
+                edges.push(m * decade);
+            }
+            decade *= 10.0;
+        }
+        edges.push(decade);
+        for pair in edges.windows(2) {
+            let (a, b) = (pair[0], pair[1]);
+            if b <= lo || a > hi {
+                continue;
+            }
+            band("stiffness", format!("{a:.0e}–{b:.0e} N/m"), &|r| {
+                r.wrist_stiffness_n_per_m.is_some_and(|k| k >= a && k < b)
+            });
+        }
+    }
     out
 }
 
@@ -352,6 +412,7 @@ mod tests {
             tilt_max_deg: 3.0,
             friction_min: 0.2,
             friction_max: 0.5,
+            stiffness_n_per_m: None,
         }
     }
 
@@ -391,6 +452,8 @@ mod tests {
             search_time_s,
             sim_time_s: 1.0,
             wall_time_s: 0.1,
+            wrist_stiffness_n_per_m: None,
+            measured_stiffness_n_per_m: None,
         }
     }
 

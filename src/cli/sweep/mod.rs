@@ -71,6 +71,19 @@ pub struct Args {
     /// Largest friction coefficient (uniform).
     #[arg(long, default_value_t = 0.5)]
     pub friction_max: f64,
+    /// Smallest wrist stiffness, N/m: with `--stiffness-max`, each run draws the simulated
+    /// wrist's linear stiffness log-uniformly between the two (its angular stiffness scaled by
+    /// the same factor, its damping kept) and the summary reports success per half-decade.
+    #[arg(long, value_name = "N/m", requires = "stiffness_max")]
+    pub stiffness_min: Option<f64>,
+    /// Largest wrist stiffness, N/m (see `--stiffness-min`).
+    #[arg(long, value_name = "N/m", requires = "stiffness_min")]
+    pub stiffness_max: Option<f64>,
+    /// Print the scenario run I of this sweep draws (a valid scenario file, whose first
+    /// comment line gives the `peghole insert` command that replays the run exactly) and exit:
+    /// a failure in a sweep's table can be rerun, logged and plotted on its own.
+    #[arg(long, value_name = "I", conflicts_with_all = ["shard", "out", "json"])]
+    pub print_run: Option<u64>,
     /// Run only shard K of N: the runs whose index is K−1 modulo N (K counts from 1). `auto`
     /// takes K and N from a Slurm job array or a Kubernetes Indexed Job (docs/cluster.md).
     /// Needs `--out`; `peghole sweep merge` combines the shards' files.
@@ -131,6 +144,44 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
             args.friction_max
         );
     }
+    let stiffness_n_per_m = match (args.stiffness_min, args.stiffness_max) {
+        (Some(lo), Some(hi)) => {
+            for (flag, value) in [("--stiffness-min", lo), ("--stiffness-max", hi)] {
+                if !(value.is_finite() && value > 0.0 && value <= 1e9) {
+                    bail!("{flag} must be finite and in (0, 1e9] N/m, got {value}");
+                }
+            }
+            if lo > hi {
+                bail!("--stiffness-min {lo} is larger than --stiffness-max {hi}");
+            }
+            Some([lo, hi])
+        }
+        _ => None,
+    };
+    let ranges = SweepRanges {
+        lateral_max_mm: args.lateral_max_mm,
+        tilt_max_deg: args.tilt_max_deg,
+        friction_min: args.friction_min,
+        friction_max: args.friction_max,
+        stiffness_n_per_m,
+    };
+    if let Some(index) = args.print_run {
+        let base = match &args.scenario {
+            Some(path) => Scenario::load(path)?,
+            None => Scenario::default(),
+        };
+        let seed = args.seed.checked_add(index).ok_or_else(|| {
+            anyhow::anyhow!("--seed {} + --print-run {index} overflows", args.seed)
+        })?;
+        let (scenario, _) = ranges.draw(&base, seed);
+        println!(
+            "# run {index} of `peghole sweep --seed {base_seed}`: replay with \
+             `peghole insert --sim --scenario FILE --seed {seed} --calibration-seed {base_seed}`",
+            base_seed = args.seed
+        );
+        print!("{}", scenario.to_toml()?);
+        return Ok(ExitCode::SUCCESS);
+    }
     let (shard, shard_source) = match args.shard {
         None => (Shard::WHOLE, None),
         Some(ShardArg::Explicit(shard)) => (shard, None),
@@ -157,6 +208,8 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
         tilt_max_deg: args.tilt_max_deg,
         friction_min: args.friction_min,
         friction_max: args.friction_max,
+        stiffness_min_n_per_m: args.stiffness_min,
+        stiffness_max_n_per_m: args.stiffness_max,
         scenario_toml: base.to_toml()?,
     };
     // Opened before any work, so a bad path fails at once, not after the runs.
@@ -191,12 +244,6 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
             .unwrap_or_else(|_| ProgressStyle::default_bar()),
     );
     let started = std::time::Instant::now();
-    let ranges = SweepRanges {
-        lateral_max_mm: args.lateral_max_mm,
-        tilt_max_deg: args.tilt_max_deg,
-        friction_min: args.friction_min,
-        friction_max: args.friction_max,
-    };
     let results: Vec<anyhow::Result<RunResult>> = indices
         .par_iter()
         .map(|&index| {

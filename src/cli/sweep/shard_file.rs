@@ -33,6 +33,12 @@ pub(super) struct SweepIdentity {
     pub(super) tilt_max_deg: f64,
     pub(super) friction_min: f64,
     pub(super) friction_max: f64,
+    /// `--stiffness-min`, N/m (`None`: the scenario's wrist, not drawn).
+    #[serde(default)]
+    pub(super) stiffness_min_n_per_m: Option<f64>,
+    /// `--stiffness-max`, N/m.
+    #[serde(default)]
+    pub(super) stiffness_max_n_per_m: Option<f64>,
     /// The effective base scenario, as `insert --print-scenario` writes it.
     pub(super) scenario_toml: String,
 }
@@ -84,6 +90,17 @@ impl SweepIdentity {
             "--friction-max",
             self.friction_max.to_string(),
             other.friction_max.to_string(),
+        );
+        let opt = |v: Option<f64>| v.map_or("none".to_owned(), |v| v.to_string());
+        field(
+            "--stiffness-min",
+            opt(self.stiffness_min_n_per_m),
+            opt(other.stiffness_min_n_per_m),
+        );
+        field(
+            "--stiffness-max",
+            opt(self.stiffness_max_n_per_m),
+            opt(other.stiffness_max_n_per_m),
         );
         if self.scenario_toml != other.scenario_toml {
             out.push("the base scenario (--scenario) differs".to_owned());

@@ -77,6 +77,11 @@ pub struct TaskConfig {
     /// compression as insertion. 2 mm covers a fixture's tolerance stack and a hand-taught
     /// entry; more is a cell geometry error.
     pub entry_tolerance_m: f64,
+    /// Speed at which the tip moves toward the hole when the moment about it says the peg's
+    /// face rests on the rim (see the orientation adjustment in docs/stiffness.md), m/s; 0
+    /// turns it off. 2 mm/s: the move is a fraction of a millimetre to the chamfer, and slow
+    /// enough that the admittance keeps the axial force while the face slides.
+    pub steer_speed_m_per_s: f64,
     /// Radius of the hole search around the point where the tip met the surface, m; 0 turns
     /// the search off. 3 mm: a few times the error of a hand-taught hole.
     pub search_radius_m: f64,
@@ -111,6 +116,54 @@ pub struct TaskConfig {
     pub verify_travel_m: f64,
     /// Sideways speed of that check, m/s. 2 mm/s.
     pub verify_speed_m_per_s: f64,
+    /// The phase margin every axis of the contact loop must keep, degrees, in [0, 90). 45°: the
+    /// usual design margin (a step response with little overshoot); the damping is raised until
+    /// each axis has it against the stiffness below (docs/stiffness.md). 0 keeps the configured
+    /// gains whatever the contact (the paper's fixed gains): the stiffness is still measured
+    /// and each axis's margin reported.
+    pub min_phase_margin_deg: f64,
+    /// The stiffest contact the first touch must be stable against, N/m, before any has been
+    /// measured: the gains the controller takes over with are chosen for it. 3·10⁵ N/m covers
+    /// the 5·10³–2·10⁵ N/m range docs/stiffness.md measures with 50 % to spare; a stiffer
+    /// cell (a rigid peg in a metal fixture on a stiff arm) should say so here.
+    pub worst_case_stiffness_n_per_m: f64,
+    /// The same for rotation about the tip, N·m/rad. 1200 N·m/rad: the simulator's
+    /// 20 N·m/rad wrist scaled like its 5·10³ N/m linear one to 3·10⁵ N/m.
+    pub worst_case_rotational_stiffness_nm_per_rad: f64,
+    /// The measured stiffness is multiplied by this before the margin check, in [1, 100]. 1.5:
+    /// the fit reads the stiffness along the contact normal at the first touch; the rest covers
+    /// a contact that stiffens as it closes and a wrist stiffer across its axis than along it.
+    pub stiffness_safety_factor: f64,
+    /// The rotational axes are checked against the normal stiffness (× the safety factor) times
+    /// this, m² (N·m/rad per N/m), unless the rotational probe measures more. 0.004 m²: a
+    /// compliance about 63 mm from the tip, the ratio of the simulator's built-in wrist
+    /// (20 N·m/rad beside 5·10³ N/m); a cell whose rotation is stiffer than that relative to its
+    /// translation should raise it.
+    pub rotational_stiffness_per_linear_m2: f64,
+    /// Largest damping the margin check may give a linear axis, N·s/m. 2·10⁴: the free
+    /// insertion speed `F_d/B` is then still 0.5 mm/s with the paper's 10 N, above the jam
+    /// detector's 0.25 mm/s. A contact needing more ends the run as `unstable_contact`.
+    pub max_damping_n_s_per_m: f64,
+    /// Largest damping the margin check may give a rotational axis, N·m·s/rad. 200.
+    pub max_rotational_damping_nm_s_per_rad: f64,
+    /// The robot's velocity-loop lag `T_R` the margin check assumes, s. 8 ms: a UR `speedl`
+    /// step response's time constant, as the simulator's `[sim.robot]` default; measure a real
+    /// arm's (docs/stiffness.md).
+    pub robot_lag_s: f64,
+    /// The robot's delay `T_d` from a command to motion the margin check assumes, s, before the
+    /// sensor's measured reading age and half a control period are added. 4 ms.
+    pub robot_delay_s: f64,
+    /// How long after the contact the rotational stiffness is measured, s (less than
+    /// `force_ramp_s`): the probe fits the tip torque against the flange's rotation while `F_d`
+    /// ramps up; a stiffer rotation than assumed raises the rotational damping. 0.2 s.
+    pub stiffness_probe_s: f64,
+    /// A stiffness fit from fewer samples than this is not used (the worst case is), ≥ 3. 6:
+    /// the loading branch into a 2·10⁵ N/m contact at 5 mm/s, from a sixth of the contact
+    /// threshold to the confirmed contact (the detector's 10 ms filter and 3 cycles), lasts
+    /// about 15 cycles at 1 kHz and 7 at 500 Hz.
+    pub stiffness_min_samples: u32,
+    /// A stiffness fit with `R²` below this is not used (the worst case is), in [0, 1]. 0.9.
+    pub stiffness_min_r2: f64,
 }
 
 impl Default for TaskConfig {
@@ -132,6 +185,7 @@ impl Default for TaskConfig {
             jam_min_progress_m: 0.0005,
             timeout_s: 60.0,
             entry_tolerance_m: 0.002,
+            steer_speed_m_per_s: 0.002,
             search_radius_m: 0.003,
             search_pitch_m: 0.0001,
             search_speed_m_per_s: 0.013,
@@ -140,6 +194,18 @@ impl Default for TaskConfig {
             search_drop_m: 0.0003,
             verify_travel_m: 0.002,
             verify_speed_m_per_s: 0.002,
+            min_phase_margin_deg: 45.0,
+            worst_case_stiffness_n_per_m: 3.0e5,
+            worst_case_rotational_stiffness_nm_per_rad: 1200.0,
+            stiffness_safety_factor: 1.5,
+            rotational_stiffness_per_linear_m2: 0.004,
+            max_damping_n_s_per_m: 2.0e4,
+            max_rotational_damping_nm_s_per_rad: 200.0,
+            robot_lag_s: 0.008,
+            robot_delay_s: 0.004,
+            stiffness_probe_s: 0.2,
+            stiffness_min_samples: 6,
+            stiffness_min_r2: 0.9,
         }
     }
 }
@@ -167,6 +233,16 @@ pub enum TaskConfigError {
     /// `contact_confirm_cycles` is 0.
     #[error("task.contact_confirm_cycles must be at least 1, got 0")]
     ZeroConfirmCycles,
+    /// A key outside its range.
+    #[error("task.{key} must be {expected}, got {value}")]
+    OutOfRange {
+        /// The scenario key (under `[task]`).
+        key: &'static str,
+        /// The value given.
+        value: f64,
+        /// The range it must lie in.
+        expected: &'static str,
+    },
 }
 
 impl TaskConfig {
@@ -194,10 +270,31 @@ impl TaskConfig {
             ("search_drop_m", self.search_drop_m),
             ("verify_travel_m", self.verify_travel_m),
             ("verify_speed_m_per_s", self.verify_speed_m_per_s),
+            (
+                "worst_case_stiffness_n_per_m",
+                self.worst_case_stiffness_n_per_m,
+            ),
+            (
+                "worst_case_rotational_stiffness_nm_per_rad",
+                self.worst_case_rotational_stiffness_nm_per_rad,
+            ),
+            ("max_damping_n_s_per_m", self.max_damping_n_s_per_m),
+            (
+                "max_rotational_damping_nm_s_per_rad",
+                self.max_rotational_damping_nm_s_per_rad,
+            ),
+            ("stiffness_probe_s", self.stiffness_probe_s),
+            (
+                "rotational_stiffness_per_linear_m2",
+                self.rotational_stiffness_per_linear_m2,
+            ),
         ];
         for (key, value) in [
+            ("robot_lag_s", self.robot_lag_s),
+            ("robot_delay_s", self.robot_delay_s),
             ("approach_align_gain_per_s", self.approach_align_gain_per_s),
             ("search_radius_m", self.search_radius_m),
+            ("steer_speed_m_per_s", self.steer_speed_m_per_s),
         ] {
             if !(value.is_finite() && value >= 0.0) {
                 return Err(TaskConfigError::Negative { key, value });
@@ -210,6 +307,56 @@ impl TaskConfig {
         }
         if self.contact_confirm_cycles == 0 {
             return Err(TaskConfigError::ZeroConfirmCycles);
+        }
+        let out_of_range = |key, value: f64, ok: bool, expected| {
+            if ok {
+                Ok(())
+            } else {
+                Err(TaskConfigError::OutOfRange {
+                    key,
+                    value,
+                    expected,
+                })
+            }
+        };
+        let pm = self.min_phase_margin_deg;
+        out_of_range(
+            "min_phase_margin_deg",
+            pm,
+            (0.0..90.0).contains(&pm),
+            "in [0, 90) degrees",
+        )?;
+        let sf = self.stiffness_safety_factor;
+        out_of_range(
+            "stiffness_safety_factor",
+            sf,
+            sf.is_finite() && (1.0..=100.0).contains(&sf),
+            "in [1, 100]",
+        )?;
+        let r2 = self.stiffness_min_r2;
+        out_of_range(
+            "stiffness_min_r2",
+            r2,
+            (0.0..=1.0).contains(&r2),
+            "in [0, 1]",
+        )?;
+        out_of_range(
+            "stiffness_min_samples",
+            f64::from(self.stiffness_min_samples),
+            self.stiffness_min_samples >= 3,
+            "at least 3",
+        )?;
+        out_of_range(
+            "stiffness_probe_s",
+            self.stiffness_probe_s,
+            self.stiffness_probe_s < self.force_ramp_s,
+            "less than task.force_ramp_s",
+        )?;
+        for (key, value) in [
+            ("robot_lag_s", self.robot_lag_s),
+            ("robot_delay_s", self.robot_delay_s),
+        ] {
+            out_of_range(key, value, value <= 1.0, "at most 1 s")?;
         }
         Ok(())
     }
@@ -257,5 +404,56 @@ mod tests {
             ..TaskConfig::default()
         };
         assert_eq!(zero.validate(), Err(TaskConfigError::ZeroConfirmCycles));
+    }
+
+    #[test]
+    fn the_stiffness_keys_are_checked_with_their_units_and_ranges() {
+        for (config, key) in [
+            (
+                TaskConfig {
+                    min_phase_margin_deg: 95.0,
+                    ..TaskConfig::default()
+                },
+                "task.min_phase_margin_deg must be in [0, 90) degrees, got 95",
+            ),
+            (
+                TaskConfig {
+                    worst_case_stiffness_n_per_m: f64::NAN,
+                    ..TaskConfig::default()
+                },
+                "task.worst_case_stiffness_n_per_m must be finite and > 0, got NaN",
+            ),
+            (
+                TaskConfig {
+                    stiffness_safety_factor: 0.5,
+                    ..TaskConfig::default()
+                },
+                "task.stiffness_safety_factor must be in [1, 100], got 0.5",
+            ),
+            (
+                TaskConfig {
+                    max_damping_n_s_per_m: -1.0,
+                    ..TaskConfig::default()
+                },
+                "task.max_damping_n_s_per_m must be finite and > 0, got -1",
+            ),
+            (
+                TaskConfig {
+                    stiffness_probe_s: 0.6,
+                    ..TaskConfig::default()
+                },
+                "task.stiffness_probe_s must be less than task.force_ramp_s, got 0.6",
+            ),
+            (
+                TaskConfig {
+                    robot_delay_s: -0.001,
+                    ..TaskConfig::default()
+                },
+                "task.robot_delay_s must be finite and >= 0, got -0.001",
+            ),
+        ] {
+            let err = config.validate().expect_err(key);
+            assert_eq!(err.to_string(), key);
+        }
     }
 }

@@ -3,7 +3,7 @@
 //! up after the contact, and watch the filtered tip wrench and the depth for settling, jams and
 //! wedges. A fault the controller latches ends the task as [`Failure::ControllerAbort`].
 
-use peghole_admittance::{AdmittanceController, ControlInput, ControlOutput, Setpoint};
+use peghole_admittance::{AdmittanceController, ControlInput, ControlOutput, Gains, Setpoint};
 use peghole_spatial::Wrench;
 
 use super::{Failure, Phase, Task, TaskOutput};
@@ -23,6 +23,14 @@ pub trait ContactController {
     fn setpoint(&self) -> Setpoint;
     /// Switches `F_d`, `V_d` without a jump in the commanded velocity.
     fn set_setpoint(&mut self, setpoint: Setpoint);
+    /// The gains the law runs with now.
+    fn gains(&self) -> Gains;
+    /// Replaces the gains (more damping for a stiff contact), keeping the state.
+    fn set_gains(&mut self, gains: Gains);
+    /// The control period the law was discretised at, s.
+    fn period_s(&self) -> f64;
+    /// The time constant of the law's force filter `T_F`, s (part of the contact loop).
+    fn force_filter_s(&self) -> f64;
 }
 
 impl ContactController for AdmittanceController {
@@ -37,6 +45,18 @@ impl ContactController for AdmittanceController {
     }
     fn step(&mut self, input: &ControlInput) -> ControlOutput {
         AdmittanceController::step(self, input)
+    }
+    fn gains(&self) -> Gains {
+        self.config().gains
+    }
+    fn set_gains(&mut self, gains: Gains) {
+        AdmittanceController::set_gains(self, gains);
+    }
+    fn period_s(&self) -> f64 {
+        AdmittanceController::period_s(self)
+    }
+    fn force_filter_s(&self) -> f64 {
+        self.config().force_filter_time_constant_s
     }
 }
 
@@ -70,11 +90,21 @@ impl<C: ContactController> Task<C> {
         {
             self.ramp_setpoint(&full, now_s);
         }
+        if let Err(failure) = self.probe_cycle(now_s, obs) {
+            return self.fail(failure, depth_m);
+        }
         let control = match self.step_controller(obs, wrench_ext_in_sensor) {
             Ok(control) => control,
             Err(failure) => return self.fail(failure, depth_m),
         };
-        let twist = control.twist_cmd_in_base;
+        let mut twist = control.twist_cmd_in_base;
+        if self.phase == Phase::OrientationAdjustment
+            && let Some(steered) = self.steer_off_the_rim(depth_m, obs, &twist)
+        {
+            twist = steered;
+            // Moving toward the hole is progress of its own: the jam detector waits.
+            self.progress_time_s = now_s;
+        }
 
         if depth_m > self.progress_depth_m + self.config.jam_min_progress_m {
             self.progress_time_s = now_s;
@@ -116,8 +146,15 @@ impl<C: ContactController> Task<C> {
                 }
                 let since = self.settled_since_s.unwrap_or(now_s);
                 if now_s - since >= self.config.settled_hold_s {
+                    // A peg sinking freely moves F_d/B along the axis: with the damping a stiff
+                    // contact needs that can be a fraction of a millimetre over the hold, so
+                    // "not sinking" is judged against it as well as against the drop.
+                    let free_sink_m = self.full_setpoint.map_or(f64::INFINITY, |sp| {
+                        sp.wrench_desired().force.norm() / self.controller.gains().damping()[2]
+                    }) * self.config.settled_hold_s;
+                    let still_m = self.config.search_drop_m.min(0.3 * free_sink_m);
                     let resting = depth_m - self.contact_depth_m < self.config.insertion_progress_m
-                        && (depth_m - self.settled_depth_m).abs() < self.config.search_drop_m;
+                        && (depth_m - self.settled_depth_m).abs() < still_m;
                     if resting && self.config.search_radius_m > 0.0 {
                         // Pressing on a flat surface with nothing pushing sideways and not
                         // sinking: the peg is beside the hole, not in it.
