@@ -98,33 +98,7 @@ fn robot_insertion_against_the_emulator_succeeds_and_logs() {
 /// Runs `insert --robot` against an emulator on `host` started with `emulator_flags`, with
 /// `extra` flags, and returns its JSON report (the run must succeed).
 fn insert_against(host: &str, emulator_flags: &[&str], extra: &[&str]) -> serde_json::Value {
-    let dir = tempfile::tempdir().expect("tempdir");
-    let scenario = Scenario::default();
-    let cal_path = robot_rig::write_sim_calibration(&scenario, dir.path());
-    let cell_path = robot_rig::write_cell(&scenario, dir.path());
-    let _emulator = robot_rig::start_emulator(host, 60.0, emulator_flags);
-    let output = Command::cargo_bin("peghole")
-        .expect("binary")
-        .args(["insert", "--robot", host, "--ft", host])
-        .args(["--netft-tcp-port", "49151", "--no-log", "--json"])
-        .args(robot_rig::LOADED_MACHINE_LIMITS)
-        .args(extra)
-        .arg("--calibration")
-        .arg(&cal_path)
-        .arg("--cell")
-        .arg(&cell_path)
-        .timeout(std::time::Duration::from_secs(120))
-        .output()
-        .expect("runs");
-    let j: serde_json::Value = serde_json::from_slice(&output.stdout).unwrap_or_else(|e| {
-        panic!(
-            "not JSON ({e}): {}",
-            String::from_utf8_lossy(&output.stderr)
-        )
-    });
-    assert_eq!(output.status.code(), Some(0), "{j:#}");
-    assert_eq!(j["success"], true, "{j:#}");
-    j
+    robot_rig::insert_robot_json(host, &Scenario::default(), emulator_flags, extra)
 }
 
 /// Before PolyScope 5.10 the controller has `set_payload`, not `set_target_payload`.

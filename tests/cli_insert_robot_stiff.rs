@@ -4,7 +4,6 @@
 //! damping to keep its phase margins, inserts without an over-force abort, and reports the
 //! stiffness in its JSON.
 
-use assert_cmd::Command;
 use peghole_scenario::Scenario;
 
 mod robot_rig;
@@ -17,52 +16,13 @@ const WRIST_N_PER_M: f64 = 6.0e4;
 
 #[test]
 fn a_stiff_cell_over_the_wire_measures_its_stiffness_and_inserts() {
-    let dir = tempfile::tempdir().expect("tempdir");
     let mut scenario = Scenario::default();
     let scale = WRIST_N_PER_M / scenario.sim.wrist.linear_stiffness_n_per_m[2];
     scenario.sim.wrist.linear_stiffness_n_per_m = [WRIST_N_PER_M; 3];
     for a in &mut scenario.sim.wrist.angular_stiffness_n_m_per_rad {
         *a *= scale;
     }
-    let scenario_path = dir.path().join("stiff.toml");
-    std::fs::write(&scenario_path, scenario.to_toml().expect("toml")).expect("write");
-    let cal_path = robot_rig::write_sim_calibration(&scenario, dir.path());
-    let cell_path = robot_rig::write_cell(&scenario, dir.path());
-
-    let _emulator = robot_rig::start_emulator(
-        HOST,
-        120.0,
-        [
-            std::ffi::OsStr::new("--scenario"),
-            scenario_path.as_os_str(),
-        ],
-    );
-    let output = Command::cargo_bin("peghole")
-        .expect("binary")
-        .args([
-            "insert",
-            "--robot",
-            HOST,
-            "--ft",
-            HOST,
-            "--netft-tcp-port",
-            "49151",
-            "--no-log",
-        ])
-        .args(robot_rig::LOADED_MACHINE_LIMITS)
-        .args(["--json", "--calibration"])
-        .arg(&cal_path)
-        .arg("--cell")
-        .arg(&cell_path)
-        .output()
-        .expect("runs");
-    let j: serde_json::Value = serde_json::from_slice(&output.stdout).unwrap_or_else(|e| {
-        panic!(
-            "not JSON ({e}): {}",
-            String::from_utf8_lossy(&output.stderr)
-        )
-    });
-    assert_eq!(output.status.code(), Some(0), "{j:#}");
+    let j = robot_rig::insert_robot_json(HOST, &scenario, &[], &[]);
     assert_eq!(j["outcome"], "inserted", "{j:#}");
     // Measured along the contact normal at the first touch: on the chamfer, sliding with
     // friction, it reads (1 + μ²)/(1 + μ) of the wrist (0.84 at μ = 0.3), docs/stiffness.md.

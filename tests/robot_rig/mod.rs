@@ -113,3 +113,45 @@ pub fn log_lines(path: &Path) -> Vec<String> {
         .map(|m| String::from_utf8_lossy(&m.data).into_owned())
         .collect()
 }
+
+/// `peghole insert --robot --json` against `peghole emulate --scenario` of `scenario` on
+/// `host`, with the calibration and the cell a user would bring (see above); the emulator gets
+/// `emulator_flags` too, the insertion `extra`. Asserts that it exits 0 having inserted and
+/// returns its JSON.
+pub fn insert_robot_json(
+    host: &str,
+    scenario: &Scenario,
+    emulator_flags: &[&str],
+    extra: &[&str],
+) -> serde_json::Value {
+    let dir = tempfile::tempdir().expect("tempdir");
+    let scenario_path = dir.path().join("scenario.toml");
+    std::fs::write(&scenario_path, scenario.to_toml().expect("toml")).expect("write");
+    let cal_path = write_sim_calibration(scenario, dir.path());
+    let cell_path = write_cell(scenario, dir.path());
+    let mut flags: Vec<&OsStr> = vec![OsStr::new("--scenario"), scenario_path.as_os_str()];
+    flags.extend(emulator_flags.iter().map(OsStr::new));
+    let _emulator = start_emulator(host, 120.0, flags);
+    let output = assert_cmd::Command::cargo_bin("peghole")
+        .expect("binary")
+        .args(["insert", "--robot", host, "--ft", host])
+        .args(["--netft-tcp-port", "49151", "--no-log", "--json"])
+        .args(LOADED_MACHINE_LIMITS)
+        .args(extra)
+        .arg("--calibration")
+        .arg(&cal_path)
+        .arg("--cell")
+        .arg(&cell_path)
+        .timeout(std::time::Duration::from_secs(120))
+        .output()
+        .expect("runs");
+    let j: serde_json::Value = serde_json::from_slice(&output.stdout).unwrap_or_else(|e| {
+        panic!(
+            "not JSON ({e}): {}",
+            String::from_utf8_lossy(&output.stderr)
+        )
+    });
+    assert_eq!(output.status.code(), Some(0), "{j:#}");
+    assert_eq!(j["success"], true, "{j:#}");
+    j
+}

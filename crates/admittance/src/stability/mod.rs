@@ -286,8 +286,15 @@ pub fn k_env_max(model: Model, p: &LoopParams) -> Option<f64> {
     }
     let stable =
         |k: f64| RouthArray::new(&characteristic_polynomial(model, &p.with_k_env(k))).is_stable();
-    // Start from a value far below any loop's limit: 1e-9 of the lowest-frequency term.
-    let mut lo = p.b * 1e-9;
+    largest_stable(stable, p.b * 1e-9, f64::MAX)
+}
+
+/// The largest value for which `stable` holds, for a `stable` that holds up to some limit and
+/// not beyond: `Some(0.0)` when it fails at `start` (a value far below any loop's limit),
+/// `None` when it still holds past `cap`, otherwise doubling from `start` and then bisecting
+/// to a relative width of 1e-6.
+fn largest_stable(stable: impl Fn(f64) -> bool, start: f64, cap: f64) -> Option<f64> {
+    let mut lo = start;
     if !stable(lo) {
         return Some(0.0);
     }
@@ -295,7 +302,7 @@ pub fn k_env_max(model: Model, p: &LoopParams) -> Option<f64> {
     while stable(hi) {
         lo = hi;
         hi *= 2.0;
-        if !hi.is_finite() {
+        if !hi.is_finite() || hi > cap {
             return None;
         }
     }
@@ -315,27 +322,7 @@ pub fn k_env_max(model: Model, p: &LoopParams) -> Option<f64> {
 /// up to 1e15 is stable. With `C_env = 0` this is `K_env · 10^{GM/20}`.
 pub fn k_env_max_exact_delay(model: Model, p: &LoopParams) -> Option<f64> {
     let stable = |k: f64| margins(model, &p.with_k_env(k)).is_stable();
-    let mut lo = p.b * 1e-9;
-    if !stable(lo) {
-        return Some(0.0);
-    }
-    let mut hi = lo * 2.0;
-    while stable(hi) {
-        lo = hi;
-        hi *= 2.0;
-        if hi > 1e15 {
-            return None;
-        }
-    }
-    while (hi - lo) > 1e-6 * hi {
-        let mid = 0.5 * (lo + hi);
-        if stable(mid) {
-            lo = mid;
-        } else {
-            hi = mid;
-        }
-    }
-    Some(lo)
+    largest_stable(stable, p.b * 1e-9, 1e15)
 }
 
 /// The smallest damping `B ≥ p.b` whose phase margin (delay exact) is at least

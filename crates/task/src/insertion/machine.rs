@@ -284,7 +284,11 @@ impl<C: ContactController> Task<C> {
             return self.comply(now_s, depth_m, obs, wrench_ext_in_sensor);
         }
         let travel_m = depth_m - self.start_depth_m;
-        if travel_m > self.config.approach_max_travel_m {
+        // Past the taught entry (by more than its tolerance) the tip is in the bore, whatever
+        // the force said: a peg that slid in below the contact threshold goes on to the target
+        // depth and the bore check, not to `NoContact`.
+        let in_bore = depth_m > self.config.entry_tolerance_m;
+        if travel_m > self.config.approach_max_travel_m && !in_bore {
             return self.fail(
                 Failure::NoContact {
                     travel_m,
@@ -540,6 +544,42 @@ mod tests {
             last.failure
         );
         assert_eq!(task.outcome(), Some(Outcome::HoleNotFound));
+    }
+
+    #[test]
+    fn a_tip_that_slid_into_the_bore_untouched_is_not_called_no_contact() {
+        let g = geometry();
+        // The approach allowance runs out 3 mm down the bore, short of the target depth: the
+        // tip is in the bore, so it goes on to the target and the wall check.
+        let config = TaskConfig {
+            approach_max_travel_m: 0.005,
+            ..TaskConfig::default()
+        };
+        let mut task = Task::new(config.clone(), g, controller_pushing(0.01));
+        let mut plant = SurfacePlant::new(g, -0.002);
+        plant.hole_radius_m = 1e-4;
+        plant.wall_gap_m = Some(2e-5);
+        let outputs = plant.run(&mut task, 100_000);
+        assert_eq!(
+            phases(&outputs),
+            [Phase::Approach, Phase::Verify, Phase::Done],
+            "{:?}",
+            task.failure()
+        );
+        assert_eq!(task.outcome(), Some(Outcome::Inserted));
+        // Above the entry the allowance still ends the approach.
+        let mut task = Task::new(config.clone(), g, controller_pushing(0.01));
+        let mut plant = SurfacePlant::new(g, -0.02);
+        plant.hole_radius_m = 1.0;
+        let outputs = plant.run(&mut task, 100_000);
+        assert!(
+            matches!(
+                outputs.last().and_then(|o| o.failure.clone()),
+                Some(Failure::NoContact { .. })
+            ),
+            "{:?}",
+            task.failure()
+        );
     }
 
     #[test]

@@ -11,7 +11,8 @@ use super::Phase;
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 #[non_exhaustive]
 pub enum Failure {
-    /// The approach travelled its whole allowance without touching anything.
+    /// The approach travelled its whole allowance without touching anything, and the tip is
+    /// not past the taught entry (a tip below it is in the bore and goes on to the bore check).
     #[error("no contact after {travel_m:.4} m of approach (limit {limit_m:.4} m)")]
     NoContact {
         /// Distance travelled along the hole axis, m.
