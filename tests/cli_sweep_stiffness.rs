@@ -61,3 +61,38 @@ fn a_sweep_across_wrist_stiffness_inserts_and_measures_each_wrist() {
         .sum();
     assert_eq!(counted, 24);
 }
+
+#[test]
+fn a_contact_no_allowed_damping_holds_stops_as_unstable_contact_with_exit_2() {
+    // A 2e5 N/m wrist, a worst case the limits can hold (so the run starts), and a damping
+    // limit far below what the measured contact needs.
+    let mut s = peghole_scenario::Scenario::default();
+    let scale = 2e5 / s.sim.wrist.linear_stiffness_n_per_m[2];
+    s.sim.wrist.linear_stiffness_n_per_m = [2e5; 3];
+    for a in &mut s.sim.wrist.angular_stiffness_n_m_per_rad {
+        *a *= scale;
+    }
+    s.task.worst_case_stiffness_n_per_m = 1e4;
+    s.task.worst_case_rotational_stiffness_nm_per_rad = 40.0;
+    s.task.max_damping_n_s_per_m = 1000.0;
+    let dir = tempfile::tempdir().expect("tempdir");
+    let path = dir.path().join("stiff.toml");
+    std::fs::write(&path, s.to_toml().expect("toml")).expect("write");
+    let output = Command::cargo_bin("peghole")
+        .expect("binary")
+        .args(["insert", "--sim", "--no-log", "--json", "--scenario"])
+        .arg(&path)
+        .output()
+        .expect("runs");
+    assert_eq!(output.status.code(), Some(2));
+    let j: serde_json::Value = serde_json::from_slice(&output.stdout).expect("json");
+    assert_eq!(j["outcome"], "unstable_contact", "{j:#}");
+    let failure = j["failure"].as_str().expect("a failure");
+    assert!(
+        failure.contains("2.4") && failure.contains("N/m") && failure.contains("1.0000e3"),
+        "names the stiffness and the limit: {failure}"
+    );
+    // Stopped at the first touch, long before F_d could ramp up, with the arm told to stop.
+    assert!(j["max_force_n"].as_f64().expect("force") < 40.0, "{j:#}");
+    assert!(j["contact_stiffness_n_per_m"].as_f64().is_some(), "{j:#}");
+}

@@ -110,9 +110,10 @@ pub enum Failure {
     /// against the contact's stiffness (× the safety factor): the run stopped before pushing
     /// harder, instead of finding out at the abort limit (docs/stiffness.md).
     #[error(
-        "unstable contact: axis {axis} against {stiffness:.4e} {unit} needs {needed} for a          {margin_deg:.0}° phase margin, above the limit {damping_max:.4e}{}",
+        "unstable contact: axis {axis} against {stiffness:.4e} {unit} needs {needed} for a {margin_deg:.0}° phase margin, above the limit {damping_max:.4e} {damping_unit}{}",
         if *measured { " (measured stiffness × safety factor)" } else { " (the worst case: no usable measurement)" },
-        needed = match damping_needed { Some(b) => format!("damping {b:.4e}"), None => "more damping than any".to_owned() },
+        needed = match damping_needed { Some(b) => format!("damping {b:.4e} {}", if axis.starts_with('r') { "N·m·s/rad" } else { "N·s/m" }), None => "more damping than any".to_owned() },
+        damping_unit = if axis.starts_with('r') { "N·m·s/rad" } else { "N·s/m" },
         unit = if axis.starts_with('r') { "N·m/rad" } else { "N/m" }
     )]
     UnstableContact {
