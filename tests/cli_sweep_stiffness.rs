@@ -96,3 +96,44 @@ fn a_contact_no_allowed_damping_holds_stops_as_unstable_contact_with_exit_2() {
     assert!(j["max_force_n"].as_f64().expect("force") < 40.0, "{j:#}");
     assert!(j["contact_stiffness_n_per_m"].as_f64().is_some(), "{j:#}");
 }
+
+#[test]
+fn a_sweep_draws_the_clearance_from_its_range_and_reports_bands() {
+    let output = Command::cargo_bin("peghole")
+        .expect("binary")
+        .args(["sweep", "--sim", "--n", "6", "--seed", "5150", "--json"])
+        .args(["--clearance-min-um", "20", "--clearance-max-um", "200"])
+        .output()
+        .expect("runs");
+    assert!(
+        output.status.success(),
+        "{}",
+        String::from_utf8_lossy(&output.stderr)
+    );
+    let j: serde_json::Value = serde_json::from_slice(&output.stdout).expect("json");
+    for r in j["runs"].as_array().expect("runs") {
+        let c = r["clearance_m"].as_f64().expect("drawn");
+        assert!((20e-6..=200e-6).contains(&c), "{r:#}");
+    }
+    let counted: u64 = j["bands"]
+        .as_array()
+        .expect("bands")
+        .iter()
+        .filter(|b| b["variable"] == "clearance")
+        .map(|b| b["runs"].as_u64().expect("runs"))
+        .sum();
+    assert_eq!(counted, 6);
+    // A range the wrong way round is refused, naming both flags.
+    let bad = Command::cargo_bin("peghole")
+        .expect("binary")
+        .args(["sweep", "--sim", "--n", "2"])
+        .args(["--clearance-min-um", "200", "--clearance-max-um", "20"])
+        .output()
+        .expect("runs");
+    assert_eq!(bad.status.code(), Some(1));
+    let err = String::from_utf8_lossy(&bad.stderr);
+    assert!(
+        err.contains("--clearance-min-um") && err.contains("--clearance-max-um"),
+        "{err}"
+    );
+}

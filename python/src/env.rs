@@ -284,6 +284,7 @@ fn randomization(
             friction_min: friction.0,
             friction_max: friction.1,
             stiffness_n_per_m: None,
+            clearance_m: None,
         },
         stiffness_scale,
     })

@@ -224,6 +224,7 @@ fn sweep_json(
         friction_min,
         friction_max,
         stiffness_n_per_m: None,
+        clearance_m: None,
     };
     let base = scenario.inner.clone();
     py.detach(move || {

@@ -663,7 +663,9 @@ type Summary = InsertSummary<CliExtra>;
 /// The fields only the CLI's summary has, flattened into it.
 #[derive(Debug, Default, serde::Serialize)]
 struct CliExtra {
-    /// What the controller was told about the tool (`--robot`); `None` in simulation.
+    /// What the controller was told about the tool (`--robot`); absent in simulation, so the
+    /// simulated summary is the one the Python package's `insert_sim` returns.
+    #[serde(skip_serializing_if = "Option::is_none")]
     payload: Option<PayloadOut>,
     /// The live view (`live_url`, `live_clients`, `live_dropped`, `live_garbage_clients`),
     /// with `--live`.

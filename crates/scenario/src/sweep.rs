@@ -32,6 +32,9 @@ pub struct SweepRanges {
     /// stiffness log-uniformly between them (its angular stiffness scaled by the same factor,
     /// its damping kept); `None`: the base scenario's wrist.
     pub stiffness_n_per_m: Option<[f64; 2]>,
+    /// Smallest and largest diametral clearance, m: each run draws the hole's diameter as the
+    /// peg's plus a clearance uniform between them; `None`: the base scenario's hole.
+    pub clearance_m: Option<[f64; 2]>,
 }
 
 /// The values one run drew.
@@ -45,6 +48,8 @@ pub struct SweepDraw {
     pub friction: f64,
     /// The wrist's linear stiffness, N/m, when the sweep draws it.
     pub wrist_stiffness_n_per_m: Option<f64>,
+    /// The diametral clearance, m, when the sweep draws it.
+    pub clearance_m: Option<f64>,
 }
 
 impl SweepRanges {
@@ -79,11 +84,19 @@ impl SweepRanges {
             }
             k
         });
+        // Drawn after everything else, so a sweep without it draws what it always drew.
+        let clearance_m = self.clearance_m.map(|[lo, hi]| {
+            let c = lo + (hi - lo) * rng.random::<f64>();
+            let g = &mut scenario.sim.geometry;
+            g.hole_diameter_m = g.peg_diameter_m + c;
+            c
+        });
         let draw = SweepDraw {
             lateral_error_m: lateral,
             tilt_rad: tilt,
             friction,
             wrist_stiffness_n_per_m,
+            clearance_m,
         };
         (scenario, draw)
     }
@@ -121,6 +134,9 @@ pub struct SweepRun {
     /// The drawn wrist stiffness, N/m (absent unless the sweep draws it).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub wrist_stiffness_n_per_m: Option<f64>,
+    /// The drawn diametral clearance, m (absent unless the sweep draws it).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub clearance_m: Option<f64>,
     /// The normal contact stiffness the run measured at its first touch, N/m (absent: no
     /// contact, or a fit that was not usable).
     #[serde(default, skip_serializing_if = "Option::is_none")]
@@ -174,6 +190,7 @@ pub fn sweep_run(
         sim_time_s: r.plant_time_s,
         wall_time_s: r.wall_time_s,
         wrist_stiffness_n_per_m: draw.wrist_stiffness_n_per_m,
+        clearance_m: draw.clearance_m,
         measured_stiffness_n_per_m: r
             .contact_stiffness
             .as_ref()
@@ -370,36 +387,55 @@ fn bands(runs: &[SweepRun], base: &Scenario) -> Vec<Band> {
         (0.3..0.4).contains(&r.friction)
     });
     band("friction", "≥ 0.4".to_owned(), &|r| r.friction >= 0.4);
-    // Half-decade bands of the drawn wrist stiffness (only when the sweep drew it): edges at
-    // 1, 2, 5 × 10ⁿ N/m, those that hold none of the runs' range left out.
-    let drawn: Vec<f64> = runs
+    // Half-decade bands of the drawn wrist stiffness and clearance (only when the sweep drew
+    // them): edges at 1, 2, 5 × 10ⁿ, those that hold none of the runs' range left out.
+    let stiffness: Vec<f64> = runs
         .iter()
         .filter_map(|r| r.wrist_stiffness_n_per_m)
         .collect();
-    if let (Some(lo), Some(hi)) = (
-        drawn.iter().copied().reduce(f64::min),
-        drawn.iter().copied().reduce(f64::max),
-    ) {
-        let mut edges = Vec::new();
-        let mut decade = 10f64.powi(lo.log10().floor() as i32);
-        while decade <= hi {
-            for m in [1.0, 2.0, 5.0] {
-                edges.push(m * decade);
-            }
-            decade *= 10.0;
-        }
-        edges.push(decade);
-        for pair in edges.windows(2) {
-            let (a, b) = (pair[0], pair[1]);
-            if b <= lo || a > hi {
-                continue;
-            }
-            band("stiffness", format!("{a:.0e}–{b:.0e} N/m"), &|r| {
-                r.wrist_stiffness_n_per_m.is_some_and(|k| k >= a && k < b)
-            });
-        }
+    for (a, b) in half_decades(&stiffness) {
+        band("stiffness", format!("{a:.0e}–{b:.0e} N/m"), &|r| {
+            r.wrist_stiffness_n_per_m.is_some_and(|k| k >= a && k < b)
+        });
+    }
+    let clearance_um: Vec<f64> = runs
+        .iter()
+        .filter_map(|r| r.clearance_m)
+        .map(|c| c * 1e6)
+        .collect();
+    for (a, b) in half_decades(&clearance_um) {
+        band("clearance", format!("{a:.0}–{b:.0} µm"), &|r| {
+            r.clearance_m.is_some_and(|c| c * 1e6 >= a && c * 1e6 < b)
+        });
     }
     out
+}
+
+/// The half-decade bands (edges 1, 2, 5 × 10ⁿ) that hold some of `values`' range.
+fn half_decades(values: &[f64]) -> Vec<(f64, f64)> {
+    let (Some(lo), Some(hi)) = (
+        values.iter().copied().reduce(f64::min),
+        values.iter().copied().reduce(f64::max),
+    ) else {
+        return Vec::new();
+    };
+    if !(lo > 0.0 && hi.is_finite()) {
+        return Vec::new();
+    }
+    let mut edges = Vec::new();
+    let mut decade = 10f64.powi(lo.log10().floor() as i32);
+    while decade <= hi {
+        for m in [1.0, 2.0, 5.0] {
+            edges.push(m * decade);
+        }
+        decade *= 10.0;
+    }
+    edges.push(decade);
+    edges
+        .windows(2)
+        .map(|pair| (pair[0], pair[1]))
+        .filter(|&(a, b)| b > lo && a <= hi)
+        .collect()
 }
 
 #[cfg(test)]
@@ -413,6 +449,7 @@ mod tests {
             friction_min: 0.2,
             friction_max: 0.5,
             stiffness_n_per_m: None,
+            clearance_m: None,
         }
     }
 
@@ -453,6 +490,7 @@ mod tests {
             sim_time_s: 1.0,
             wall_time_s: 0.1,
             wrist_stiffness_n_per_m: None,
+            clearance_m: None,
             measured_stiffness_n_per_m: None,
         }
     }

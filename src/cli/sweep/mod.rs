@@ -79,6 +79,14 @@ pub struct Args {
     /// Largest wrist stiffness, N/m (see `--stiffness-min`).
     #[arg(long, value_name = "N/m", requires = "stiffness_min")]
     pub stiffness_max: Option<f64>,
+    /// Smallest diametral clearance, µm: with `--clearance-max-um`, each run draws the hole's
+    /// diameter as the peg's plus a clearance uniform between the two, and the summary reports
+    /// success per band.
+    #[arg(long, value_name = "µm", requires = "clearance_max_um")]
+    pub clearance_min_um: Option<f64>,
+    /// Largest diametral clearance, µm (see `--clearance-min-um`).
+    #[arg(long, value_name = "µm", requires = "clearance_min_um")]
+    pub clearance_max_um: Option<f64>,
     /// Print the scenario run I of this sweep draws (a valid scenario file, whose first
     /// comment line gives the `peghole insert` command that replays the run exactly) and exit:
     /// a failure in a sweep's table can be rerun, logged and plotted on its own.
@@ -158,12 +166,27 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
         }
         _ => None,
     };
+    let clearance_m = match (args.clearance_min_um, args.clearance_max_um) {
+        (Some(lo), Some(hi)) => {
+            for (flag, value) in [("--clearance-min-um", lo), ("--clearance-max-um", hi)] {
+                if !(value.is_finite() && value > 0.0 && value <= 10_000.0) {
+                    bail!("{flag} must be finite and in (0, 10000] µm, got {value}");
+                }
+            }
+            if lo > hi {
+                bail!("--clearance-min-um {lo} is larger than --clearance-max-um {hi}");
+            }
+            Some([lo * 1e-6, hi * 1e-6])
+        }
+        _ => None,
+    };
     let ranges = SweepRanges {
         lateral_max_mm: args.lateral_max_mm,
         tilt_max_deg: args.tilt_max_deg,
         friction_min: args.friction_min,
         friction_max: args.friction_max,
         stiffness_n_per_m,
+        clearance_m,
     };
     if let Some(index) = args.print_run {
         let base = match &args.scenario {
@@ -210,6 +233,8 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
         friction_max: args.friction_max,
         stiffness_min_n_per_m: args.stiffness_min,
         stiffness_max_n_per_m: args.stiffness_max,
+        clearance_min_um: args.clearance_min_um,
+        clearance_max_um: args.clearance_max_um,
         scenario_toml: base.to_toml()?,
     };
     // Opened before any work, so a bad path fails at once, not after the runs.

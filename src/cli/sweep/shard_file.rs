@@ -39,6 +39,12 @@ pub(super) struct SweepIdentity {
     /// `--stiffness-max`, N/m.
     #[serde(default)]
     pub(super) stiffness_max_n_per_m: Option<f64>,
+    /// `--clearance-min-um`, µm (`None`: the scenario's hole, not drawn).
+    #[serde(default)]
+    pub(super) clearance_min_um: Option<f64>,
+    /// `--clearance-max-um`, µm.
+    #[serde(default)]
+    pub(super) clearance_max_um: Option<f64>,
     /// The effective base scenario, as `insert --print-scenario` writes it.
     pub(super) scenario_toml: String,
 }
@@ -101,6 +107,16 @@ impl SweepIdentity {
             "--stiffness-max",
             opt(self.stiffness_max_n_per_m),
             opt(other.stiffness_max_n_per_m),
+        );
+        field(
+            "--clearance-min-um",
+            opt(self.clearance_min_um),
+            opt(other.clearance_min_um),
+        );
+        field(
+            "--clearance-max-um",
+            opt(self.clearance_max_um),
+            opt(other.clearance_max_um),
         );
         if self.scenario_toml != other.scenario_toml {
             out.push("the base scenario (--scenario) differs".to_owned());
