@@ -38,7 +38,9 @@ pub struct SensorTruth {
     pub bias: Wrench,
     /// Tool-side mass, kg (G = mass·|g|).
     pub mass_kg: f64,
-    /// Tool centre of mass in {S}, m (the paper's (x, y, z)).
+    /// Tool centre of mass in {S}, m (the paper's (x, y, z)), with the wrist undeflected;
+    /// the spring's sag under the weight moves it by `m·|g|/k` along gravity, which changes
+    /// no moment about the sensor.
     pub centroid_in_sensor: Vector3<f64>,
     /// Sensor mounting: the transform from flange to sensor coordinates
     /// (`R_SW = Rz(θ)ᵀ` when roll = pitch = 0, paper eq. 9).
@@ -64,11 +66,14 @@ pub struct Diagnostics {
     /// Angle between the peg axis and the hole axis, rad.
     pub tilt_rad: f64,
     /// The wrench the wrist compliance applies to the tool, in the base, torque about the
-    /// peg tip. Quasi-statically it balances the contact wrench.
+    /// peg tip. Quasi-statically it and the weight balance the contact wrench.
     pub compliance_wrench_on_tool_at_tip_in_base: Wrench,
     /// The wrench the hole applies to the tool over the last step (contact normal forces and
     /// friction), in the base, torque about the peg tip; from the tool's momentum change.
     pub contact_wrench_on_tool_at_tip_in_base: Wrench,
+    /// The tool's weight (its mass at its centre of mass), in the base, torque about the peg
+    /// tip. Quasi-statically compliance + weight + contact = 0.
+    pub weight_wrench_on_tool_at_tip_in_base: Wrench,
     /// Contact points that carried a force in the last step.
     pub contact_count: usize,
     /// Deepest penetration among this step's contact points, m (≥ 0).
@@ -156,8 +161,9 @@ impl Sim {
             config.contact.damping_ratio,
         );
         let mut world = PhysicsWorld::new();
-        // The tool's weight enters the sensor reading analytically (see `sensor_wrench`);
-        // the only dynamic body is the tool, so no gravity is integrated.
+        // The tool's weight is applied as an external force at its centre of mass in `step`
+        // (in both contact paths; the exact bore never steps the world), so rapier's own
+        // gravity stays off.
         world.gravity = Vector::ZERO;
         world.integration_parameters = IntegrationParameters {
             dt: s.dt_s,
@@ -305,6 +311,7 @@ impl Sim {
             rejected_commands: 0,
         };
         sim.check_clear_of_block(&base_from_flange)?;
+        sim.place_tool_at_rest(&base_from_flange);
         sim.spring = sim.compute_spring();
         Ok(sim)
     }
@@ -337,8 +344,10 @@ impl Sim {
         };
         let twist = self.speedl.step(&cmd);
 
-        // Explicit wrist spring: the wrench at the start of the step, held over the step.
+        // Explicit wrist spring: the wrench at the start of the step, held over the step; the
+        // tool's weight acts at its centre of mass, so it adds to the force only.
         let (linvel_before, angmom_before) = self.tool_momentum();
+        let weight = self.gravity_in_base * self.mass_kg;
         {
             let spring = self.spring;
             let body = &mut self.world.bodies[self.tool];
@@ -354,7 +363,7 @@ impl Sim {
                 };
                 solver.step(
                     &mut state,
-                    to_glam(&spring.force_in_base),
+                    to_glam(&(spring.force_in_base + weight)),
                     to_glam(&torque_at_com),
                 );
                 body.set_position(state.pose, false);
@@ -363,7 +372,7 @@ impl Sim {
             } else {
                 body.reset_forces(false);
                 body.reset_torques(false);
-                body.add_force(to_glam(&spring.force_in_base), false);
+                body.add_force(to_glam(&(spring.force_in_base + weight)), false);
                 body.add_torque(to_glam(&torque_at_com), false);
                 self.world.step();
             }
@@ -379,9 +388,11 @@ impl Sim {
         self.twist_flange_in_base = twist;
         self.time_s += dt;
 
-        // Contact wrench = momentum change minus the spring's impulse (no gravity on the tool).
+        // Contact wrench = momentum change minus the spring's and the weight's impulses (the
+        // weight has no moment about the centre of mass).
         let (linvel_after, angmom_after) = self.tool_momentum();
-        let force = (linvel_after - linvel_before) * self.mass_kg / dt - self.spring.force_in_base;
+        let force =
+            (linvel_after - linvel_before) * self.mass_kg / dt - self.spring.force_in_base - weight;
         let com = from_glam(self.world.bodies[self.tool].center_of_mass());
         let spring_torque_at_com = self.spring.torque_at_centre_in_base
             + (self.spring.centre_in_base - com).cross(&self.spring.force_in_base);
@@ -404,24 +415,39 @@ impl Sim {
         }
     }
 
-    /// The noise-free wrench the tool applies to the sensor, in {S}, about its origin:
-    /// minus the compliance wrench on the tool, plus the tool's weight at its centroid.
-    ///
-    /// The weight is added here rather than integrated: the tool body carries no gravity, as
-    /// if the compliance's rest pose were pre-sagged under the weight. Then the tool does not
-    /// droop with the arm's orientation, and mass and centroid are exactly the configured
-    /// truth; the tool's inertia still loads the sensor through the spring.
+    /// The noise-free wrench the tool applies to the sensor, in {S}, about its origin: minus
+    /// the compliance wrench on the tool. The sensor sits on the flange side of the wrist
+    /// compliance, so it reads the tool's weight, inertia and contact load through the
+    /// spring: in free air at rest the spring carries the weight (the tool sags `m·|g|/k`
+    /// along gravity, which moves no moment: mass and centroid read as configured); a bore
+    /// that supports the peg takes that load off the spring, and the sensor with it.
     fn sensor_wrench(&self) -> Wrench {
         let base_from_sensor = self.base_from_flange * self.flange_from_sensor;
         let sensor_origin = base_from_sensor.translation.vector;
-        let weight = self.gravity_in_base * self.mass_kg;
-        let centroid_in_base = self.base_from_flange * Point3::from(self.centroid_in_flange);
-        let force = -self.spring.force_in_base + weight;
+        let force = -self.spring.force_in_base;
         let torque = -self.spring.torque_at_centre_in_base
-            + (self.spring.centre_in_base - sensor_origin).cross(&(-self.spring.force_in_base))
-            + (centroid_in_base.coords - sensor_origin).cross(&weight);
+            + (self.spring.centre_in_base - sensor_origin).cross(&(-self.spring.force_in_base));
         let to_sensor = base_from_sensor.rotation.inverse();
         Wrench::new(to_sensor * force, to_sensor * torque)
+    }
+
+    /// Put the tool at rest where the wrist spring holds its weight with the flange at
+    /// `base_from_flange`: the linear spring deflected by `K⁻¹·W` (the weight's sag, along
+    /// gravity for an isotropic wrist), the rotation undeflected (the rotational preload in
+    /// `compute_spring` holds the weight's moment there). Without this, every teleport
+    /// would start the tool bouncing on the spring.
+    fn place_tool_at_rest(&mut self, base_from_flange: &Isometry3<f64>) {
+        let flange_centre = base_from_flange * self.flange_from_compliance;
+        let r_fc = flange_centre.rotation;
+        let weight_in_c = r_fc.inverse() * (self.gravity_in_base * self.mass_kg);
+        let sag = r_fc * weight_in_c.component_div(&self.linear_stiffness);
+        let base_from_tool =
+            Isometry3::from_parts(Translation3::from(sag), UnitQuaternion::identity())
+                * base_from_flange;
+        let body = &mut self.world.bodies[self.tool];
+        body.set_position(Pose::from(base_from_tool), true);
+        body.set_linvel(Vector::ZERO, true);
+        body.set_angvel(Vector::ZERO, true);
     }
 
     /// Linear velocity of the centre of mass and angular momentum, in base.
@@ -464,9 +490,21 @@ impl Sim {
             - self.linear_damping.component_mul(&v_rel);
         let tau = -self.angular_stiffness.component_mul(&rotation)
             - self.angular_damping.component_mul(&w_rel);
+        // The rotational preload: the weight's moment about the compliance centre with the
+        // tool undeflected, held at any orientation (as if the rotational rest pose were
+        // pre-turned against it). The linear spring carries the weight itself and sags under
+        // it, along gravity, so the weight acts at the configured centroid and a bore that
+        // supports the peg takes the weight off the spring; a sagging rotation would instead
+        // move the centroid across gravity with the arm's orientation (5 mm of apparent
+        // centroid error in the calibration at 20 N·m/rad), which the rigid-tool model of
+        // the calibration cannot represent.
+        let weight = self.gravity_in_base * self.mass_kg;
+        let arm = self.base_from_flange.rotation
+            * (self.centroid_in_flange - self.flange_from_compliance.translation.vector);
+        let preload = -arm.cross(&weight);
         Spring {
             force_in_base: r_fc * f,
-            torque_at_centre_in_base: r_fc * tau,
+            torque_at_centre_in_base: r_fc * tau + preload,
             centre_in_base: tool_point,
             deflection_m: deflection,
             rotation_rad: rotation,
@@ -562,6 +600,8 @@ impl Sim {
             self.contact_wrench_at_com.torque
                 + (com - tip).cross(&self.contact_wrench_at_com.force),
         );
+        let weight = self.gravity_in_base * self.mass_kg;
+        let weight_at_tip = Wrench::new(weight, (com - tip).cross(&weight));
         let (count, deepest) = self.contact_points();
         Diagnostics {
             time_s: self.time_s,
@@ -571,6 +611,7 @@ impl Sim {
             tilt_rad: tilt,
             compliance_wrench_on_tool_at_tip_in_base: compliance_at_tip,
             contact_wrench_on_tool_at_tip_in_base: contact_at_tip,
+            weight_wrench_on_tool_at_tip_in_base: weight_at_tip,
             contact_count: count,
             penetration_m: deepest,
             max_penetration_m: self.max_penetration_m,
@@ -581,7 +622,7 @@ impl Sim {
     }
 
     /// For static calibration samples: put the flange at a pose (a kinematic teleport), the
-    /// tool at rest at its undeflected pose, the robot stopped. Step with a zero twist to read
+    /// tool at rest where the wrist spring holds its weight, the robot stopped. Step with a zero twist to read
     /// samples. Fails if the pose is not finite or puts the peg inside the hole block.
     pub fn set_flange_pose(&mut self, base_from_flange: &Isometry3<f64>) -> Result<(), SimError> {
         if !base_from_flange
@@ -606,10 +647,7 @@ impl Sim {
         self.base_from_flange = *base_from_flange;
         self.twist_flange_in_base = Twist::zero();
         self.speedl.reset();
-        let body = &mut self.world.bodies[self.tool];
-        body.set_position(Pose::from(*base_from_flange), true);
-        body.set_linvel(Vector::ZERO, true);
-        body.set_angvel(Vector::ZERO, true);
+        self.place_tool_at_rest(base_from_flange);
         self.contact_wrench_at_com = Wrench::zero();
         self.max_penetration_m = 0.0;
         if let Some(solver) = &mut self.exact {

@@ -124,8 +124,15 @@ fn nominal_frames_place_the_tip_above_the_hole() {
     let config = SimConfig::default();
     let sim = Sim::new(&config, 0).unwrap();
     let d = sim.diagnostics();
-    assert!((d.inserted_depth_m + config.initial.tip_height_m).abs() < 1e-12);
+    // The tool starts at rest on the wrist spring: its weight sags it m·|g|/k along gravity,
+    // here the hole axis, without turning it.
+    let sag_m = config.tool.mass_kg * 9.81 / config.wrist.linear_stiffness_n_per_m[2];
+    assert!((d.inserted_depth_m + config.initial.tip_height_m - sag_m).abs() < 1e-12);
     assert!((d.tilt_rad - config.initial.tilt_rad).abs() < 1e-12);
     let tip = sim.base_from_flange() * sim.flange_from_tip();
-    assert!((tip.translation.vector - d.base_from_tip.translation.vector).norm() < 1e-12);
+    let sag = tip.translation.vector - d.base_from_tip.translation.vector;
+    assert!(
+        (sag - Vector3::new(0.0, 0.0, sag_m)).norm() < 1e-12,
+        "sag {sag:?}"
+    );
 }
