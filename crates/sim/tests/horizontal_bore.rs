@@ -18,12 +18,14 @@ const SAMPLES: usize = 400;
 
 #[test]
 fn horizontal_bore_carries_the_weight_and_the_compensated_wrench_shows_it() {
-    let mut config = SimConfig::default();
-    // The bore axis (hole z) along base +x: horizontal, gravity across it.
-    config.hole_in_base = Isometry3::from_parts(
-        Translation3::new(0.45, 0.0, 0.05),
-        UnitQuaternion::from_scaled_axis(Vector3::new(0.0, std::f64::consts::FRAC_PI_2, 0.0)),
-    );
+    let mut config = SimConfig {
+        // The bore axis (hole z) along base +x: horizontal, gravity across it.
+        hole_in_base: Isometry3::from_parts(
+            Translation3::new(0.45, 0.0, 0.05),
+            UnitQuaternion::from_scaled_axis(Vector3::new(0.0, std::f64::consts::FRAC_PI_2, 0.0)),
+        ),
+        ..SimConfig::default()
+    };
     config.initial.lateral_error_in_base_m = [0.0, 0.0];
     config.initial.tilt_rad = 0.0;
     config.initial.teach_error_in_hole_m = [0.0; 3];
