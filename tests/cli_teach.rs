@@ -113,6 +113,8 @@ fn teach_calibrate_and_insert_into_a_tilted_hole_over_the_emulator() {
             "-o",
         ])
         .arg(&cal)
+        .arg("--cell")
+        .arg(&cell)
         .args(robot_rig::LOADED_MACHINE_LIMITS)
         .output()
         .expect("runs");
