@@ -40,7 +40,13 @@ fn sighup_mid_calibration_drive_stops_the_arm_and_finishes_the_log() {
     let mut command = std::process::Command::new(env!("CARGO_BIN_EXE_peghole"));
     command
         .args(["calibrate", "--robot", CAL_HOST, "--ft", CAL_HOST])
-        .args(["--netft-tcp-port", "49151", "--poses", "8", "--keep-payload"])
+        .args([
+            "--netft-tcp-port",
+            "49151",
+            "--poses",
+            "8",
+            "--keep-payload",
+        ])
         // 0.3 m at 0.05 m/s: six seconds of lifting to catch.
         .args(["--lift-m", &lift_m.to_string(), "--max-speed", "0.05"])
         .args(signal_rig::LOADED_MACHINE_LIMITS)
