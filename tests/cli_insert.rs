@@ -49,11 +49,17 @@ fn default_insertion_succeeds_and_logs_every_cycle() {
     let surface = j["surface_depth_m"].as_f64().expect("a surface was met");
     let depth = j["final_tip_depth_m"].as_f64().expect("final_tip_depth_m");
     assert!((depth - surface - inserted).abs() < 1e-12, "{j:#}");
-    // The wrist spring deflects under the 10 N push, so the true tip lags the flange-based
-    // estimate by F/k_z ≈ 10 N / 5e3 N/m = 2 mm at most (less while friction carries part).
+    // The wrist spring deflects under the 10 N push and sags under the tool's weight (the
+    // simulator integrates it), so the true tip sits (W − F)/k_z from the flange-based
+    // estimate: at most the weight's sag W/k_z ≈ 1.9 mm below it when the bore carries the
+    // push, at most F/k_z ≈ 2 mm above it while the wrist carries it all.
     let true_depth = j["true_depth_m"].as_f64().expect("true_depth_m");
     let k_z = scenario.sim.wrist.linear_stiffness_n_per_m[2];
-    assert!(true_depth <= depth + 1e-4, "{true_depth} vs {depth}");
+    let sag_m = scenario.sim.tool.mass_kg * 9.806_65 / k_z;
+    assert!(
+        true_depth <= depth + sag_m + 1e-4,
+        "{true_depth} vs {depth}"
+    );
     assert!(true_depth > depth - 20.0 / k_z, "{true_depth} vs {depth}");
 
     let names: Vec<&str> = j["phases"]
