@@ -175,6 +175,28 @@ impl<C: ContactController> Task<C> {
     /// tool in the sensor frame (`F − F0 − g_S`, paper eqs. 20–21) in, the command out.
     pub fn step(&mut self, obs: &Observation, wrench_ext_in_sensor: &Wrench) -> TaskOutput {
         let depth_m = self.depth_m(&obs.base_from_flange);
+        if !self.phase.is_terminal() {
+            // A NaN would poison the contact filter for the rest of the run (and the approach
+            // does not run the controller, whose own check would catch it): stop here.
+            let pose = &obs.base_from_flange;
+            let reading = if !(pose.translation.vector.iter().all(|v| v.is_finite())
+                && pose.rotation.coords.iter().all(|v| v.is_finite()))
+            {
+                Some("flange pose")
+            } else if !wrench_ext_in_sensor
+                .to_vector6()
+                .iter()
+                .all(|v| v.is_finite())
+            {
+                Some("compensated wrench")
+            } else {
+                None
+            };
+            if let Some(reading) = reading {
+                let depth_m = if depth_m.is_finite() { depth_m } else { 0.0 };
+                return self.fail(Failure::NonFiniteReading { reading }, depth_m);
+            }
+        }
         let now_s = obs.time_s;
         let first_cycle = self.start_time_s.is_none();
         let start_s = *self.start_time_s.get_or_insert_with(|| {
@@ -544,6 +566,39 @@ mod tests {
             last.failure
         );
         assert_eq!(task.outcome(), Some(Outcome::HoleNotFound));
+    }
+
+    #[test]
+    fn a_non_finite_reading_stops_the_arm_in_the_approach() {
+        let g = geometry();
+        let mut task = Task::new(TaskConfig::default(), g, controller_pushing(0.0));
+        let mut plant = FakePlant {
+            time_s: 0.0,
+            base_from_flange: flange_at_depth(&g, -0.005),
+            // Ten good cycles, then a NaN force.
+            wrench_ext_in_sensor: |t: f64, _| {
+                if t < 0.01 {
+                    Wrench::zero()
+                } else {
+                    Wrench::from_array([0.0, 0.0, f64::NAN, 0.0, 0.0, 0.0])
+                }
+            },
+        };
+        let outputs = run(&mut task, &mut plant, 1_000);
+        let last = outputs.last().expect("ran");
+        assert!(
+            outputs.len() < 20,
+            "stopped on the bad cycle: {}",
+            outputs.len()
+        );
+        assert_eq!(
+            last.failure,
+            Some(Failure::NonFiniteReading {
+                reading: "compensated wrench"
+            })
+        );
+        assert_eq!(last.twist_cmd_in_base, Twist::zero());
+        assert_eq!(task.outcome(), Some(Outcome::Fault));
     }
 
     #[test]

@@ -131,6 +131,14 @@ pub enum Failure {
         /// `task.min_phase_margin_deg`.
         margin_deg: f64,
     },
+    /// The plant delivered a reading that is not a number (a non-finite flange pose or
+    /// compensated wrench): the task stops the arm on the cycle it arrives instead of acting
+    /// on it, in every phase.
+    #[error("the {reading} is not finite: stopped the arm rather than act on it")]
+    NonFiniteReading {
+        /// `flange pose` or `compensated wrench`.
+        reading: &'static str,
+    },
     /// The tip reached the target depth without touching anything and found no bore wall.
     #[error(
         "reached the target depth without touching anything and found no wall within \
@@ -162,7 +170,7 @@ impl Failure {
                 // A non-finite input, or a fault a later controller adds.
                 _ => Outcome::Fault,
             },
-            Failure::StartsBelowEntry { .. } => Outcome::Fault,
+            Failure::StartsBelowEntry { .. } | Failure::NonFiniteReading { .. } => Outcome::Fault,
             Failure::UnstableContact { .. } => Outcome::UnstableContact,
         }
     }
