@@ -601,16 +601,11 @@ mod tests {
         assert_eq!(task.outcome(), Some(Outcome::Fault));
     }
 
-    #[test]
-    fn a_tip_that_slid_into_the_bore_untouched_is_not_called_no_contact() {
+    /// An open bore, starting 2 mm above it: nothing is touched on the way down; the wall
+    /// pushes back from 0.02 mm off the axis. Asserts the run goes approach → verify → done.
+    fn inserts_into_an_open_bore(config: TaskConfig) -> Task<ScriptedController> {
         let g = geometry();
-        // The approach allowance runs out 3 mm down the bore, short of the target depth: the
-        // tip is in the bore, so it goes on to the target and the wall check.
-        let config = TaskConfig {
-            approach_max_travel_m: 0.005,
-            ..TaskConfig::default()
-        };
-        let mut task = Task::new(config.clone(), g, controller_pushing(0.01));
+        let mut task = Task::new(config, g, controller_pushing(0.01));
         let mut plant = SurfacePlant::new(g, -0.002);
         plant.hole_radius_m = 1e-4;
         plant.wall_gap_m = Some(2e-5);
@@ -622,6 +617,19 @@ mod tests {
             task.failure()
         );
         assert_eq!(task.outcome(), Some(Outcome::Inserted));
+        task
+    }
+
+    #[test]
+    fn a_tip_that_slid_into_the_bore_untouched_is_not_called_no_contact() {
+        let g = geometry();
+        // The approach allowance runs out 3 mm down the bore, short of the target depth: the
+        // tip is in the bore, so it goes on to the target and the wall check.
+        let config = TaskConfig {
+            approach_max_travel_m: 0.005,
+            ..TaskConfig::default()
+        };
+        inserts_into_an_open_bore(config.clone());
         // Above the entry the allowance still ends the approach.
         let mut task = Task::new(config.clone(), g, controller_pushing(0.01));
         let mut plant = SurfacePlant::new(g, -0.02);
@@ -643,18 +651,7 @@ mod tests {
         let config = TaskConfig::default();
         // An open bore: nothing is touched on the way down; the wall pushes back from 0.02 mm
         // off the axis and holds the tip 0.1 mm off it.
-        let mut task = Task::new(config.clone(), g, controller_pushing(0.01));
-        let mut plant = SurfacePlant::new(g, -0.002);
-        plant.hole_radius_m = 1e-4;
-        plant.wall_gap_m = Some(2e-5);
-        let outputs = plant.run(&mut task, 100_000);
-        assert_eq!(
-            phases(&outputs),
-            [Phase::Approach, Phase::Verify, Phase::Done],
-            "{:?}",
-            task.failure()
-        );
-        assert_eq!(task.outcome(), Some(Outcome::Inserted));
+        let task = inserts_into_an_open_bore(config.clone());
         assert_eq!(task.surface_depth_m(), None, "no surface was met");
 
         // Thin air: no wall within the check's travel.
