@@ -82,6 +82,36 @@ pub struct TaskConfig {
     /// turns it off. 2 mm/s: the move is a fraction of a millimetre to the chamfer, and slow
     /// enough that the admittance keeps the axial force while the face slides.
     pub steer_speed_m_per_s: f64,
+    /// The tip steers by the moment only when the support point the moment implies
+    /// (`|τ_xy| / F_z` about the tip) is at least this far off the peg's axis, m. 3 mm: a face
+    /// flat on the surface has its centre of pressure within a fraction of a millimetre of the
+    /// axis (noise, friction), one partly over the hole has it near the far edge. A peg of less
+    /// than about 6 mm diameter never steers; the spiral finds its hole.
+    pub steer_min_offset_m: f64,
+    /// Time constant of the low-pass on the tip wrench the moment steering reads, s. 50 ms:
+    /// the moments a sliding tip's inertia and the wrist's lag make turn with the spiral and
+    /// average out over it, while a support off the axis keeps pointing the same way.
+    pub steer_filter_s: f64,
+    /// While the tip is at the rim (less than `insertion_progress_m` past where it met the
+    /// surface), the tool axis may turn at most this far from the taught hole axis, degrees.
+    /// 1°: the orientation adjustment still corrects a taught axis that far off, while a peg
+    /// supported off its axis on the rim is no longer turned into the hole until it catches
+    /// (a tilt the bore would have to undo: Whitney's jam-free tilt at 0.1 mm in 25 mm is
+    /// c/μ ≈ 0.76° at μ = 0.3).
+    pub rim_max_tilt_deg: f64,
+    /// A peg that stops making progress less than this below the surface it met is caught at
+    /// the rim, not jammed in the bore: it is lifted and set down again nearer the hole (see
+    /// `max_recoveries`), m. 3 mm: a rim catch holds the tipped peg 1.7–2 mm in (the wrist's
+    /// compression at `F_d` on top); a peg stuck deeper is in the bore.
+    pub recover_max_depth_m: f64,
+    /// How many times a run recovers from a rim catch before it is called jammed; 0: never.
+    pub max_recoveries: u32,
+    /// A recovery lifts the tip this far above the surface it met, m. 1 mm: clear of a 0.5 mm
+    /// chamfer with the wrist's compression let go.
+    pub recover_lift_m: f64,
+    /// … and moves it this far toward the hole before approaching again, m. 0.5 mm: a catch
+    /// means the face landed beyond the chamfer by a fraction of a millimetre to a few.
+    pub recover_shift_m: f64,
     /// Radius of the hole search around the point where the tip met the surface, m; 0 turns
     /// the search off. 3 mm: a few times the error of a hand-taught hole.
     pub search_radius_m: f64,
@@ -95,6 +125,11 @@ pub struct TaskConfig {
     /// faster skips the drop; the value was chosen by simulated sweeps (docs/benchmarks.md: measured
     /// figures, not a test's).
     pub search_speed_m_per_s: f64,
+    /// Largest centripetal acceleration of the tip along the spiral, m/s²: near its centre the
+    /// spiral runs slower than `search_speed_m_per_s`. 0.02 m/s²: a 1 kg tool whose centre of
+    /// mass is 0.125 m above the tip then makes at most 2.5 mN·m about it, a support 0.8 mm off
+    /// the axis at the 3 N search force, below `steer_min_offset_m`.
+    pub search_max_acceleration_m_per_s2: f64,
     /// The search gives up after this long, s.
     pub search_timeout_s: f64,
     /// Contact force along the tool axis while searching, N (the controller's `F_d` is scaled
@@ -185,10 +220,18 @@ impl Default for TaskConfig {
             jam_min_progress_m: 0.0005,
             timeout_s: 60.0,
             entry_tolerance_m: 0.002,
-            steer_speed_m_per_s: 0.002,
-            search_radius_m: 0.003,
-            search_pitch_m: 0.0001,
+            steer_speed_m_per_s: 0.004,
+            steer_min_offset_m: 0.0015,
+            steer_filter_s: 0.05,
+            rim_max_tilt_deg: 1.0,
+            recover_max_depth_m: 0.003,
+            max_recoveries: 3,
+            recover_lift_m: 0.001,
+            recover_shift_m: 0.0005,
+            search_radius_m: 0.006,
+            search_pitch_m: 0.0007,
             search_speed_m_per_s: 0.013,
+            search_max_acceleration_m_per_s2: 0.02,
             search_timeout_s: 40.0,
             search_force_n: 3.0,
             search_drop_m: 0.0003,
@@ -253,6 +296,7 @@ impl TaskConfig {
             ("contact_force_n", self.contact_force_n),
             ("approach_max_travel_m", self.approach_max_travel_m),
             ("detect_filter_s", self.detect_filter_s),
+            ("steer_filter_s", self.steer_filter_s),
             ("settled_torque_nm", self.settled_torque_nm),
             ("settled_lateral_force_n", self.settled_lateral_force_n),
             ("settled_hold_s", self.settled_hold_s),
@@ -265,6 +309,10 @@ impl TaskConfig {
             ("entry_tolerance_m", self.entry_tolerance_m),
             ("search_pitch_m", self.search_pitch_m),
             ("search_speed_m_per_s", self.search_speed_m_per_s),
+            (
+                "search_max_acceleration_m_per_s2",
+                self.search_max_acceleration_m_per_s2,
+            ),
             ("search_timeout_s", self.search_timeout_s),
             ("search_force_n", self.search_force_n),
             ("search_drop_m", self.search_drop_m),
@@ -295,6 +343,11 @@ impl TaskConfig {
             ("approach_align_gain_per_s", self.approach_align_gain_per_s),
             ("search_radius_m", self.search_radius_m),
             ("steer_speed_m_per_s", self.steer_speed_m_per_s),
+            ("steer_min_offset_m", self.steer_min_offset_m),
+            ("rim_max_tilt_deg", self.rim_max_tilt_deg),
+            ("recover_max_depth_m", self.recover_max_depth_m),
+            ("recover_lift_m", self.recover_lift_m),
+            ("recover_shift_m", self.recover_shift_m),
         ] {
             if !(value.is_finite() && value >= 0.0) {
                 return Err(TaskConfigError::Negative { key, value });

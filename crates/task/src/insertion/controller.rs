@@ -98,18 +98,22 @@ impl<C: ContactController> Task<C> {
             Err(failure) => return self.fail(failure, depth_m),
         };
         let mut twist = control.twist_cmd_in_base;
-        if self.phase == Phase::OrientationAdjustment
-            && let Some(steered) = self.steer_off_the_rim(depth_m, obs, &twist)
-        {
-            twist = steered;
-            // Moving toward the hole is progress of its own: the jam detector waits.
-            self.progress_time_s = now_s;
+        if self.phase == Phase::OrientationAdjustment && self.at_rim(depth_m) {
+            twist = self.hold_tilt(obs, &twist);
+            if let Some(steered) = self.steer_off_the_rim(depth_m, obs, &twist) {
+                twist = steered;
+                // Moving toward the hole is progress of its own: the jam detector waits.
+                self.progress_time_s = now_s;
+            }
         }
 
         if depth_m > self.progress_depth_m + self.config.jam_min_progress_m {
             self.progress_time_s = now_s;
             self.progress_depth_m = depth_m;
         } else if now_s - self.progress_time_s > self.config.jam_window_s {
+            if self.may_recover(depth_m) {
+                return self.start_recovery(depth_m, obs);
+            }
             let w = &self.contact_filtered;
             let inserted_m = depth_m - self.reference_depth_m;
             let failure = if w.torque.norm() > self.config.settled_torque_nm
@@ -285,9 +289,11 @@ mod tests {
     #[test]
     fn no_progress_is_a_jam() {
         let g = geometry();
-        // No search: a peg resting on a surface is then stuck where it is.
+        // No search: a peg resting on a surface is then stuck where it is; no recovery (the
+        // next test): the jam is declared where it happens.
         let config = TaskConfig {
             search_radius_m: 0.0,
+            max_recoveries: 0,
             ..TaskConfig::default()
         };
         // The controller commands nothing: the peg sits at the entry with 10 N on it.
@@ -314,6 +320,58 @@ mod tests {
             "{stalled_s}"
         );
         assert_eq!(task.phase(), Phase::Failed);
+    }
+
+    #[test]
+    fn a_peg_stuck_at_the_rim_is_lifted_and_set_down_again_before_it_is_jammed() {
+        let g = geometry();
+        let config = TaskConfig {
+            search_radius_m: 0.0,
+            ..TaskConfig::default()
+        };
+        let mut task = Task::new(config.clone(), g, controller_pushing(0.0));
+        // A surface at the entry that holds the peg wherever it is set down.
+        let mut plant = FakePlant {
+            time_s: 0.0,
+            base_from_flange: flange_at_depth(&g, -0.001),
+            wrench_ext_in_sensor: move |_, depth: f64| {
+                if depth >= 0.0 {
+                    push_back_at_tip_in_sensor(&g, 10.0)
+                } else {
+                    Wrench::zero()
+                }
+            },
+        };
+        let outputs = run(&mut task, &mut plant, 40_000);
+        let last = outputs.last().expect("ran");
+        assert!(
+            matches!(last.failure, Some(Failure::Jammed { .. })),
+            "{last:?}"
+        );
+        // Each recovery starts with a lift clear of the surface, then a new approach.
+        let mut recoveries = 0;
+        let mut lowest_in_recovery = f64::INFINITY;
+        for pair in outputs.windows(2) {
+            if pair[1].phase == Phase::Recover {
+                lowest_in_recovery = lowest_in_recovery.min(pair[1].depth_m);
+                if pair[0].phase != Phase::Recover {
+                    recoveries += 1;
+                }
+            }
+            if pair[0].phase == Phase::Recover && pair[1].phase != Phase::Recover {
+                assert_eq!(pair[1].phase, Phase::Approach);
+            }
+        }
+        assert_eq!(recoveries, config.max_recoveries);
+        assert!(
+            lowest_in_recovery <= -config.recover_lift_m + 1e-4,
+            "lifted to {lowest_in_recovery} m"
+        );
+        assert!(
+            task.take_notes()
+                .iter()
+                .any(|n| n.message.contains("recovery 3 of 3"))
+        );
     }
 
     #[test]

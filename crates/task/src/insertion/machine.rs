@@ -7,6 +7,7 @@ use peghole_admittance::Setpoint;
 use peghole_spatial::{Twist, Wrench};
 
 use super::probe::{ContactStiffness, Probe, TaskNote};
+use super::recover::Recovery;
 use super::search::Search;
 use super::{ContactController, Failure, Outcome, Phase, TaskConfig, TaskGeometry, TaskOutput};
 use crate::plant::Observation;
@@ -26,6 +27,8 @@ pub struct Task<C> {
     pub(super) start_depth_m: f64,
     /// Low-passed contact wrench at the tip in {T}.
     pub(super) contact_filtered: Wrench,
+    /// The same through the slower `steer_filter_s` low-pass: the moment steering reads it.
+    pub(super) steer_filtered: Wrench,
     /// The controller's filtered external wrench at the control point (zero in approach).
     pub(super) wrench_ext_at_control: Wrench,
     /// Consecutive cycles above the contact threshold.
@@ -73,6 +76,10 @@ pub struct Task<C> {
     pub(super) notes: Vec<TaskNote>,
     /// Where the tip was (taught entry plane, x, y) when it first steered off a rim.
     pub(super) steer_origin_in_hole: Option<nalgebra::Vector2<f64>>,
+    /// The rim-catch recovery under way.
+    pub(super) recovery: Option<Recovery>,
+    /// Recoveries started so far.
+    pub(super) recoveries: u32,
 }
 
 impl<C: ContactController> Task<C> {
@@ -87,6 +94,7 @@ impl<C: ContactController> Task<C> {
             last_time_s: None,
             start_depth_m: 0.0,
             contact_filtered: Wrench::zero(),
+            steer_filtered: Wrench::zero(),
             wrench_ext_at_control: Wrench::zero(),
             contact_cycles: 0,
             contact_depth_m: 0.0,
@@ -111,6 +119,8 @@ impl<C: ContactController> Task<C> {
             contact_stiffness: None,
             notes: Vec::new(),
             steer_origin_in_hole: None,
+            recovery: None,
+            recoveries: 0,
         }
     }
 
@@ -261,6 +271,7 @@ impl<C: ContactController> Task<C> {
             }
             Phase::Search => self.search(now_s, depth_m, obs, wrench_ext_in_sensor),
             Phase::Verify => self.verify(depth_m, obs),
+            Phase::Recover => self.recover(now_s, depth_m, obs),
             Phase::Done | Phase::Failed => unreachable!("terminal phases returned above"),
         }
     }
@@ -289,7 +300,9 @@ impl<C: ContactController> Task<C> {
             // counting from the taught entry.
             self.reference_depth_m = if depth_m <= tolerance_m { depth_m } else { 0.0 };
             self.touched = true;
-            self.surface_met_m = Some(depth_m);
+            // A recovery's second approach meets the same surface: the first contact stays
+            // the one reported.
+            self.surface_met_m.get_or_insert(depth_m);
             self.phase = Phase::OrientationAdjustment;
             self.contact_depth_m = depth_m;
             self.progress_time_s = now_s;
@@ -326,7 +339,7 @@ impl<C: ContactController> Task<C> {
     /// The flange twist that moves the tip at `tip_velocity_in_hole` (taught hole frame) while
     /// the tool axis turns toward the hole axis about the tip: `v_flange = v_tip − ω × r`,
     /// `r` = tip − flange origin in {B}.
-    fn move_tip(&self, obs: &Observation, tip_velocity_in_hole: &Vector3<f64>) -> Twist {
+    pub(super) fn move_tip(&self, obs: &Observation, tip_velocity_in_hole: &Vector3<f64>) -> Twist {
         let hole_rotation = self.geometry.base_from_hole.rotation;
         let hole_axis_in_base = hole_rotation * Vector3::z();
         let base_from_tip = obs.base_from_flange * self.geometry.flange_from_tip;
@@ -376,10 +389,15 @@ impl<C: ContactController> Task<C> {
         let contact_at_tip_in_tool = -wrench_ext_in_sensor.transformed(&tip_from_sensor);
         self.contact_raw = contact_at_tip_in_tool;
         // Exact discretisation of dW/dt = (W_in − W)/τ over dt (dt = ∞ → α = 1, dt = 0 → α = 0).
-        let alpha = 1.0 - (-dt_s / self.config.detect_filter_s).exp();
-        let previous = self.contact_filtered.to_vector6();
-        let blended = previous + (contact_at_tip_in_tool.to_vector6() - previous) * alpha;
-        self.contact_filtered = Wrench::from_vector6(&blended);
+        let blend = |previous: &Wrench, tau_s: f64| {
+            let alpha = 1.0 - (-dt_s / tau_s).exp();
+            let previous = previous.to_vector6();
+            Wrench::from_vector6(
+                &(previous + (contact_at_tip_in_tool.to_vector6() - previous) * alpha),
+            )
+        };
+        self.contact_filtered = blend(&self.contact_filtered, self.config.detect_filter_s);
+        self.steer_filtered = blend(&self.steer_filtered, self.config.steer_filter_s);
     }
 
     pub(super) fn fail(&mut self, failure: Failure, depth_m: f64) -> TaskOutput {

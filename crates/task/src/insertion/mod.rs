@@ -47,6 +47,8 @@ mod machine;
 mod outcome;
 mod phase;
 mod probe;
+mod recover;
+mod rim;
 mod search;
 mod stiffness;
 #[cfg(test)]

@@ -22,11 +22,14 @@ pub enum Phase {
     /// The target depth was reached without any contact: a sideways move to find the bore
     /// wall before calling it inserted.
     Verify,
+    /// The peg stopped at the rim: lifted, squared, moved toward the hole, then the approach
+    /// again.
+    Recover,
 }
 
 impl Phase {
     /// Every phase, in the order of [`Phase::index`] (the run log's `phase` field).
-    pub const ALL: [Phase; 7] = [
+    pub const ALL: [Phase; 8] = [
         Phase::Approach,
         Phase::OrientationAdjustment,
         Phase::Insertion,
@@ -34,6 +37,7 @@ impl Phase {
         Phase::Failed,
         Phase::Search,
         Phase::Verify,
+        Phase::Recover,
     ];
 
     /// The phase's position in [`Phase::ALL`], as the run log records it.
@@ -56,6 +60,7 @@ impl Phase {
             Phase::Failed => "failed",
             Phase::Search => "search",
             Phase::Verify => "verify",
+            Phase::Recover => "recover",
         }
     }
 

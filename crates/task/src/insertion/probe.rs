@@ -133,7 +133,7 @@ impl<C: ContactController> Task<C> {
         }
     }
 
-    fn note(&mut self, warning: bool, message: String) {
+    pub(super) fn note(&mut self, warning: bool, message: String) {
         self.notes.push(TaskNote { warning, message });
     }
 

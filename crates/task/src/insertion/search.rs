@@ -76,11 +76,14 @@ impl<C: ContactController> Task<C> {
             return self.output(control.twist_cmd_in_base, depth_m);
         }
 
-        let b = self.config.search_pitch_m / std::f64::consts::TAU;
-        // A tip that starts to sink is over the hole: hold still and let it drop (moving on
-        // would drag its edge back out over the rim), for up to `settled_hold_s`.
+        // A tip that starts to sink, or a face that loses its support, is over the hole: hold
+        // still and let it drop (moving on would drag its edge back out over the rim, or into
+        // the far wall: a stiff wrist sinks slowly), for up to `settled_hold_s`.
+        // A face with nothing under it holds for as long as it sinks; a sinking depth alone
+        // (which the wrist's relaxing can fake) for `settled_hold_s`.
+        let unloaded = self.contact_filtered.force.z < 0.5 * self.config.search_force_n;
         let dipping = depth_m - search.surface_depth_m > self.config.search_drop_m / 3.0;
-        let paused = match (dipping, search.paused_since_s) {
+        let paused = match (dipping || unloaded, search.paused_since_s) {
             (false, _) => {
                 search.paused_since_s = None;
                 false
@@ -89,14 +92,41 @@ impl<C: ContactController> Task<C> {
                 search.paused_since_s = Some(now_s);
                 true
             }
-            (true, Some(since)) => now_s - since < self.config.settled_hold_s,
+            (true, Some(since)) => unloaded || now_s - since < self.config.settled_hold_s,
         };
-        // Arc length ds = b·√(1 + φ²)·dφ, at constant speed along the path.
+
+        let b = self.config.search_pitch_m / std::f64::consts::TAU;
+        // The moment about the tip points at a hole the face is partly over: go there rather
+        // than on along the spiral. The spiral holds its angle meanwhile and moves with the
+        // tip, so it goes on from wherever the steering leaves it.
+        let held = self.square_to_taught(obs, &control.twist_cmd_in_base);
+        if paused {
+            self.search = Some(search);
+            let still = self.with_tip_lateral(obs, &held, &Vector3::zeros());
+            return self.output(still, depth_m);
+        }
+        if let Some(steered) = self.steer_off_the_rim(depth_m, obs, &held) {
+            let here = self.tip_in_hole(&obs.base_from_flange).translation.vector;
+            let phi = search.angle_rad;
+            let (sin, cos) = phi.sin_cos();
+            search.centre_in_hole =
+                Vector3::new(here.x, here.y, 0.0) - Vector3::new(b * phi * cos, b * phi * sin, 0.0);
+            self.search = Some(search);
+            return self.output(steered, depth_m);
+        }
+
+        // Arc length ds = b·√(1 + φ²)·dφ, at constant speed along the path where the turns
+        // allow it: the spiral's curvature κ = (φ² + 2) / (b·(1 + φ²)^{3/2}) makes a
+        // centripetal acceleration v²·κ, and the tool's mass, far above the tip, turns that
+        // into a moment about the tip that the steering would read as a rim. So v ≤ √(a/κ).
         let phi = search.angle_rad;
+        let curvature_per_m = (phi * phi + 2.0) / (b * (1.0 + phi * phi).powf(1.5));
         let speed = if paused {
             0.0
         } else {
-            self.config.search_speed_m_per_s
+            self.config
+                .search_speed_m_per_s
+                .min((self.config.search_max_acceleration_m_per_s2 / curvature_per_m).sqrt())
         };
         search.angle_rad += speed * dt_s / (b * (1.0 + phi * phi).sqrt());
         let phi = search.angle_rad;
@@ -119,7 +149,7 @@ impl<C: ContactController> Task<C> {
         let tangent = Vector3::new(cos - phi * sin, sin + phi * cos, 0.0).normalize();
         let here = self.tip_in_hole(&obs.base_from_flange).translation.vector;
         let lateral = tangent * speed + (target - here) * TRACK_GAIN_PER_S;
-        let twist = self.with_tip_lateral(obs, &control.twist_cmd_in_base, &lateral);
+        let twist = self.with_tip_lateral(obs, &held, &lateral);
         self.output(twist, depth_m)
     }
 
@@ -138,50 +168,6 @@ impl<C: ContactController> Task<C> {
         let tip_cmd_in_hole = Vector3::new(lateral_in_hole.x, lateral_in_hole.y, tip_in_hole.z);
         let linear = hole_rotation * tip_cmd_in_hole - adm.angular.cross(&r);
         Twist::new(linear, adm.angular)
-    }
-
-    /// Steering off a rim: a peg whose face rests on the hole's edge (beyond the chamfer, or
-    /// tipped onto the rim) feels the contact as an axial force off its axis, with no lateral
-    /// force to slide it. The moment about the tip then points at the hole: the contact force
-    /// `F` (from the part onto the surface, along +z of {T}) at `p` in the face makes
-    /// `τ = p × F`, so the support lies at `p = (−τ_y, τ_x)/F` and the hole's centre on the
-    /// far side of the tip, along `(τ_y, −τ_x)`. While the tip is less than
-    /// `insertion_progress_m` below the surface it met, the torque exceeds `settled_torque_nm`,
-    /// the lateral force is below `settled_lateral_force_n` and the axial force is above half
-    /// `contact_force_n`, the tip moves that way at `steer_speed_m_per_s`, at most
-    /// `search_radius_m` from where it first steered. `None`: no steering this cycle.
-    pub(super) fn steer_off_the_rim(
-        &mut self,
-        depth_m: f64,
-        obs: &Observation,
-        adm: &Twist,
-    ) -> Option<Twist> {
-        let c = &self.config;
-        if c.steer_speed_m_per_s <= 0.0 || depth_m - self.contact_depth_m > c.insertion_progress_m {
-            return None;
-        }
-        let w = self.contact_filtered;
-        let axial_n = w.force.z;
-        let torque = w.torque.xy();
-        if axial_n < 0.5 * c.contact_force_n
-            || torque.norm() < c.settled_torque_nm
-            || w.force.xy().norm() > c.settled_lateral_force_n
-        {
-            return None;
-        }
-        let speed = c.steer_speed_m_per_s;
-        let radius_m = c.search_radius_m;
-        let hole_from_tip = self.tip_in_hole(&obs.base_from_flange);
-        let toward_in_tool = Vector3::new(torque.y, -torque.x, 0.0);
-        let toward_in_hole = (hole_from_tip.rotation * toward_in_tool).xy();
-        let direction = toward_in_hole.try_normalize(1e-12)?;
-        let here = hole_from_tip.translation.vector.xy();
-        let origin = *self.steer_origin_in_hole.get_or_insert(here);
-        if (here - origin).norm() > radius_m {
-            return None;
-        }
-        let lateral = direction * speed;
-        Some(self.with_tip_lateral(obs, adm, &Vector3::new(lateral.x, lateral.y, 0.0)))
     }
 
     pub(super) fn start_search(&mut self, now_s: f64, depth_m: f64, obs: &Observation) {
@@ -223,7 +209,14 @@ mod tests {
     #[test]
     fn a_peg_beside_the_hole_searches_drops_in_and_inserts() {
         let g = geometry();
-        let config = TaskConfig::default();
+        // A face that tells nothing (no moment) over a hole that only takes the tip within
+        // 60 µm: the spiral alone must pass over it, so its pitch is below that and its
+        // speed constant.
+        let config = TaskConfig {
+            search_pitch_m: 0.0001,
+            search_max_acceleration_m_per_s2: 1e3,
+            ..TaskConfig::default()
+        };
         let mut task = Task::new(config.clone(), g, controller_pushing(0.01));
         let mut plant = SurfacePlant::new(g, -0.001);
         plant.hole_xy_m = [0.0010, -0.0006];
@@ -261,10 +254,46 @@ mod tests {
     }
 
     #[test]
+    fn a_moment_about_the_tip_steers_it_straight_to_the_hole() {
+        let g = geometry();
+        let config = TaskConfig::default();
+        let mut task = Task::new(config.clone(), g, controller_pushing(0.01));
+        let mut plant = SurfacePlant::new(g, -0.001);
+        plant.hole_xy_m = [0.0020, -0.0012];
+        // Within 3 mm the face is partly over the hole, the support 8 mm off the tip away
+        // from it; a 60 µm hole the default 0.7 mm spiral would pass by.
+        plant.rim_within_m = Some(0.003);
+        let outputs = plant.run(&mut task, 200_000);
+        assert_eq!(
+            task.outcome(),
+            Some(Outcome::Inserted),
+            "{:?}",
+            task.failure()
+        );
+        assert!(outputs.last().expect("ran").inserted_m >= config.target_depth_m);
+        // Straight there at the steering speed (after the force ramp and the settle, the
+        // first moments point the way already): no spiral of 2.3 mm at 0.7 mm pitch, which
+        // takes π r²/(pitch·v) ≈ 1.8 s even at full speed.
+        let distance_m = (0.0020f64.powi(2) + 0.0012f64.powi(2)).sqrt();
+        let straight_s = distance_m / config.steer_speed_m_per_s;
+        let contact = outputs
+            .iter()
+            .position(|o| o.phase != Phase::Approach)
+            .expect("contact");
+        let dropped = outputs
+            .iter()
+            .rposition(|o| o.inserted_m < 0.0003)
+            .expect("a drop");
+        let took_s = (dropped - contact) as f64 * PERIOD_S;
+        assert!(took_s < 1.5 * straight_s, "{took_s} s vs {straight_s} s");
+    }
+
+    #[test]
     fn no_hole_within_the_search_radius_is_hole_not_found() {
         let g = geometry();
         let config = TaskConfig {
             search_radius_m: 0.0005,
+            search_pitch_m: 0.0001,
             ..TaskConfig::default()
         };
         let mut task = Task::new(config.clone(), g, controller_pushing(0.01));

@@ -166,6 +166,11 @@ pub(crate) struct SurfacePlant {
     pub(crate) surface_force_n: f64,
     pub(crate) wall_gap_m: Option<f64>,
     pub(crate) in_bore: bool,
+    /// A peg face partly over the hole: within this distance of the hole axis the surface's
+    /// push acts `rim_lever_m` off the tip, on the side away from the hole (`None`: at the
+    /// tip, as a face fully on the surface).
+    pub(crate) rim_within_m: Option<f64>,
+    pub(crate) rim_lever_m: f64,
 }
 
 impl SurfacePlant {
@@ -180,6 +185,8 @@ impl SurfacePlant {
             surface_force_n: 10.0,
             wall_gap_m: None,
             in_bore: false,
+            rim_within_m: None,
+            rim_lever_m: 0.008,
         }
     }
 
@@ -201,8 +208,17 @@ impl SurfacePlant {
         let sensor_from_tip = g.flange_from_sensor.inverse() * g.flange_from_tip;
         let off = self.off_axis(&p);
         let mut ext_at_tip_in_hole = Vector3::zeros();
+        let mut ext_torque_at_tip_in_hole = Vector3::zeros();
         if p.z >= self.surface_z_m - 1e-12 && off.norm() > self.hole_radius_m {
             ext_at_tip_in_hole.z -= self.surface_force_n;
+            if self.rim_within_m.is_some_and(|r| off.norm() < r) {
+                // Support at −lever·u (u: tip toward the hole), the push (0, 0, −F):
+                // torque about the tip (−lever·u) × (0, 0, −F).
+                let u = -off / off.norm();
+                let at = -u * self.rim_lever_m;
+                ext_torque_at_tip_in_hole =
+                    at.cross(&Vector3::new(0.0, 0.0, -self.surface_force_n));
+            }
         }
         if let Some(gap) = self.wall_gap_m
             && p.z > self.surface_z_m
@@ -211,7 +227,8 @@ impl SurfacePlant {
             ext_at_tip_in_hole -= off.normalize() * (off.norm() - gap) * 5e4;
         }
         // The tool frame is aligned with the hole frame in these tests.
-        let w = Wrench::new(ext_at_tip_in_hole, Vector3::zeros()).transformed(&sensor_from_tip);
+        let w = Wrench::new(ext_at_tip_in_hole, ext_torque_at_tip_in_hole)
+            .transformed(&sensor_from_tip);
         let obs = Observation {
             time_s: self.time_s,
             base_from_flange: self.base_from_flange,
