@@ -221,7 +221,7 @@ impl Default for TaskConfig {
             timeout_s: 60.0,
             entry_tolerance_m: 0.002,
             steer_speed_m_per_s: 0.004,
-            steer_min_offset_m: 0.0015,
+            steer_min_offset_m: 0.001,
             steer_filter_s: 0.05,
             rim_max_tilt_deg: 1.0,
             recover_max_depth_m: 0.003,

@@ -60,7 +60,8 @@ impl<C: ContactController> Task<C> {
         // has been since.
         search.surface_depth_m = search.surface_depth_m.min(depth_m);
         self.reference_depth_m = search.surface_depth_m;
-        if depth_m - search.surface_depth_m > self.config.search_drop_m {
+        let drop_m = self.search_drop_m();
+        if depth_m - search.surface_depth_m > drop_m {
             // Dropped in: back to the paper's phases at full force, depth counted from the
             // surface.
             if let Some(full) = self.full_setpoint {
@@ -82,7 +83,7 @@ impl<C: ContactController> Task<C> {
         // A face with nothing under it holds for as long as it sinks; a sinking depth alone
         // (which the wrist's relaxing can fake) for `settled_hold_s`.
         let unloaded = self.contact_filtered.force.z < 0.5 * self.config.search_force_n;
-        let dipping = depth_m - search.surface_depth_m > self.config.search_drop_m / 3.0;
+        let dipping = depth_m - search.surface_depth_m > drop_m / 3.0;
         let paused = match (dipping || unloaded, search.paused_since_s) {
             (false, _) => {
                 search.paused_since_s = None;
@@ -100,6 +101,14 @@ impl<C: ContactController> Task<C> {
         // than on along the spiral. The spiral holds its angle meanwhile and moves with the
         // tip, so it goes on from wherever the steering leaves it.
         let held = self.square_to_taught(obs, &control.twist_cmd_in_base);
+        // Pushed sideways harder than along the axis is no friction (μ > 1): the peg's edge
+        // has dipped into the hole and meets its wall. The admittance then has the tip,
+        // sideways too: it moves off the wall, over the hole.
+        let f = &self.contact_filtered.force;
+        if f.xy().norm() > f.z.max(self.config.search_force_n) {
+            self.search = Some(search);
+            return self.output(held, depth_m);
+        }
         if paused {
             self.search = Some(search);
             let still = self.with_tip_lateral(obs, &held, &Vector3::zeros());
@@ -151,6 +160,25 @@ impl<C: ContactController> Task<C> {
         let lateral = tangent * speed + (target - here) * TRACK_GAIN_PER_S;
         let twist = self.with_tip_lateral(obs, &held, &lateral);
         self.output(twist, depth_m)
+    }
+
+    /// How far the tip must sink below the surface it slides on to have found the hole, m:
+    /// `search_drop_m`, or less on a contact stiff enough that half the search force's
+    /// compression of it, `0.5·F/k`, is less (a 10⁵ N/m wrist on a chamfer sinks a fraction
+    /// of `search_drop_m` and would slide on it for good), but never below 50 µm.
+    fn search_drop_m(&self) -> f64 {
+        let measured = self
+            .contact_stiffness
+            .as_ref()
+            .filter(|c| c.normal_rejected.is_none())
+            .map(|c| c.normal.stiffness);
+        match measured {
+            Some(k) if k > 0.0 => (0.5 * self.config.search_force_n / k).clamp(
+                5e-5_f64.min(self.config.search_drop_m),
+                self.config.search_drop_m,
+            ),
+            _ => self.config.search_drop_m,
+        }
     }
 
     /// The controller's twist with the tip's velocity in the taught entry plane replaced by
