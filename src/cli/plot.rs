@@ -149,15 +149,19 @@ struct Plot<'a> {
     title: &'a str,
 }
 
-/// Light phase backgrounds, one per phase index (cycled).
-const PHASE_COLORS: [RGBColor; 6] = [
+/// Light phase backgrounds, one per phase index (cycled for a log that names more phases
+/// than these; the task's own phases each have their own).
+const PHASE_COLORS: [RGBColor; 8] = [
     RGBColor(31, 119, 180),
     RGBColor(255, 127, 14),
     RGBColor(44, 160, 44),
     RGBColor(148, 103, 189),
     RGBColor(140, 86, 75),
     RGBColor(227, 119, 194),
+    RGBColor(188, 189, 34),
+    RGBColor(23, 190, 207),
 ];
+const _: () = assert!(PHASE_COLORS.len() >= peghole_task::Phase::ALL.len());
 /// x, y, z traces.
 const AXIS_COLORS: [RGBColor; 3] = [
     RGBColor(214, 39, 40),
