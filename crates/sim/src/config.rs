@@ -375,7 +375,9 @@ pub struct InitialConfig {
     /// Direction of the tilt axis in the entry plane, rad from its x direction.
     pub tilt_axis_azimuth_rad: f64,
     /// The true hole entry's offset from the taught one, in the taught hole frame, m (z
-    /// along the bore axis: positive means the real entry is deeper than taught).
+    /// along the bore axis: positive means the real entry is deeper than taught), beyond the
+    /// tip's sag under the tool's weight at the teach, which the simulator always adds
+    /// ([`SimConfig::base_from_hole`]).
     pub teach_error_in_hole_m: [f64; 3],
     /// The true hole's rotation from the taught one, as a rotation vector in the taught hole
     /// frame, rad.
@@ -679,11 +681,41 @@ impl SimConfig {
         Isometry3::translation(0.0, 0.0, self.tool.tip_offset_m)
     }
 
-    /// The true hole entry frame in the base: the taught [`SimConfig::hole_in_base`] moved by
-    /// the teaching error (origin at the entry centre, z into the hole).
+    /// The tool's static sag on the wrist spring with the flange turned to
+    /// `base_from_flange_rotation`, in base, m: `R·K⁻¹·Rᵀ·m·g` (the compliance axes are the
+    /// flange's, `K` their linear stiffness). The tool translates by it and does not turn (the
+    /// simulator's rotational preload holds the weight's moment, `Sim`'s wrist spring). Along
+    /// gravity for an isotropic wrist: 1.9 mm for the built-in 0.98 kg tool on 5·10³ N/m,
+    /// 5.9 mm for 3 kg.
+    pub fn static_sag_in_base(
+        &self,
+        base_from_flange_rotation: &UnitQuaternion<f64>,
+    ) -> Vector3<f64> {
+        let weight_in_base = Vector3::from(self.robot.gravity_in_base_m_per_s2) * self.tool.mass_kg;
+        let weight_in_flange = base_from_flange_rotation.inverse() * weight_in_base;
+        base_from_flange_rotation
+            * weight_in_flange.component_div(&Vector3::from(self.wrist.linear_stiffness_n_per_m))
+    }
+
+    /// The sag the tip had when the hole was taught, in base, m: the tool's
+    /// [`SimConfig::static_sag_in_base`] with the flange turned as it is with the peg coaxial
+    /// in the taught entry. A hole is taught by jogging the real tip, sagged under the tool's
+    /// weight, into the entry and recording `base_from_flange · flange_from_tip`
+    /// (`peghole teach`), so the taught pose is the true entry minus this sag.
+    pub fn teach_sag_in_base(&self) -> Vector3<f64> {
+        let teach_rotation = self.hole_in_base.rotation * self.flange_from_tip().rotation.inverse();
+        self.static_sag_in_base(&teach_rotation)
+    }
+
+    /// The true hole entry frame in the base (origin at the entry centre, z into the hole): the
+    /// taught [`SimConfig::hole_in_base`] moved by the sag the tip had when it was taught
+    /// ([`SimConfig::teach_sag_in_base`], in base) and then by the teaching error (in the
+    /// taught hole frame). A run that starts from the taught hole then lands where it would on
+    /// a real cell taught with the same tool.
     pub fn base_from_hole(&self) -> Isometry3<f64> {
         let i = &self.initial;
-        self.hole_in_base
+        Translation3::from(self.teach_sag_in_base())
+            * self.hole_in_base
             * Isometry3::from_parts(
                 Translation3::from(Vector3::from(i.teach_error_in_hole_m)),
                 UnitQuaternion::from_scaled_axis(Vector3::from(i.teach_error_rotation_vector_rad)),

@@ -38,7 +38,9 @@ pub struct SensorTruth {
     pub bias: Wrench,
     /// Tool-side mass, kg (G = mass·|g|).
     pub mass_kg: f64,
-    /// Tool centre of mass in {S}, m (the paper's (x, y, z)).
+    /// Tool centre of mass in {S}, m (the paper's (x, y, z)), with the wrist undeflected;
+    /// the spring's sag under the weight moves it by `m·|g|/k` along gravity (for an
+    /// isotropic wrist), which changes no moment about the sensor.
     pub centroid_in_sensor: Vector3<f64>,
     /// Sensor mounting: the transform from flange to sensor coordinates
     /// (`R_SW = Rz(θ)ᵀ` when roll = pitch = 0, paper eq. 9).
@@ -64,11 +66,14 @@ pub struct Diagnostics {
     /// Angle between the peg axis and the hole axis, rad.
     pub tilt_rad: f64,
     /// The wrench the wrist compliance applies to the tool, in the base, torque about the
-    /// peg tip. Quasi-statically it balances the contact wrench.
+    /// peg tip. Quasi-statically it and the weight balance the contact wrench.
     pub compliance_wrench_on_tool_at_tip_in_base: Wrench,
     /// The wrench the hole applies to the tool over the last step (contact normal forces and
     /// friction), in the base, torque about the peg tip; from the tool's momentum change.
     pub contact_wrench_on_tool_at_tip_in_base: Wrench,
+    /// The tool's weight (its mass at its centre of mass), in the base, torque about the peg
+    /// tip. Quasi-statically compliance + weight + contact = 0.
+    pub weight_wrench_on_tool_at_tip_in_base: Wrench,
     /// Contact points that carried a force in the last step.
     pub contact_count: usize,
     /// Deepest penetration among this step's contact points, m (≥ 0).
@@ -135,6 +140,10 @@ fn advance(base_from_flange: &Isometry3<f64>, twist: &Twist, dt: f64) -> Isometr
 #[derive(Debug, Clone, Copy)]
 struct Wrist {
     flange_from_compliance: Isometry3<f64>,
+    /// The tool's weight, in base, N.
+    weight_in_base: Vector3<f64>,
+    /// The tool's centre of mass in the flange frame (undeflected), m.
+    centroid_in_flange: Vector3<f64>,
     linear_stiffness: Vector3<f64>,
     angular_stiffness: Vector3<f64>,
     linear_damping: Vector3<f64>,
@@ -145,6 +154,8 @@ impl Wrist {
     fn of(sim: &Sim) -> Self {
         Self {
             flange_from_compliance: sim.flange_from_compliance,
+            weight_in_base: sim.gravity_in_base * sim.mass_kg,
+            centroid_in_flange: sim.centroid_in_flange,
             linear_stiffness: sim.linear_stiffness,
             angular_stiffness: sim.angular_stiffness,
             linear_damping: sim.linear_damping,
@@ -184,9 +195,21 @@ impl Wrist {
             - self.linear_damping.component_mul(&v_rel);
         let tau = -self.angular_stiffness.component_mul(&rotation)
             - self.angular_damping.component_mul(&w_rel);
+        // The rotational preload: minus the weight's moment about the compliance centre with
+        // the tool undeflected, at the flange's current orientation (as if the rotational rest
+        // pose were pre-turned against it). The linear spring carries the weight itself and
+        // sags under it along gravity, so the weight acts at the configured centroid and a
+        // bore that supports the peg takes the weight off the spring. Without the preload the
+        // weight's moment (3.7 N·m for 3 kg at 0.125 m from the tip) would turn the tool
+        // 0.18 rad on the 20 N·m/rad wrist and move the centroid across gravity with the
+        // arm's orientation, which the calibration's rigid-tool model (Yu et al., eq. 5)
+        // cannot represent.
+        let arm = base_from_flange.rotation
+            * (self.centroid_in_flange - self.flange_from_compliance.translation.vector);
+        let preload = -arm.cross(&self.weight_in_base);
         Spring {
             force_in_base: r_fc * f,
-            torque_at_centre_in_base: r_fc * tau,
+            torque_at_centre_in_base: r_fc * tau + preload,
             centre_in_base: tool_point,
             deflection_m: deflection,
             rotation_rad: rotation,
@@ -228,8 +251,9 @@ impl Sim {
             config.contact.damping_ratio,
         );
         let mut world = PhysicsWorld::new();
-        // The tool's weight enters the sensor reading analytically (see `sensor_wrench`);
-        // the only dynamic body is the tool, so no gravity is integrated.
+        // The tool's weight is applied as an external force at its centre of mass in `step`,
+        // in both contact paths (the exact bore never steps the world, so rapier's gravity
+        // would reach only the stave path): rapier's own gravity stays off.
         world.gravity = Vector::ZERO;
         world.integration_parameters = IntegrationParameters {
             dt: s.dt_s,
@@ -377,6 +401,7 @@ impl Sim {
             rejected_commands: 0,
         };
         sim.check_clear_of_block(&base_from_flange)?;
+        sim.place_tool_at_rest(&base_from_flange);
         sim.spring = sim.compute_spring();
         Ok(sim)
     }
@@ -417,6 +442,8 @@ impl Sim {
         let mut impulse_torque = Vector3::zeros();
         let base_from_flange0 = self.base_from_flange;
         let wrist = Wrist::of(self);
+        // The weight acts at the centre of mass: a force, no torque about it.
+        let weight = wrist.weight_in_base;
         if let Some(solver) = &mut self.exact {
             // The spring is evaluated at every substep, with the flange where the commanded
             // twist has it then: a symplectic step of the wrist at h = dt/substeps. Held over
@@ -443,9 +470,12 @@ impl Sim {
                 );
                 let torque_at_com = spring.torque_at_centre_in_base
                     + (spring.centre_in_base - com).cross(&spring.force_in_base);
-                impulse_force += spring.force_in_base * h;
+                impulse_force += (spring.force_in_base + weight) * h;
                 impulse_torque += torque_at_com * h;
-                (to_glam(&spring.force_in_base), to_glam(&torque_at_com))
+                (
+                    to_glam(&(spring.force_in_base + weight)),
+                    to_glam(&torque_at_com),
+                )
             });
             body.set_position(state.pose, false);
             body.set_linvel(state.linvel, false);
@@ -458,11 +488,11 @@ impl Sim {
             let com = from_glam(body.center_of_mass());
             let torque_at_com = spring.torque_at_centre_in_base
                 + (spring.centre_in_base - com).cross(&spring.force_in_base);
-            impulse_force = spring.force_in_base * dt;
+            impulse_force = (spring.force_in_base + weight) * dt;
             impulse_torque = torque_at_com * dt;
             body.reset_forces(false);
             body.reset_torques(false);
-            body.add_force(to_glam(&spring.force_in_base), false);
+            body.add_force(to_glam(&(spring.force_in_base + weight)), false);
             body.add_torque(to_glam(&torque_at_com), false);
             self.world.step();
         }
@@ -472,7 +502,7 @@ impl Sim {
         self.twist_flange_in_base = twist;
         self.time_s += dt;
 
-        // Contact wrench = momentum change minus the spring's impulse (no gravity on the tool).
+        // Contact wrench = momentum change minus the spring's and the weight's impulses.
         let (linvel_after, angmom_after) = self.tool_momentum();
         let force = (linvel_after - linvel_before) * self.mass_kg / dt - impulse_force / dt;
         let torque = (angmom_after - angmom_before) / dt - impulse_torque / dt;
@@ -494,24 +524,39 @@ impl Sim {
         }
     }
 
-    /// The noise-free wrench the tool applies to the sensor, in {S}, about its origin:
-    /// minus the compliance wrench on the tool, plus the tool's weight at its centroid.
-    ///
-    /// The weight is added here rather than integrated: the tool body carries no gravity, as
-    /// if the compliance's rest pose were pre-sagged under the weight. Then the tool does not
-    /// droop with the arm's orientation, and mass and centroid are exactly the configured
-    /// truth; the tool's inertia still loads the sensor through the spring.
+    /// The noise-free wrench the tool applies to the sensor, in {S}, about its origin: minus
+    /// the compliance wrench on the tool. The sensor sits on the flange side of the wrist
+    /// compliance, so it reads the tool's weight, inertia and contact load through the
+    /// spring: in free air at rest the spring carries the weight (the tool sags `K⁻¹·m·g`,
+    /// along gravity for an isotropic wrist, which moves no moment: mass and centroid read as
+    /// configured); a bore that supports the peg takes that load off the spring, and off the
+    /// sensor with it.
     fn sensor_wrench(&self) -> Wrench {
         let base_from_sensor = self.base_from_flange * self.flange_from_sensor;
         let sensor_origin = base_from_sensor.translation.vector;
-        let weight = self.gravity_in_base * self.mass_kg;
-        let centroid_in_base = self.base_from_flange * Point3::from(self.centroid_in_flange);
-        let force = -self.spring.force_in_base + weight;
+        let force = -self.spring.force_in_base;
         let torque = -self.spring.torque_at_centre_in_base
-            + (self.spring.centre_in_base - sensor_origin).cross(&(-self.spring.force_in_base))
-            + (centroid_in_base.coords - sensor_origin).cross(&weight);
+            + (self.spring.centre_in_base - sensor_origin).cross(&(-self.spring.force_in_base));
         let to_sensor = base_from_sensor.rotation.inverse();
         Wrench::new(to_sensor * force, to_sensor * torque)
+    }
+
+    /// Put the tool at rest where the wrist spring holds its weight with the flange at
+    /// `base_from_flange`: translated by the weight's sag ([`SimConfig::static_sag_in_base`]), not
+    /// turned (the rotational preload in [`Wrist::spring`] holds the weight's moment).
+    /// Without this, every teleport would start the tool bouncing on the spring.
+    fn place_tool_at_rest(&mut self, base_from_flange: &Isometry3<f64>) {
+        let base_from_tool = self.base_from_resting_tool(base_from_flange);
+        let body = &mut self.world.bodies[self.tool];
+        body.set_position(Pose::from(base_from_tool), true);
+        body.set_linvel(Vector::ZERO, true);
+        body.set_angvel(Vector::ZERO, true);
+    }
+
+    /// The tool body's pose at rest on the wrist spring with the flange at `base_from_flange`.
+    fn base_from_resting_tool(&self, base_from_flange: &Isometry3<f64>) -> Isometry3<f64> {
+        let sag = self.config.static_sag_in_base(&base_from_flange.rotation);
+        Translation3::from(sag) * base_from_flange
     }
 
     /// Linear velocity of the centre of mass and angular momentum, in base.
@@ -630,6 +675,8 @@ impl Sim {
             self.contact_wrench_at_com.torque
                 + (com - tip).cross(&self.contact_wrench_at_com.force),
         );
+        let weight = self.gravity_in_base * self.mass_kg;
+        let weight_at_tip = Wrench::new(weight, (com - tip).cross(&weight));
         let (count, deepest) = self.contact_points();
         Diagnostics {
             time_s: self.time_s,
@@ -639,6 +686,7 @@ impl Sim {
             tilt_rad: tilt,
             compliance_wrench_on_tool_at_tip_in_base: compliance_at_tip,
             contact_wrench_on_tool_at_tip_in_base: contact_at_tip,
+            weight_wrench_on_tool_at_tip_in_base: weight_at_tip,
             contact_count: count,
             penetration_m: deepest,
             max_penetration_m: self.max_penetration_m,
@@ -649,7 +697,7 @@ impl Sim {
     }
 
     /// For static calibration samples: put the flange at a pose (a kinematic teleport), the
-    /// tool at rest at its undeflected pose, the robot stopped. Step with a zero twist to read
+    /// tool at rest where the wrist spring holds its weight, the robot stopped. Step with a zero twist to read
     /// samples. Fails if the pose is not finite or puts the peg inside the hole block.
     pub fn set_flange_pose(&mut self, base_from_flange: &Isometry3<f64>) -> Result<(), SimError> {
         if !base_from_flange
@@ -674,10 +722,7 @@ impl Sim {
         self.base_from_flange = *base_from_flange;
         self.twist_flange_in_base = Twist::zero();
         self.speedl.reset();
-        let body = &mut self.world.bodies[self.tool];
-        body.set_position(Pose::from(*base_from_flange), true);
-        body.set_linvel(Vector::ZERO, true);
-        body.set_angvel(Vector::ZERO, true);
+        self.place_tool_at_rest(base_from_flange);
         self.contact_wrench_at_com = Wrench::zero();
         self.max_penetration_m = 0.0;
         if let Some(solver) = &mut self.exact {
@@ -690,7 +735,8 @@ impl Sim {
     fn check_clear_of_block(&self, base_from_flange: &Isometry3<f64>) -> Result<(), SimError> {
         let peg = &self.world.colliders[self.peg];
         let hole = &self.world.colliders[self.hole];
-        let peg_pose = Pose::from(*base_from_flange)
+        // The tool rests sagged on the wrist spring (`place_tool_at_rest`): check where it is.
+        let peg_pose = Pose::from(self.base_from_resting_tool(base_from_flange))
             * *peg
                 .position_wrt_parent()
                 .expect("invariant: the peg collider is attached to the tool body");

@@ -124,8 +124,24 @@ fn nominal_frames_place_the_tip_above_the_hole() {
     let config = SimConfig::default();
     let sim = Sim::new(&config, 0).unwrap();
     let d = sim.diagnostics();
-    assert!((d.inserted_depth_m + config.initial.tip_height_m).abs() < 1e-12);
-    assert!((d.tilt_rad - config.initial.tilt_rad).abs() < 1e-12);
+    // The tool starts at rest on the wrist spring: its weight sags it m·|g|/k along gravity,
+    // here the hole axis, without turning it (0.98·9.81/5e3 = 1.9 mm).
+    let sag_m = config.tool.mass_kg * 9.81 / config.wrist.linear_stiffness_n_per_m[2];
+    assert!(sag_m > 1e-3, "the built-in tool sags {sag_m} m");
     let tip = sim.base_from_flange() * sim.flange_from_tip();
-    assert!((tip.translation.vector - d.base_from_tip.translation.vector).norm() < 1e-12);
+    let sag = tip.translation.vector - d.base_from_tip.translation.vector;
+    assert!(
+        (sag - Vector3::new(0.0, 0.0, sag_m)).norm() < 1e-12,
+        "sag {sag:?}"
+    );
+    assert!((d.tilt_rad - config.initial.tilt_rad).abs() < 1e-12);
+    // The hole was taught with the tip sagged the same way, so the true entry lies the sag
+    // below the taught one and the real tip starts `tip_height_m` above it, as on a real cell.
+    let taught_to_true =
+        sim.base_from_hole().translation.vector - sim.base_from_taught_hole().translation.vector;
+    assert!(
+        (taught_to_true - Vector3::new(0.0, 0.0, -sag_m)).norm() < 1e-12,
+        "{taught_to_true:?}"
+    );
+    assert!((d.inserted_depth_m + config.initial.tip_height_m).abs() < 1e-12);
 }

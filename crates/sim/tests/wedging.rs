@@ -49,8 +49,13 @@ struct Outcome {
     unloaded: Diagnostics,
 }
 
+/// The load applied to the peg: the wrist's force plus the tool's weight. The simulator
+/// integrates the weight and the wrist carries it, so "nothing applied" is the wrist holding
+/// just the weight, not the wrist carrying nothing.
 fn wrist_load(s: &Diagnostics) -> f64 {
-    s.compliance_wrench_on_tool_at_tip_in_base.force.norm()
+    (s.compliance_wrench_on_tool_at_tip_in_base.force
+        + s.weight_wrench_on_tool_at_tip_in_base.force)
+        .norm()
 }
 
 fn run(friction: f64, ratio: f64) -> Outcome {
@@ -91,12 +96,16 @@ fn run(friction: f64, ratio: f64) -> Outcome {
     let n = steps(PUSH_S) as f64;
     let loaded = sim.diagnostics();
 
-    // Unload: the flange follows the tool (the compliance frame's axes are the flange's).
+    // Unload: the flange follows the tool (the compliance frame's axes are the flange's) to
+    // where the wrist holds only the weight: its deflection the weight's sag, W/k.
+    let weight = Vector3::from(config.robot.gravity_in_base_m_per_s2) * config.tool.mass_kg;
+    let stiffness = Vector3::from(config.wrist.linear_stiffness_n_per_m);
     for _ in 0..steps(UNLOAD_S) {
         let s = sim.diagnostics();
         let r = sim.base_from_flange().rotation;
+        let sag = (r.inverse() * weight).component_div(&stiffness);
         let follow = Twist::new(
-            r * s.wrist_deflection_m * UNLOAD_GAIN_PER_S,
+            r * (s.wrist_deflection_m - sag) * UNLOAD_GAIN_PER_S,
             r * s.wrist_rotation_rad * UNLOAD_GAIN_PER_S,
         );
         sim.step(&follow);

@@ -57,12 +57,18 @@ pub fn descend(config: &SimConfig, duration_s: f64) -> Vec<Diagnostics> {
         .collect()
 }
 
-/// The Whitney tip loads from the compliance wrench on the tool (docs/contact.md §11.4 signs):
-/// (F_z pushing in, F_x toward the wall touched at the tip (+y), M pressing the peg side
-/// into the rim (+x torque about the tip)).
+/// The Whitney tip loads: what pushes the peg, the compliance wrench on the tool plus the
+/// tool's weight (docs/contact.md §11.4 signs): (F_z pushing in, F_x toward the wall touched
+/// at the tip (+y), M pressing the peg side into the rim (+x torque about the tip)). The bore
+/// points down, so the weight adds m·|g| to F_z (9.6 N on the 0.98 kg tool) and, through the
+/// centre of mass's 2 mm / 1 mm offset from the axis, ~0.02 N·m to the moment: Whitney's
+/// balance is over every load on the peg, and since the simulator integrates the weight the
+/// spring alone no longer is one.
 pub fn tip_loads(d: &Diagnostics) -> (f64, f64, f64) {
-    let w = d.compliance_wrench_on_tool_at_tip_in_base;
-    (-w.force.z, w.force.y, w.torque.x)
+    let c = d.compliance_wrench_on_tool_at_tip_in_base;
+    let g = d.weight_wrench_on_tool_at_tip_in_base;
+    let (force, torque) = (c.force + g.force, c.torque + g.torque);
+    (-force.z, force.y, torque.x)
 }
 
 /// Two-point contact tilt from the geometry ℓ sin θ + d cos θ = D (docs/contact.md §11.4).
