@@ -285,6 +285,7 @@ fn randomization(
             friction_max: friction.1,
             stiffness_n_per_m: None,
             clearance_m: None,
+            tool_mass_kg: None,
         },
         stiffness_scale,
     })

@@ -225,6 +225,7 @@ fn sweep_json(
         friction_max,
         stiffness_n_per_m: None,
         clearance_m: None,
+        tool_mass_kg: None,
     };
     let base = scenario.inner.clone();
     py.detach(move || {

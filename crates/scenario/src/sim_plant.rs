@@ -139,6 +139,9 @@ pub enum SimRunError {
     /// The controller was refused, or the loop stopped on a plant error (e.g. Ctrl-C).
     #[error(transparent)]
     Insertion(#[from] InsertionError),
+    /// The run's own simulated calibration failed (a sweep that draws the tool's mass).
+    #[error("simulated calibration")]
+    Calibration(#[from] crate::calib_sim::CalibSimError),
 }
 
 /// Runs the scenario's insertion in a fresh simulated cell (see [`run_insertion`]), reporting

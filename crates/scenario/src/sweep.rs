@@ -15,6 +15,10 @@ use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
 
+use peghole_ft_calib::FitOptions;
+use peghole_sim::Sim;
+
+use crate::calib_sim::{self, CalibSimOptions};
 use crate::{Scenario, SimRunError, run_sim_insertion};
 
 /// What a sweep draws from: the `peghole sweep` flags of the same names.
@@ -35,6 +39,11 @@ pub struct SweepRanges {
     /// Smallest and largest diametral clearance, m: each run draws the hole's diameter as the
     /// peg's plus a clearance uniform between them; `None`: the base scenario's hole.
     pub clearance_m: Option<[f64; 2]>,
+    /// Smallest and largest tool mass, kg: each run draws the simulated tool's mass uniformly
+    /// between them (its centre of mass kept, its inertia scaled by the same factor) and is
+    /// compensated with a calibration of that tool ([`sweep_run`]); `None`: the base
+    /// scenario's tool.
+    pub tool_mass_kg: Option<[f64; 2]>,
 }
 
 /// The values one run drew.
@@ -50,6 +59,8 @@ pub struct SweepDraw {
     pub wrist_stiffness_n_per_m: Option<f64>,
     /// The diametral clearance, m, when the sweep draws it.
     pub clearance_m: Option<f64>,
+    /// The tool's mass, kg, when the sweep draws it.
+    pub tool_mass_kg: Option<f64>,
 }
 
 impl SweepRanges {
@@ -91,12 +102,25 @@ impl SweepRanges {
             g.hole_diameter_m = g.peg_diameter_m + c;
             c
         });
+        // Drawn last, so a sweep without it draws what it always drew. A heavier tool of the
+        // same shape: the centre of mass stays, the inertia scales with the mass.
+        let tool_mass_kg = self.tool_mass_kg.map(|[lo, hi]| {
+            let m = lo + (hi - lo) * rng.random::<f64>();
+            let tool = &mut scenario.sim.tool;
+            let scale = m / base.sim.tool.mass_kg;
+            tool.mass_kg = m;
+            for i in &mut tool.principal_inertia_kg_m2 {
+                *i *= scale;
+            }
+            m
+        });
         let draw = SweepDraw {
             lateral_error_m: lateral,
             tilt_rad: tilt,
             friction,
             wrist_stiffness_n_per_m,
             clearance_m,
+            tool_mass_kg,
         };
         (scenario, draw)
     }
@@ -137,6 +161,9 @@ pub struct SweepRun {
     /// The drawn diametral clearance, m (absent unless the sweep draws it).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub clearance_m: Option<f64>,
+    /// The drawn tool mass, kg (absent unless the sweep draws it).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub tool_mass_kg: Option<f64>,
     /// The normal contact stiffness the run measured at its first touch, N/m (absent: no
     /// contact, or a fit that was not usable).
     #[serde(default, skip_serializing_if = "Option::is_none")]
@@ -158,6 +185,12 @@ pub struct SweepRunError {
 
 /// Runs index `index` of the sweep seeded `seed_base` over `base`, compensated with
 /// `calibration` (the sweep's one simulated calibration), logging nothing.
+///
+/// A run that draws the tool's mass is compensated instead with a simulated calibration of its
+/// own tool, seeded `seed_base` as the sweep's is: a cell whose tool changes is calibrated
+/// again, and a compensation for another mass would leave the difference of the weights in
+/// every reading. It is the calibration `peghole insert --sim --calibration-seed seed_base`
+/// makes of the scenario `--print-run` prints, so the replay stays exact.
 pub fn sweep_run(
     base: &Scenario,
     ranges: &SweepRanges,
@@ -167,13 +200,17 @@ pub fn sweep_run(
 ) -> Result<SweepRun, SweepRunError> {
     let seed = seed_base.wrapping_add(index as u64);
     let (scenario, draw) = ranges.draw(base, seed);
-    let run = run_sim_insertion(&scenario, seed, calibration, &mut (), None).map_err(|source| {
-        SweepRunError {
-            index,
-            seed,
-            source,
-        }
-    })?;
+    let fail = |source: SimRunError| SweepRunError {
+        index,
+        seed,
+        source,
+    };
+    let own_calibration = match draw.tool_mass_kg {
+        Some(_) => Some(calibrate_tool(&scenario, seed_base).map_err(fail)?),
+        None => None,
+    };
+    let calibration = own_calibration.as_ref().unwrap_or(calibration);
+    let run = run_sim_insertion(&scenario, seed, calibration, &mut (), None).map_err(fail)?;
     let r = &run.report;
     Ok(SweepRun {
         index,
@@ -191,12 +228,27 @@ pub fn sweep_run(
         wall_time_s: r.wall_time_s,
         wrist_stiffness_n_per_m: draw.wrist_stiffness_n_per_m,
         clearance_m: draw.clearance_m,
+        tool_mass_kg: draw.tool_mass_kg,
         measured_stiffness_n_per_m: r
             .contact_stiffness
             .as_ref()
             .filter(|c| c.normal_rejected.is_none())
             .map(|c| c.normal.stiffness),
     })
+}
+
+/// The simulated calibration of `scenario`'s cell seeded `seed`, as `peghole insert --sim`
+/// makes it.
+fn calibrate_tool(scenario: &Scenario, seed: u64) -> Result<Calibration, SimRunError> {
+    let mut sim = Sim::new(&scenario.sim_config(), seed)?;
+    Ok(calib_sim::calibrate(
+        &mut sim,
+        &CalibSimOptions::default(),
+        &FitOptions::default(),
+        |_, _| {},
+    )?
+    .report
+    .calibration)
 }
 
 /// Success and peak force of the runs in one band of one variable.
@@ -408,6 +460,12 @@ fn bands(runs: &[SweepRun], base: &Scenario) -> Vec<Band> {
             r.clearance_m.is_some_and(|c| c * 1e6 >= a && c * 1e6 < b)
         });
     }
+    let tool_mass_kg: Vec<f64> = runs.iter().filter_map(|r| r.tool_mass_kg).collect();
+    for (a, b) in half_decades(&tool_mass_kg) {
+        band("tool mass", format!("{a}–{b} kg"), &|r| {
+            r.tool_mass_kg.is_some_and(|m| m >= a && m < b)
+        });
+    }
     out
 }
 
@@ -450,6 +508,7 @@ mod tests {
             friction_max: 0.5,
             stiffness_n_per_m: None,
             clearance_m: None,
+            tool_mass_kg: None,
         }
     }
 
@@ -474,6 +533,45 @@ mod tests {
         }
     }
 
+    #[test]
+    fn a_drawn_tool_mass_stays_in_range_and_keeps_the_centre_of_mass() {
+        let base = Scenario::default();
+        let r = SweepRanges {
+            tool_mass_kg: Some([0.5, 3.0]),
+            ..ranges()
+        };
+        let mut masses = Vec::new();
+        for seed in 0..200 {
+            let (s, d) = r.draw(&base, seed);
+            let m = d.tool_mass_kg.expect("drawn");
+            assert!((0.5..=3.0).contains(&m), "{d:?}");
+            assert_eq!(s.sim.tool.mass_kg, m);
+            assert_eq!(
+                s.sim.tool.centroid_in_flange_m,
+                base.sim.tool.centroid_in_flange_m
+            );
+            let scale = m / base.sim.tool.mass_kg;
+            for (i, i0) in s
+                .sim
+                .tool
+                .principal_inertia_kg_m2
+                .iter()
+                .zip(base.sim.tool.principal_inertia_kg_m2)
+            {
+                assert!((i / i0 - scale).abs() < 1e-12);
+            }
+            // The other draws are those of a sweep that does not draw the mass.
+            let (_, without) = ranges().draw(&base, seed);
+            assert_eq!(
+                (d.lateral_error_m, d.tilt_rad),
+                (without.lateral_error_m, without.tilt_rad)
+            );
+            masses.push(m);
+        }
+        // Uniform: both halves of the range are drawn.
+        assert!(masses.iter().any(|&m| m < 1.75) && masses.iter().any(|&m| m > 1.75));
+    }
+
     fn run(index: usize, success: bool, max_force_n: f64, search_time_s: f64) -> SweepRun {
         SweepRun {
             index,
@@ -491,6 +589,7 @@ mod tests {
             wall_time_s: 0.1,
             wrist_stiffness_n_per_m: None,
             clearance_m: None,
+            tool_mass_kg: None,
             measured_stiffness_n_per_m: None,
         }
     }

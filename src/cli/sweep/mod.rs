@@ -87,6 +87,15 @@ pub struct Args {
     /// Largest diametral clearance, µm (see `--clearance-min-um`).
     #[arg(long, value_name = "µm", requires = "clearance_min_um")]
     pub clearance_max_um: Option<f64>,
+    /// Smallest tool mass, kg: with `--tool-mass-max-kg`, each run draws the simulated tool's
+    /// mass uniformly between the two (its centre of mass kept, its inertia scaled with the
+    /// mass), is compensated with a simulated calibration of that tool, and the summary
+    /// reports success per band.
+    #[arg(long, value_name = "kg", requires = "tool_mass_max_kg")]
+    pub tool_mass_min_kg: Option<f64>,
+    /// Largest tool mass, kg (see `--tool-mass-min-kg`).
+    #[arg(long, value_name = "kg", requires = "tool_mass_min_kg")]
+    pub tool_mass_max_kg: Option<f64>,
     /// Print the scenario run I of this sweep draws (a valid scenario file, whose first
     /// comment line gives the `peghole insert` command that replays the run exactly) and exit:
     /// a failure in a sweep's table can be rerun, logged and plotted on its own.
@@ -180,6 +189,21 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
         }
         _ => None,
     };
+    let tool_mass_kg = match (args.tool_mass_min_kg, args.tool_mass_max_kg) {
+        (Some(lo), Some(hi)) => {
+            // 50 kg: beyond the heaviest UR payload (UR30, 30 kg).
+            for (flag, value) in [("--tool-mass-min-kg", lo), ("--tool-mass-max-kg", hi)] {
+                if !(value.is_finite() && value > 0.0 && value <= 50.0) {
+                    bail!("{flag} must be finite and in (0, 50] kg, got {value}");
+                }
+            }
+            if lo > hi {
+                bail!("--tool-mass-min-kg {lo} is larger than --tool-mass-max-kg {hi}");
+            }
+            Some([lo, hi])
+        }
+        _ => None,
+    };
     let ranges = SweepRanges {
         lateral_max_mm: args.lateral_max_mm,
         tilt_max_deg: args.tilt_max_deg,
@@ -187,6 +211,7 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
         friction_max: args.friction_max,
         stiffness_n_per_m,
         clearance_m,
+        tool_mass_kg,
     };
     if let Some(index) = args.print_run {
         let base = match &args.scenario {
@@ -235,6 +260,8 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
         stiffness_max_n_per_m: args.stiffness_max,
         clearance_min_um: args.clearance_min_um,
         clearance_max_um: args.clearance_max_um,
+        tool_mass_min_kg: args.tool_mass_min_kg,
+        tool_mass_max_kg: args.tool_mass_max_kg,
         scenario_toml: base.to_toml()?,
     };
     // Opened before any work, so a bad path fails at once, not after the runs.

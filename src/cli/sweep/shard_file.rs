@@ -45,6 +45,12 @@ pub(super) struct SweepIdentity {
     /// `--clearance-max-um`, µm.
     #[serde(default)]
     pub(super) clearance_max_um: Option<f64>,
+    /// `--tool-mass-min-kg`, kg (`None`: the scenario's tool, not drawn).
+    #[serde(default)]
+    pub(super) tool_mass_min_kg: Option<f64>,
+    /// `--tool-mass-max-kg`, kg.
+    #[serde(default)]
+    pub(super) tool_mass_max_kg: Option<f64>,
     /// The effective base scenario, as `insert --print-scenario` writes it.
     pub(super) scenario_toml: String,
 }
@@ -117,6 +123,16 @@ impl SweepIdentity {
             "--clearance-max-um",
             opt(self.clearance_max_um),
             opt(other.clearance_max_um),
+        );
+        field(
+            "--tool-mass-min-kg",
+            opt(self.tool_mass_min_kg),
+            opt(other.tool_mass_min_kg),
+        );
+        field(
+            "--tool-mass-max-kg",
+            opt(self.tool_mass_max_kg),
+            opt(other.tool_mass_max_kg),
         );
         if self.scenario_toml != other.scenario_toml {
             out.push("the base scenario (--scenario) differs".to_owned());
