@@ -8,7 +8,11 @@
 //!   (gripper + peg mass, centroid, inertia), applied as an explicit force each step about a
 //!   compliance centre on the peg axis (at the tip by default, L_g above it for the jamming
 //!   cases of Whitney 1982).
-//! - **Sensor**: the reading is the wrench the compliance carries plus the tool's weight, in a
+//! - **Gravity**: the tool's weight acts at its centre of mass in the dynamics; the linear wrist
+//!   spring carries it and sags `K⁻¹·m·g`, a rotational preload holds its moment, and the true
+//!   hole is the taught one moved by that sag at the teach (`SimConfig::base_from_hole`;
+//!   docs/contact.md §6.1).
+//! - **Sensor**: the reading is the wrench the compliance carries (the tool's weight at rest), in a
 //!   frame mounted at θ about the flange z (plus optional roll/pitch), with bias, seeded
 //!   Gaussian noise and count quantisation — `F = g_S + F0 + F_ext` (docs/ARCHITECTURE.md).
 //! - **Contact**: rapier3d-f64's stiff soft contact (δ = F/(m_eff·ω²)) with Coulomb friction.
@@ -36,7 +40,10 @@
 //! ℓ = μd and, once the wrist is unloaded, stays squeezed by its contact forces (> 40 % of the
 //! loaded penetration kept); tilted 0.7(D − d)/(μd) it meets it past μd and the squeeze lets
 //! go (< 2 % kept). A compliance centre
-//! 0.15 m above the tip jams, at the tip the peg slides in (`jamming.rs`). Through rapier's
+//! 0.15 m above the tip jams, at the tip the peg slides in (`jamming.rs`). In a horizontal bore
+//! (`horizontal_bore.rs`) the contact carries the tool's weight less at most
+//! k·(c_r + δ + flange miss + (d/2)·sin θ), and the compensated reading shows it (docs/contact.md
+//! §12, test 11). Through rapier's
 //! PGS solver (the staves) the two-point contact needs 40 sweeps per substep
 //! ([`SolverConfig::pgs_iterations`]); the exact bore's direct solve has no sweep count. A
 //! step on the exact bore allocates nothing once warmed up (`step_allocations.rs`).
