@@ -27,6 +27,10 @@ use peghole_spatial::Twist;
 use super::{ContactController, Task};
 use crate::plant::Observation;
 
+/// A lateral contact force above this many times the axial one is not friction (μ ≤ 0.8 in
+/// the cells the task is built for, and dynamic loads on top): something is in the way.
+pub(super) const NOT_FRICTION: f64 = 1.5;
+
 impl<C: ContactController> Task<C> {
     /// True while the tip is at the rim: in contact, and less than `insertion_progress_m` past
     /// the depth where it met the surface.
@@ -122,10 +126,10 @@ impl<C: ContactController> Task<C> {
         if pushed_in_n > c.settled_lateral_force_n {
             return None;
         }
-        // Pushing along the move harder than the axial force is not friction (μ > 1): the
-        // tip runs into something, the bore's far wall with its edge dipped in.
+        // Pushing along the move much harder than friction could is the tip running into
+        // something: the bore's far wall, with its edge dipped in.
         let f = self.contact_filtered;
-        if f.force.xy().dot(&toward_in_tool) > f.force.z.max(0.0) {
+        if f.force.xy().dot(&toward_in_tool) > NOT_FRICTION * f.force.z.max(0.0) {
             return None;
         }
         // A moment from a tilted face's edge says nothing about the hole: only a face square

@@ -101,9 +101,10 @@ impl<C: ContactController> Task<C> {
         // than on along the spiral. The spiral holds its angle meanwhile and moves with the
         // tip, so it goes on from wherever the steering leaves it.
         let held = self.square_to_taught(obs, &control.twist_cmd_in_base);
-        // Pushed sideways harder than along the axis is no friction (μ > 1): the peg's edge
-        // has dipped into the hole and meets its wall. The admittance then has the tip,
-        // sideways too: it moves off the wall, over the hole.
+        // Pushed sideways harder than along the axis (μ > 1): the peg's edge has dipped into
+        // the hole and meets its wall. The admittance then has the tip, sideways too: it moves
+        // off the wall, over the hole. (Lower than the steering's `NOT_FRICTION`: yielding
+        // early here costs a moment; steering that stops early stalls.)
         let f = &self.contact_filtered.force;
         if f.xy().norm() > f.z.max(self.config.search_force_n) {
             self.search = Some(search);
