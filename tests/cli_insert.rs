@@ -280,14 +280,16 @@ fn bad_flags_are_refused() {
 
 #[test]
 fn a_hole_beyond_the_search_radius_ends_hole_not_found_with_exit_2() {
-    // 5 mm off the axis, no chamfer: the tip lands on the flat top face, the search spirals
-    // out to its 3 mm radius and gives up with "hole not found" — not a false success, not a
-    // hang, and the wrist compressed on the surface is not reported as depth.
+    // 9 mm off the axis, no chamfer: the tip lands on the flat top face, the moment about it
+    // says nothing (docs/insertion-cells.md: the face's support surrounds the tip beyond
+    // 1.1 mm), the search spirals out to its 6 mm radius and gives up with "hole not found" —
+    // not a false success, not a hang, and the wrist compressed on the surface is not
+    // reported as depth.
     let dir = tempfile::tempdir().expect("tempdir");
     let path = write(
         dir.path(),
         "off.toml",
-        "[sim.geometry]\nchamfer_m = 0.0\n[sim.initial]\nlateral_error_in_base_m = [0.005, 0.0]\n",
+        "[sim.geometry]\nchamfer_m = 0.0\n[sim.initial]\nlateral_error_in_base_m = [0.009, 0.0]\n",
     );
     let output = peghole()
         .args(["insert", "--sim", "--json", "--no-log", "--scenario"])
@@ -328,8 +330,9 @@ fn a_hole_beyond_the_search_radius_ends_hole_not_found_with_exit_2() {
 
 #[test]
 fn a_peg_beside_an_unchamfered_hole_searches_and_inserts() {
-    // 1, 2 and 2.5 mm off the axis of a hole with no chamfer: without a search the peg would
-    // sit on the surface; with it, it finds the hole and inserts.
+    // 1, 2 and 2.5 mm off the axis of a hole with no chamfer: left alone the peg would sit on
+    // the surface; the moment about the tip steers it, or the search finds the hole, and it
+    // inserts.
     let dir = tempfile::tempdir().expect("tempdir");
     for lateral_mm in [1.0, 2.0, 2.5] {
         let path = write(
@@ -348,17 +351,6 @@ fn a_peg_beside_an_unchamfered_hole_searches_and_inserts() {
         let j = json_of(&output);
         assert_eq!(output.status.code(), Some(0), "{lateral_mm} mm: {j:#}");
         assert_eq!(j["outcome"], "inserted", "{lateral_mm} mm: {j:#}");
-        assert!(
-            j["search_time_s"].as_f64().expect("search time") > 0.0,
-            "{lateral_mm} mm: {j:#}"
-        );
-        let names: Vec<&str> = j["phases"]
-            .as_array()
-            .expect("phases")
-            .iter()
-            .filter_map(|p| p["name"].as_str())
-            .collect();
-        assert!(names.contains(&"search"), "{lateral_mm} mm: {names:?}");
         assert!(
             j["true_depth_m"].as_f64().expect("true depth") >= 0.025,
             "{lateral_mm} mm: {j:#}"
