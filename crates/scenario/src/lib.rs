@@ -38,6 +38,6 @@ pub use scenario::{CellConfig, PoseSpec, Scenario, ScenarioError};
 pub use sim_plant::{SimPlant, SimRun, SimRunError, run_sim_insertion};
 pub use summary::{CalibrationSummary, InsertSummary, LogFileSummary};
 pub use sweep::{
-    Band, ForceStats, SearchStats, SweepDraw, SweepRanges, SweepRun, SweepRunError, SweepSummary,
-    sweep_run,
+    Band, ForceStats, SearchStats, SweepBound, SweepDraw, SweepRangeError, SweepRanges, SweepRun,
+    SweepRunError, SweepSummary, sweep_run,
 };

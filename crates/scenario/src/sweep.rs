@@ -37,6 +37,188 @@ pub struct SweepRanges {
     pub clearance_m: Option<[f64; 2]>,
 }
 
+/// One bound of [`SweepRanges`], to say which one is wrong: the CLI names it by its flag
+/// ([`SweepBound::flag`]), the Python package by its keyword argument ([`SweepBound::argument`]).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[non_exhaustive]
+pub enum SweepBound {
+    /// Largest lateral error, mm.
+    LateralMax,
+    /// Largest tilt, degrees.
+    TiltMax,
+    /// Smallest friction coefficient.
+    FrictionMin,
+    /// Largest friction coefficient.
+    FrictionMax,
+    /// Smallest wrist stiffness, N/m.
+    StiffnessMin,
+    /// Largest wrist stiffness, N/m.
+    StiffnessMax,
+    /// Smallest diametral clearance, µm.
+    ClearanceMin,
+    /// Largest diametral clearance, µm.
+    ClearanceMax,
+}
+
+impl SweepBound {
+    /// The `peghole sweep` flag that sets it.
+    pub fn flag(self) -> &'static str {
+        match self {
+            Self::LateralMax => "--lateral-max-mm",
+            Self::TiltMax => "--tilt-max-deg",
+            Self::FrictionMin => "--friction-min",
+            Self::FrictionMax => "--friction-max",
+            Self::StiffnessMin => "--stiffness-min",
+            Self::StiffnessMax => "--stiffness-max",
+            Self::ClearanceMin => "--clearance-min-um",
+            Self::ClearanceMax => "--clearance-max-um",
+        }
+    }
+
+    /// The keyword argument of the Python package's `peghole.sweep` that sets it.
+    pub fn argument(self) -> &'static str {
+        match self {
+            Self::LateralMax => "lateral_max_mm",
+            Self::TiltMax => "tilt_max_deg",
+            Self::FrictionMin => "friction_min",
+            Self::FrictionMax => "friction_max",
+            Self::StiffnessMin => "stiffness_min_n_per_m",
+            Self::StiffnessMax => "stiffness_max_n_per_m",
+            Self::ClearanceMin => "clearance_min_um",
+            Self::ClearanceMax => "clearance_max_um",
+        }
+    }
+}
+
+/// A sweep range [`SweepRanges::new`] refuses. Its `Display` names the bounds by their CLI
+/// flags; [`SweepRangeError::message`] names them another way (the Python arguments).
+#[derive(Debug, Clone, Copy, PartialEq, thiserror::Error)]
+#[non_exhaustive]
+pub enum SweepRangeError {
+    /// A bound outside what it may be.
+    #[error("{} must be finite and {allowed}, got {value}", bound.flag())]
+    OutOfRange {
+        /// Which bound.
+        bound: SweepBound,
+        /// Its value, in the bound's unit.
+        value: f64,
+        /// What it may be, with the unit ("in (0, 1e9] N/m").
+        allowed: &'static str,
+    },
+    /// A range whose smallest value is larger than its largest.
+    #[error("{} {min_value} is larger than {} {max_value}", min.flag(), max.flag())]
+    Inverted {
+        /// The range's lower bound.
+        min: SweepBound,
+        /// Its value.
+        min_value: f64,
+        /// The range's upper bound.
+        max: SweepBound,
+        /// Its value.
+        max_value: f64,
+    },
+}
+
+impl SweepRangeError {
+    /// The message with the bounds named by `name` (e.g. [`SweepBound::argument`]).
+    pub fn message(&self, name: impl Fn(SweepBound) -> &'static str) -> String {
+        match *self {
+            Self::OutOfRange {
+                bound,
+                value,
+                allowed,
+            } => format!("{} must be finite and {allowed}, got {value}", name(bound)),
+            Self::Inverted {
+                min,
+                min_value,
+                max,
+                max_value,
+            } => format!(
+                "{} {min_value} is larger than {} {max_value}",
+                name(min),
+                name(max)
+            ),
+        }
+    }
+}
+
+/// Largest wrist stiffness a sweep may draw, N/m: far above any wrist (a bare flange is
+/// ~10⁷), low enough that a typo of several orders of magnitude is refused.
+const STIFFNESS_LIMIT_N_PER_M: f64 = 1e9;
+
+/// Largest diametral clearance a sweep may draw, µm (10 mm: the fit is no longer a fit).
+const CLEARANCE_LIMIT_UM: f64 = 10_000.0;
+
+impl SweepRanges {
+    /// Checked ranges, as `peghole sweep` and the Python `peghole.sweep` take them: the lateral
+    /// error (mm), the tilt (degrees) and the friction bounds finite and ≥ 0; the wrist
+    /// stiffness range (N/m, `[min, max]`) finite and in (0, 1e9]; the diametral clearance
+    /// range (µm, `[min, max]`, stored in m) finite and in (0, 10000]; every range's min ≤ max.
+    pub fn new(
+        lateral_max_mm: f64,
+        tilt_max_deg: f64,
+        friction: [f64; 2],
+        stiffness_n_per_m: Option<[f64; 2]>,
+        clearance_um: Option<[f64; 2]>,
+    ) -> Result<Self, SweepRangeError> {
+        use SweepBound as B;
+        let check = |bound, value: f64, ok: bool, allowed| {
+            if value.is_finite() && ok {
+                Ok(())
+            } else {
+                Err(SweepRangeError::OutOfRange {
+                    bound,
+                    value,
+                    allowed,
+                })
+            }
+        };
+        let ordered = |min, max, [lo, hi]: [f64; 2]| {
+            if lo > hi {
+                Err(SweepRangeError::Inverted {
+                    min,
+                    min_value: lo,
+                    max,
+                    max_value: hi,
+                })
+            } else {
+                Ok(())
+            }
+        };
+        for (bound, value) in [
+            (B::LateralMax, lateral_max_mm),
+            (B::TiltMax, tilt_max_deg),
+            (B::FrictionMin, friction[0]),
+            (B::FrictionMax, friction[1]),
+        ] {
+            check(bound, value, value >= 0.0, ">= 0")?;
+        }
+        ordered(B::FrictionMin, B::FrictionMax, friction)?;
+        if let Some(range) = stiffness_n_per_m {
+            for (bound, value) in [(B::StiffnessMin, range[0]), (B::StiffnessMax, range[1])] {
+                let ok = value > 0.0 && value <= STIFFNESS_LIMIT_N_PER_M;
+                check(bound, value, ok, "in (0, 1e9] N/m")?;
+            }
+            ordered(B::StiffnessMin, B::StiffnessMax, range)?;
+        }
+        if let Some(range) = clearance_um {
+            for (bound, value) in [(B::ClearanceMin, range[0]), (B::ClearanceMax, range[1])] {
+                let ok = value > 0.0 && value <= CLEARANCE_LIMIT_UM;
+                check(bound, value, ok, "in (0, 10000] µm")?;
+            }
+            ordered(B::ClearanceMin, B::ClearanceMax, range)?;
+        }
+        Ok(Self {
+            lateral_max_mm,
+            tilt_max_deg,
+            friction_min: friction[0],
+            friction_max: friction[1],
+            stiffness_n_per_m,
+            clearance_m: clearance_um.map(|[lo, hi]| [lo * 1e-6, hi * 1e-6]),
+        })
+    }
+}
+
 /// The values one run drew.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct SweepDraw {
@@ -450,6 +632,53 @@ mod tests {
             friction_max: 0.5,
             stiffness_n_per_m: None,
             clearance_m: None,
+        }
+    }
+
+    #[test]
+    fn new_checks_every_range_and_names_the_bound() {
+        let ok = SweepRanges::new(0.6, 3.0, [0.2, 0.5], None, None).expect("defaults");
+        assert_eq!(ok, ranges());
+        let both = SweepRanges::new(0.6, 3.0, [0.2, 0.5], Some([5e3, 2e5]), Some([20.0, 200.0]))
+            .expect("valid");
+        assert_eq!(both.stiffness_n_per_m, Some([5e3, 2e5]));
+        assert_eq!(both.clearance_m, Some([20.0 * 1e-6, 200.0 * 1e-6]));
+        let cases = [
+            (
+                SweepRanges::new(f64::NAN, 3.0, [0.2, 0.5], None, None),
+                SweepBound::LateralMax,
+            ),
+            (
+                SweepRanges::new(0.6, -1.0, [0.2, 0.5], None, None),
+                SweepBound::TiltMax,
+            ),
+            (
+                SweepRanges::new(0.6, 3.0, [0.6, 0.5], None, None),
+                SweepBound::FrictionMin,
+            ),
+            (
+                SweepRanges::new(0.6, 3.0, [0.2, 0.5], Some([0.0, 1e4]), None),
+                SweepBound::StiffnessMin,
+            ),
+            (
+                SweepRanges::new(0.6, 3.0, [0.2, 0.5], Some([1e3, 2e9]), None),
+                SweepBound::StiffnessMax,
+            ),
+            (
+                SweepRanges::new(0.6, 3.0, [0.2, 0.5], None, Some([200.0, 20.0])),
+                SweepBound::ClearanceMin,
+            ),
+        ];
+        for (result, bound) in cases {
+            let err = result.expect_err("refused");
+            let named = match err {
+                SweepRangeError::OutOfRange { bound, .. } => bound,
+                SweepRangeError::Inverted { min, .. } => min,
+            };
+            assert_eq!(named, bound, "{err}");
+            assert!(err.to_string().contains(bound.flag()), "{err}");
+            let message = err.message(SweepBound::argument);
+            assert!(message.contains(bound.argument()), "{message}");
         }
     }
 

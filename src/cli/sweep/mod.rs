@@ -134,60 +134,16 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
     if args.n == 0 {
         bail!("--n must be at least 1");
     }
-    let ranges = [
-        ("--lateral-max-mm", args.lateral_max_mm),
-        ("--tilt-max-deg", args.tilt_max_deg),
-        ("--friction-min", args.friction_min),
-        ("--friction-max", args.friction_max),
-    ];
-    for (flag, value) in ranges {
-        if !(value.is_finite() && value >= 0.0) {
-            bail!("{flag} must be finite and >= 0, got {value}");
-        }
-    }
-    if args.friction_min > args.friction_max {
-        bail!(
-            "--friction-min {} is larger than --friction-max {}",
-            args.friction_min,
-            args.friction_max
-        );
-    }
-    let stiffness_n_per_m = match (args.stiffness_min, args.stiffness_max) {
-        (Some(lo), Some(hi)) => {
-            for (flag, value) in [("--stiffness-min", lo), ("--stiffness-max", hi)] {
-                if !(value.is_finite() && value > 0.0 && value <= 1e9) {
-                    bail!("{flag} must be finite and in (0, 1e9] N/m, got {value}");
-                }
-            }
-            if lo > hi {
-                bail!("--stiffness-min {lo} is larger than --stiffness-max {hi}");
-            }
-            Some([lo, hi])
-        }
-        _ => None,
-    };
-    let clearance_m = match (args.clearance_min_um, args.clearance_max_um) {
-        (Some(lo), Some(hi)) => {
-            for (flag, value) in [("--clearance-min-um", lo), ("--clearance-max-um", hi)] {
-                if !(value.is_finite() && value > 0.0 && value <= 10_000.0) {
-                    bail!("{flag} must be finite and in (0, 10000] µm, got {value}");
-                }
-            }
-            if lo > hi {
-                bail!("--clearance-min-um {lo} is larger than --clearance-max-um {hi}");
-            }
-            Some([lo * 1e-6, hi * 1e-6])
-        }
-        _ => None,
-    };
-    let ranges = SweepRanges {
-        lateral_max_mm: args.lateral_max_mm,
-        tilt_max_deg: args.tilt_max_deg,
-        friction_min: args.friction_min,
-        friction_max: args.friction_max,
-        stiffness_n_per_m,
-        clearance_m,
-    };
+    let pair = |lo: Option<f64>, hi: Option<f64>| lo.zip(hi).map(|(lo, hi)| [lo, hi]);
+    // The checks are peghole-scenario's, shared with the Python `peghole.sweep`; the error
+    // names the flags.
+    let ranges = SweepRanges::new(
+        args.lateral_max_mm,
+        args.tilt_max_deg,
+        [args.friction_min, args.friction_max],
+        pair(args.stiffness_min, args.stiffness_max),
+        pair(args.clearance_min_um, args.clearance_max_um),
+    )?;
     if let Some(index) = args.print_run {
         let base = match &args.scenario {
             Some(path) => Scenario::load(path)?,
