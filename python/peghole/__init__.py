@@ -272,17 +272,47 @@ def sweep(
     tilt_max_deg: float = 3.0,
     friction_min: float = 0.2,
     friction_max: float = 0.5,
+    stiffness_min_n_per_m: Optional[float] = None,
+    stiffness_max_n_per_m: Optional[float] = None,
+    clearance_min_um: Optional[float] = None,
+    clearance_max_um: Optional[float] = None,
 ) -> Dict[str, Any]:
     """Monte Carlo over the initial lateral and tilt errors and friction, as ``peghole sweep
     --sim --json``: run ``i`` draws from seed ``seed + i``, runs go over every core, and the
     summary has the CLI's fields and numbers (``wall_time_s`` and the runs' ``wall_time_s``
-    are this run's). Runs without the GIL."""
+    are this run's). Runs without the GIL.
+
+    The arguments are the CLI's flags: ``lateral_max_mm`` (mm, uniform over the disc),
+    ``tilt_max_deg`` (degrees), ``friction_min``/``friction_max`` (uniform), and, both or
+    neither of each pair:
+
+    - ``stiffness_min_n_per_m``/``stiffness_max_n_per_m`` (``--stiffness-min/--stiffness-max``,
+      N/m, each in (0, 1e9]): each run draws the simulated wrist's linear stiffness
+      log-uniformly between them (its angular stiffness scaled by the same factor, its damping
+      kept); the summary reports success per half-decade;
+    - ``clearance_min_um``/``clearance_max_um`` (``--clearance-min-um/--clearance-max-um``,
+      diametral clearance in µm, each in (0, 10000]): each run's hole diameter is the peg's
+      plus a clearance drawn uniformly between them; the summary reports success per band.
+
+    A bad range raises ``ValueError`` naming the argument (the checks are the CLI's)."""
     from . import _sweep
 
     if isinstance(n, bool) or not isinstance(n, int) or n < 1:
         raise ValueError(f"n must be an integer >= 1, got {n!r}")
     scenario = scenario if scenario is not None else Scenario.default()
-    return _sweep.sweep(scenario, n, _seed(seed), lateral_max_mm, tilt_max_deg, friction_min, friction_max)
+    return _sweep.sweep(
+        scenario,
+        n,
+        _seed(seed),
+        lateral_max_mm,
+        tilt_max_deg,
+        friction_min,
+        friction_max,
+        stiffness_min_n_per_m=stiffness_min_n_per_m,
+        stiffness_max_n_per_m=stiffness_max_n_per_m,
+        clearance_min_um=clearance_min_um,
+        clearance_max_um=clearance_max_um,
+    )
 
 
 from ._emulator import Emulator  # noqa: E402

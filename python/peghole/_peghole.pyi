@@ -23,7 +23,12 @@ def sweep_json(
     tilt_max_deg: float,
     friction_min: float,
     friction_max: float,
-) -> str: ...
+    stiffness_n_per_m: Optional[Tuple[float, float]] = None,
+    clearance_um: Optional[Tuple[float, float]] = None,
+) -> str:
+    """``peghole sweep --sim --json``; ``stiffness_n_per_m`` (N/m) and ``clearance_um`` (µm,
+    diametral) are ``(min, max)`` ranges or ``None``; ``ValueError`` names a bad argument."""
+    ...
 def bench_rust_steps(steps: int, decimation: int = 20) -> Tuple[float, float]: ...
 
 class Calibration:

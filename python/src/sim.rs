@@ -5,8 +5,8 @@ use std::path::PathBuf;
 
 use peghole_ft_calib::{Calibration, FitOptions};
 use peghole_scenario::{
-    CalibSimOptions, CalibrationSummary, InsertSummary, Scenario, SweepRanges, SweepRun,
-    SweepSummary, calib_sim, run_sim_insertion, sweep_run,
+    CalibSimOptions, CalibrationSummary, InsertSummary, Scenario, SweepBound, SweepRanges,
+    SweepRun, SweepSummary, calib_sim, run_sim_insertion, sweep_run,
 };
 use pyo3::prelude::*;
 use rayon::prelude::*;
@@ -186,7 +186,13 @@ fn insert_sim_json(
 }
 
 /// `peghole sweep --sim --json` for a base scenario: the runs and the summary, as JSON text.
+/// The ranges are checked by peghole-scenario's `SweepRanges::new`, as the CLI's flags are;
+/// a bad one raises `ValueError` naming the keyword argument.
 #[pyfunction]
+#[pyo3(signature = (
+    scenario, n, seed, lateral_max_mm, tilt_max_deg, friction_min, friction_max,
+    stiffness_n_per_m=None, clearance_um=None,
+))]
 #[allow(clippy::too_many_arguments)]
 fn sweep_json(
     py: Python<'_>,
@@ -197,35 +203,20 @@ fn sweep_json(
     tilt_max_deg: f64,
     friction_min: f64,
     friction_max: f64,
+    stiffness_n_per_m: Option<[f64; 2]>,
+    clearance_um: Option<[f64; 2]>,
 ) -> PyResult<String> {
     if n == 0 {
         return Err(value_err("n must be at least 1"));
     }
-    for (name, value) in [
-        ("lateral_max_mm", lateral_max_mm),
-        ("tilt_max_deg", tilt_max_deg),
-        ("friction_min", friction_min),
-        ("friction_max", friction_max),
-    ] {
-        if !(value.is_finite() && value >= 0.0) {
-            return Err(value_err(format!(
-                "{name} must be finite and >= 0, got {value}"
-            )));
-        }
-    }
-    if friction_min > friction_max {
-        return Err(value_err(format!(
-            "friction_min {friction_min} is larger than friction_max {friction_max}"
-        )));
-    }
-    let ranges = SweepRanges {
+    let ranges = SweepRanges::new(
         lateral_max_mm,
         tilt_max_deg,
-        friction_min,
-        friction_max,
-        stiffness_n_per_m: None,
-        clearance_m: None,
-    };
+        [friction_min, friction_max],
+        stiffness_n_per_m,
+        clearance_um,
+    )
+    .map_err(|e| value_err(e.message(SweepBound::argument)))?;
     let base = scenario.inner.clone();
     py.detach(move || {
         // As `peghole sweep` does: its cell is built from the `[sim]` table as it stands.

@@ -66,6 +66,47 @@ def test_sweep_equals_the_cli_json(cli):
         peghole.sweep(n=2, friction_min=0.6, friction_max=0.5)
 
 
+def test_sweep_with_stiffness_and_clearance_ranges_equals_the_cli_json(cli):
+    ours = peghole.sweep(
+        n=3,
+        seed=5,
+        stiffness_min_n_per_m=5e3,
+        stiffness_max_n_per_m=2e5,
+        clearance_min_um=20.0,
+        clearance_max_um=200.0,
+    )
+    theirs = cli_json(
+        cli,
+        "sweep", "--sim", "--n", "3", "--seed", "5", "--json",
+        "--stiffness-min", "5e3", "--stiffness-max", "2e5",
+        "--clearance-min-um", "20", "--clearance-max-um", "200",
+    )
+    drop = {"wall_time_s", "threads", "runs"}
+    assert strip(ours, drop) == strip(theirs, drop)
+    assert [strip(r, {"wall_time_s"}) for r in ours["runs"]] == [strip(r, {"wall_time_s"}) for r in theirs["runs"]]
+    assert all(5e3 <= r["wrist_stiffness_n_per_m"] <= 2e5 for r in ours["runs"])
+    assert all(20e-6 <= r["clearance_m"] <= 200e-6 for r in ours["runs"])
+
+
+@pytest.mark.parametrize(
+    "kwargs, named",
+    [
+        ({"stiffness_min_n_per_m": 0.0, "stiffness_max_n_per_m": 1e4}, "stiffness_min_n_per_m"),
+        ({"stiffness_min_n_per_m": 1e3, "stiffness_max_n_per_m": float("nan")}, "stiffness_max_n_per_m"),
+        ({"stiffness_min_n_per_m": 2e5, "stiffness_max_n_per_m": 5e3}, "stiffness_min_n_per_m"),
+        ({"stiffness_min_n_per_m": 5e3}, "stiffness_max_n_per_m"),
+        ({"clearance_min_um": 200.0, "clearance_max_um": 20.0}, "clearance_max_um"),
+        ({"clearance_min_um": -1.0, "clearance_max_um": 20.0}, "clearance_min_um"),
+        ({"clearance_max_um": 2e4, "clearance_min_um": 20.0}, "clearance_max_um"),
+        ({"clearance_max_um": 20.0}, "clearance_min_um"),
+        ({"tilt_max_deg": float("inf")}, "tilt_max_deg"),
+    ],
+)
+def test_sweep_refuses_a_bad_range_naming_the_argument(kwargs, named):
+    with pytest.raises(ValueError, match=named):
+        peghole.sweep(n=1, **kwargs)
+
+
 def test_read_log_gives_the_cycles_and_a_killed_logs_complete_chunks(cli, tmp_path):
     log = tmp_path / "run.mcap"
     summary = cli_json(cli, "insert", "--sim", "--seed", "0", "--log", str(log), "--json")
