@@ -56,6 +56,10 @@ const PATCH_M: f64 = 2.0e-6;
 /// lateral errors at which a peg's end face really lands on the bore edge.
 const CORNER_MARGIN_M: f64 = 1.0e-4;
 
+/// Margin of the bounds that skip a whole circle, m: far above the rounding of a sample's
+/// computed distance (~10⁻¹⁶ m), far below any contact distance.
+const SKIP_BOUND_MARGIN_M: f64 = 1.0e-9;
+
 /// The block's cross-section in the meridian half-plane (ρ ≥ 0, z down), material inside.
 #[derive(Debug, Clone, PartialEq)]
 pub(crate) struct BoreProfile {
@@ -85,7 +89,24 @@ struct Segment {
     len2: f64,
     /// Index of vertex b.
     next: usize,
+    /// `(e.z, −e.ρ)/|e|`: the segment's normal up to orientation (fixed per query by the
+    /// inside test), computed once instead of at every improvement of every query.
+    normal: (f64, f64),
+    /// The segment's bounding box grown by [`BOX_MARGIN_M`]: (ρ min, z min), (ρ max, z max).
+    lo: (f64, f64),
+    hi: (f64, f64),
 }
+
+/// Margin of a segment's bounding box, m: far above the rounding of a point computed on the
+/// segment (~10⁻¹⁷ m at these coordinates), so every such point lies inside the grown box and
+/// the box's distance bounds the segment's from below, rounding included.
+const BOX_MARGIN_M: f64 = 1e-9;
+
+/// Relative slack of that bound against the best distance so far: the bound and the segment's
+/// computed distance² each carry a few ulps of rounding (10⁻¹⁵), so a segment skipped because
+/// its bound exceeds the best by this much would have computed a distance² that is not
+/// smaller than the best, and would not have changed the result.
+const BOUND_SLACK: f64 = 1e-12;
 
 /// A point's signed distance to the block (> 0 outside), the outward normal of the block at
 /// the nearest surface point, and which feature that is.
@@ -139,12 +160,17 @@ impl BoreProfile {
                 let next = (i + 1) % n;
                 let (a, b) = (vertices[i], vertices[next]);
                 let e = (b.0 - a.0, b.1 - a.1);
+                let len2 = e.0 * e.0 + e.1 * e.1;
+                let len = len2.sqrt();
                 Segment {
                     a,
                     b,
                     e,
-                    len2: e.0 * e.0 + e.1 * e.1,
+                    len2,
                     next,
+                    normal: (e.1 / len, -e.0 / len),
+                    lo: (a.0.min(b.0) - BOX_MARGIN_M, a.1.min(b.1) - BOX_MARGIN_M),
+                    hi: (a.0.max(b.0) + BOX_MARGIN_M, a.1.max(b.1) + BOX_MARGIN_M),
                 }
             })
             .collect();
@@ -178,6 +204,14 @@ impl BoreProfile {
             if !self.surface[i] {
                 continue;
             }
+            // A segment whose bounding box is farther than the best so far cannot be nearer:
+            // skipped without its division (it would not have replaced the best, so the
+            // result is the same to the bit; the segments are still visited in order).
+            let dr = (seg.lo.0 - rho).max(rho - seg.hi.0).max(0.0);
+            let dz = (seg.lo.1 - z).max(z - seg.hi.1).max(0.0);
+            if (dr * dr + dz * dz) * (1.0 - BOUND_SLACK) >= best {
+                continue;
+            }
             let (a, (ex, ez), len2) = (seg.a, seg.e, seg.len2);
             let t = (((rho - a.0) * ex + (z - a.1) * ez) / len2).clamp(0.0, 1.0);
             let q = (a.0 + t * ex, a.1 + t * ez);
@@ -191,8 +225,7 @@ impl BoreProfile {
                     // Outward normal of the segment: the polygon is clockwise in (ρ, z) with
                     // z down, so the outward side of a→b is (−ez, ex)/len rotated accordingly;
                     // fixed by the inside test below.
-                    let len = len2.sqrt();
-                    best_segment_normal = Some((ez / len, -ex / len));
+                    best_segment_normal = Some(seg.normal);
                 } else {
                     let v = if t <= 0.0 { i } else { seg.next };
                     best_feature = (n + v) as u32;
@@ -253,10 +286,18 @@ impl BoreProfile {
     /// the polygon).
     fn is_inside(&self, rho: f64, z: f64) -> bool {
         let mut inside = false;
-        for &Segment { a, b, .. } in &self.segments {
+        for &Segment { a, b, lo, hi, .. } in &self.segments {
             if (a.1 > z) != (b.1 > z) {
-                let x = a.0 + (z - a.1) * (b.0 - a.0) / (b.1 - a.1);
-                if rho < x {
+                // The crossing's ρ lies within the segment's ρ span (to rounding, far inside
+                // the box's margin): outside the box the comparison is decided without it.
+                let left = if rho < lo.0 {
+                    true
+                } else if rho > hi.0 {
+                    false
+                } else {
+                    rho < a.0 + (z - a.1) * (b.0 - a.0) / (b.1 - a.1)
+                };
+                if left {
                     inside = !inside;
                 }
             }
@@ -406,6 +447,22 @@ impl BoreDispatcher {
             // As for the rims: the edge circle's centre on the bore axis bounds it.
             let centre_in_peg = peg_from_bore.transform_point(Vector::new(0.0, 0.0, z));
             if peg.distance(centre_in_peg).0 - radius >= prediction {
+                continue;
+            }
+            // A circle around the peg (the bore's upper edge while the peg is in the bore) is
+            // no nearer than its radius projected across the peg's axis less its centre's
+            // distance from that axis and the peg's radius: the cylinder's signed distance is
+            // at least a point's distance from the axis less the radius, and a point of the
+            // circle is at least R·|cos θ| from the axis less the centre's offset (θ the tilt
+            // between peg and bore). Beyond the prediction, none of its samples would be a
+            // contact, so skipping it changes nothing.
+            let centre_from_axis = {
+                let rel = Vector::new(0.0, 0.0, z) - centre;
+                (rel - axis * rel.dot(axis)).length()
+            };
+            if radius * axis.z.abs() - centre_from_axis - peg.radius
+                >= prediction + SKIP_BOUND_MARGIN_M
+            {
                 continue;
             }
             let eval_at = |(cos, sin): (f64, f64)| {
