@@ -71,10 +71,14 @@ struct Row {
     tangents: [Vector; 2],
     /// The tangent block of J M⁻¹ Jᵀ: k₁₁, k₂₂, k₁₂.
     k_t: [f64; 3],
-    /// The world-frame normal, the anchor's arm from the centre of mass at the start of the
-    /// step, and its world position then, for the distance tracking.
+    /// `1/(k₁₁k₂₂ − k₁₂²)`: the friction step's determinant, the same in every substep.
+    k_t_inv_det: f64,
+    /// The world-frame normal; the anchor's arm from the centre of mass at the start of the
+    /// step, taken back by the tool's orientation then (`rotation0⁻¹ · arm0`: the tracking
+    /// turns it by each substep's orientation, and it is the same for all of them); and the
+    /// anchor's world position then, for the distance tracking.
     normal: Vector,
-    arm0: Vector,
+    arm0_in_body: Vector,
     point0: Vector,
     dist0: f64,
     /// Effective mass along the normal, kg.
@@ -242,7 +246,7 @@ impl ExactContactSolver {
             }
             // 2. The biased normal solve at the substep's starting pose.
             for row in &mut self.rows {
-                let dist = track(row, com, rotation, rotation0);
+                let dist = track(row, com, rotation);
                 row.b_n = dist.max(0.0) * inv_h
                     + (dist * erp_inv_dt).clamp(-s.max_corrective_velocity_m_per_s, 0.0);
                 row.k_n = if dist <= 0.0 {
@@ -264,7 +268,7 @@ impl ExactContactSolver {
             // friction is solved here only.
             v = v_biased;
             for row in &mut self.rows {
-                let dist = track(row, com, rotation, rotation0);
+                let dist = track(row, com, rotation);
                 let dvel = row.jn.dot(&v) + dist.max(0.0) * inv_h;
                 let lambda_n = (row.lambda_n - row.mass_n * dvel).max(0.0);
                 v += row.minv_jn * (lambda_n - row.lambda_n);
@@ -273,7 +277,7 @@ impl ExactContactSolver {
                 // Rapier's exact coupled 2×2 friction step, capped at μλ_n.
                 let d = [row.jt[0].dot(&v), row.jt[1].dot(&v)];
                 let [k11, k22, k12] = row.k_t;
-                let inv_det = 1.0 / (k11 * k22 - k12 * k12);
+                let inv_det = row.k_t_inv_det;
                 let mut lt = [
                     row.lambda_t[0] - (k22 * d[0] - k12 * d[1]) * inv_det,
                     row.lambda_t[1] - (k11 * d[1] - k12 * d[0]) * inv_det,
@@ -317,6 +321,7 @@ impl ExactContactSolver {
         );
         reduce_flat_groups(&mut self.contacts);
         let com = state.pose * state.local_com;
+        let rotation0_inverse = state.pose.rotation.inverse();
         std::mem::swap(&mut self.rows, &mut self.previous);
         self.rows.clear();
         for c in &self.contacts {
@@ -340,13 +345,19 @@ impl ExactContactSolver {
             // (rapier's warm start by position), in this point's tangent directions.
             let mut friction = Vector::ZERO;
             let mut nearest = WARM_START_MATCH_M;
-            for old in &self.previous {
+            for old in self.previous.iter().filter(|old| old.key == c.key) {
                 let d = old.on_block.distance(c.on_block);
-                if old.key == c.key && d < nearest {
+                if d < nearest {
                     nearest = d;
                     friction = old.friction_world();
                 }
             }
+            let k_t = [
+                jt[0].dot(&minv_jt[0]),
+                jt[1].dot(&minv_jt[1]),
+                jt[0].dot(&minv_jt[1]),
+            ];
+            let [k11, k22, k12] = k_t;
             self.rows.push(Row {
                 key: c.key,
                 on_block: c.on_block,
@@ -355,13 +366,10 @@ impl ExactContactSolver {
                 minv_jn,
                 minv_jt,
                 tangents,
-                k_t: [
-                    jt[0].dot(&minv_jt[0]),
-                    jt[1].dot(&minv_jt[1]),
-                    jt[0].dot(&minv_jt[1]),
-                ],
+                k_t,
+                k_t_inv_det: 1.0 / (k11 * k22 - k12 * k12),
                 normal,
-                arm0,
+                arm0_in_body: rotation0_inverse * arm0,
                 point0,
                 dist0: c.dist,
                 mass_n: 1.0 / jn.dot(&minv_jn),
@@ -377,8 +385,8 @@ impl ExactContactSolver {
 
 /// A row's distance with the tool at (`com`, `rotation`): its anchor's displacement since the
 /// start of the step along the normal.
-fn track(row: &Row, com: Vector, rotation: Rotation, rotation0: Rotation) -> f64 {
-    let anchor = com + rotation * (rotation0.inverse() * row.arm0);
+fn track(row: &Row, com: Vector, rotation: Rotation) -> f64 {
+    let anchor = com + rotation * row.arm0_in_body;
     row.dist0 + (anchor - row.point0).dot(row.normal)
 }
 
@@ -397,7 +405,8 @@ fn rot_matrix(q: Rotation) -> Matrix3<f64> {
 /// The convex potential of the biased normal problem at `v`,
 /// `E = ½(v − v_pre)ᵀM(v − v_pre) + Σ ½k·min(0, v_n + b)²`, whose gradient is the residual
 /// `M(v − v_pre) − Σ J_nᵀλ_n(v)`; with `with_derivatives`, also the gradient and Hessian
-/// (M plus positive semidefinite terms). Stores each row's λ_n.
+/// (M plus positive semidefinite terms; only its lower triangle is formed beyond M's). Stores
+/// each row's λ_n.
 fn evaluate(
     rows: &mut [Row],
     mass: &Matrix6<f64>,
@@ -422,7 +431,15 @@ fn evaluate(
             energy += 0.5 * row.k_n * vn * vn;
             if with_derivatives {
                 g -= row.jn * lambda_n;
-                hess += (row.jn * row.k_n) * row.jn.transpose();
+                // The rank-one term k·jn·jnᵀ, lower triangle only: the Cholesky factorisation
+                // reads no other (nalgebra's `Cholesky::new`), and each entry is the product
+                // the full outer product `(jn·k)·jnᵀ` forms, so the factor is the same.
+                let scaled = row.jn * row.k_n;
+                for j in 0..6 {
+                    for i in j..6 {
+                        hess[(i, j)] += scaled[i] * row.jn[j];
+                    }
+                }
             }
         }
     }
@@ -437,12 +454,15 @@ fn minimise(rows: &mut [Row], mass: &Matrix6<f64>, v_pre: &Vector6<f64>, v: &mut
         *v = *v_pre;
         return;
     }
+    // Whether each row's λ_n is the one at `v`: every evaluation stores λ_n at its point, so
+    // only a line search that rejected its last trial leaves them elsewhere.
+    let mut lambdas_at_v = false;
     for _ in 0..MAX_NEWTON_ITERATIONS {
         let (energy, g, hess) = evaluate(rows, mass, v_pre, v, true);
-        let Some(chol) = hess.cholesky() else {
+        lambdas_at_v = true;
+        let Some(step) = cholesky_solve(hess, -g) else {
             break;
         };
-        let step = chol.solve(&(-g));
         let size = step
             .fixed_rows::<3>(0)
             .amax()
@@ -463,12 +483,64 @@ fn minimise(rows: &mut [Row], mass: &Matrix6<f64>, v_pre: &Vector6<f64>, v: &mut
             }
             alpha *= 0.5;
         }
+        lambdas_at_v = accepted;
         // No decrease left above rounding, or a step too small to matter: converged.
         if !accepted || size * alpha < VELOCITY_TOLERANCE {
             break;
         }
     }
-    evaluate(rows, mass, v_pre, v, false);
+    if !lambdas_at_v {
+        evaluate(rows, mass, v_pre, v, false);
+    }
+}
+
+/// Solves `A x = b` for a symmetric positive definite `A` by its Cholesky factor, reading
+/// only `A`'s lower triangle; `None` where a pivot is not positive (as `Matrix::cholesky`).
+///
+/// The same operations in the same order as nalgebra 0.35's `Cholesky::new` and
+/// `Cholesky::solve` (column axpy updates, the square root of each pivot, the column divided
+/// by it; forward substitution by column axpys, back substitution by dot products summed in
+/// index order), so the result is the same to the bit, without their generic views over
+/// runtime ranges: the 6×6 solve runs up to 30 times per substep, and nalgebra's loops over
+/// dynamically sized views of a fixed matrix were 12 % of the vector env's time.
+fn cholesky_solve(a: Matrix6<f64>, b: Vector6<f64>) -> Option<Vector6<f64>> {
+    let mut l = a;
+    for j in 0..6 {
+        for k in 0..j {
+            let factor = -l[(j, k)];
+            for i in j..6 {
+                l[(i, j)] += factor * l[(i, k)];
+            }
+        }
+        let diag = l[(j, j)];
+        // nalgebra: a zero pivot, or one whose square root is not real, fails.
+        if diag.is_nan() || diag <= 0.0 {
+            return None;
+        }
+        let denom = diag.sqrt();
+        l[(j, j)] = denom;
+        for i in j + 1..6 {
+            l[(i, j)] /= denom;
+        }
+    }
+    // L y = b.
+    let mut x = b;
+    for i in 0..6 {
+        let coeff = x[i] / l[(i, i)];
+        x[i] = coeff;
+        for k in i + 1..6 {
+            x[k] += -coeff * l[(k, i)];
+        }
+    }
+    // Lᵀ x = y.
+    for i in (0..6).rev() {
+        let mut dot = 0.0;
+        for k in i + 1..6 {
+            dot += l[(k, i)] * x[k];
+        }
+        x[i] = (x[i] - dot) / l[(i, i)];
+    }
+    Some(x)
 }
 
 /// Keeps at most four points of each flat-face group (same key): the extreme points along
