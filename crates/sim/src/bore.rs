@@ -76,6 +76,10 @@ pub(crate) struct BoreProfile {
     /// distance query runs for every sample of every circle in every step, and the wrap-around
     /// index and the differences are the same each time (the same numbers, so the same bits).
     segments: Vec<Segment>,
+    /// The bore's radius and depth, m: all the block's material lies under the top face
+    /// (z ≥ 0) and beyond the bore wall or under the floor (ρ ≥ R or z ≥ depth).
+    bore_radius_m: f64,
+    bore_depth_m: f64,
 }
 
 /// Segment i of the profile, from vertex i to vertex i + 1 (wrapping).
@@ -180,6 +184,8 @@ impl BoreProfile {
             flat,
             edges,
             segments,
+            bore_radius_m: r,
+            bore_depth_m: depth,
         }
     }
 
@@ -189,6 +195,18 @@ impl BoreProfile {
         let w = self.vertices.iter().map(|v| v.0).fold(0.0, f64::max);
         let bottom = self.vertices.iter().map(|v| v.1).fold(0.0, f64::max);
         (w, bottom)
+    }
+
+    /// Whether the block is surely farther than `limit` (> 0) from the point `p` ({H}), by a
+    /// bound that needs no distance query: the material lies at z ≥ 0 and at ρ ≥ R or
+    /// z ≥ depth, so a point more than `limit` above the top face, or inside the bore more than
+    /// `limit` from the wall and the floor, is more than `limit` from it.
+    fn surely_farther(&self, p: Vector, limit: f64) -> bool {
+        if -p.z > limit {
+            return true;
+        }
+        let inner = self.bore_radius_m - limit;
+        p.z < self.bore_depth_m - limit && inner > 0.0 && p.x * p.x + p.y * p.y < inner * inner
     }
 
     /// Signed distance of (ρ, z) to the profile, with the block's outward normal there.
@@ -415,10 +433,23 @@ impl BoreDispatcher {
             }
             let point_at = |(cos, sin): (f64, f64)| rim_centre + (e1 * cos + e2 * sin) * peg.radius;
             let point = |phi: f64| point_at((phi.cos(), phi.sin()));
-            for (s, &azimuth) in samples.iter_mut().zip(&self.azimuths) {
-                let p = point_at(azimuth);
+            let sample_at = |k: usize| {
+                let p = point_at(self.azimuths[k]);
                 let (sd, n, f, flat) = self.profile.distance_3d(p);
-                *s = (sd, p, n, f, flat);
+                (sd, p, n, f, flat)
+            };
+            // A sample surely beyond the prediction is no contact: its distance is left
+            // unqueried (∞), and `collect` queries it only where a neighbour's refinement
+            // reads it, so the contacts are the same to the bit. In the bore this skips the
+            // side away from the wall; above the block, a rim hovering over the face.
+            let limit = prediction + SKIP_BOUND_MARGIN_M;
+            for (k, s) in samples.iter_mut().enumerate() {
+                let p = point_at(self.azimuths[k]);
+                *s = if self.profile.surely_farther(p, limit) {
+                    (f64::INFINITY, p, Vector::ZERO, 0, false)
+                } else {
+                    sample_at(k)
+                };
             }
             let make = |sd: f64, p: Vector, n: Vector, f: u32, flat: bool| BoreContact {
                 on_peg: peg_from_bore.transform_point(p),
@@ -437,6 +468,7 @@ impl BoreDispatcher {
                     let (sd, n, f, flat) = self.profile.distance_3d(p);
                     (sd, p, n, f, flat)
                 },
+                |k| sample_at(k).0,
                 make,
             );
         }
@@ -480,8 +512,22 @@ impl BoreDispatcher {
                 (sd, q, n, f, flat)
             };
             let eval = |phi: f64| eval_at((phi.cos(), phi.sin()));
+            // As for the rims, a sample surely beyond the prediction is left unqueried (∞): the
+            // cylinder's signed distance is at least a point's distance from the axis less the
+            // radius, and at least its distance along the axis from the centre less the half
+            // length; both are had without the transform into the peg's frame.
+            let limit = prediction + SKIP_BOUND_MARGIN_M;
+            let (radial_limit, axial_limit) = (peg.radius + limit, peg.half_height + limit);
             for (s, &azimuth) in samples.iter_mut().zip(&self.azimuths) {
-                *s = eval_at(azimuth);
+                let q = Vector::new(radius * azimuth.0, radius * azimuth.1, z);
+                let rel = q - centre;
+                let along = rel.dot(axis);
+                let across2 = rel.length_squared() - along * along;
+                *s = if along.abs() > axial_limit || across2 > radial_limit * radial_limit {
+                    (f64::INFINITY, q, Vector::ZERO, 0, false)
+                } else {
+                    eval_at(azimuth)
+                };
             }
             let make = |sd: f64, q: Vector, n: Vector, f: u32, flat: bool| {
                 let q_peg = peg_from_bore.transform_point(q);
@@ -494,7 +540,14 @@ impl BoreDispatcher {
                     flat,
                 }
             };
-            collect(&samples, prediction, out, eval, make);
+            collect(
+                &samples,
+                prediction,
+                out,
+                eval,
+                |k| eval_at(self.azimuths[k]).0,
+                make,
+            );
         }
     }
 
@@ -528,16 +581,29 @@ type Sampled = (f64, Vector, Vector, u32, bool);
 /// (one manifold per face); on a curved surface every sample closer than [`PATCH_M`] (the
 /// contact patch, each point with its own exact normal); and where a curved region is still
 /// apart, its refined closest point as one speculative contact within `prediction`.
+///
+/// A sample whose distance is ∞ may be one left unqueried (surely beyond the prediction):
+/// where a neighbour's refinement reads it, `sample_sd(k)` gives sample k's distance as its
+/// query would have.
 fn collect(
     samples: &[Sampled; SAMPLES],
     prediction: f64,
     out: &mut Vec<BoreContact>,
     eval: impl Fn(f64) -> Sampled,
+    sample_sd: impl Fn(usize) -> f64,
     make: impl Fn(f64, Vector, Vector, u32, bool) -> BoreContact,
 ) {
+    let neighbour = |k: usize| {
+        let sd = samples[k].0;
+        if sd == f64::INFINITY {
+            sample_sd(k)
+        } else {
+            sd
+        }
+    };
     let step = 2.0 * std::f64::consts::PI / SAMPLES as f64;
-    for k in 0..SAMPLES {
-        let (sd, p, n, f, flat) = samples[k];
+    for (k, &sample) in samples.iter().enumerate() {
+        let (sd, p, n, f, flat) = sample;
         if sd >= prediction {
             continue;
         }
@@ -549,8 +615,8 @@ fn collect(
             out.push(make(sd, p, n, f, false));
             continue;
         }
-        let prev = samples[(k + SAMPLES - 1) % SAMPLES].0;
-        let next = samples[(k + 1) % SAMPLES].0;
+        let prev = neighbour((k + SAMPLES - 1) % SAMPLES);
+        let next = neighbour((k + 1) % SAMPLES);
         if !(sd <= prev && sd < next) {
             continue;
         }
@@ -562,7 +628,7 @@ fn collect(
             0.0
         };
         let refined = eval(angle(k) + offset * step);
-        let (sd, p, n, f, flat) = if refined.0 <= sd { refined } else { samples[k] };
+        let (sd, p, n, f, flat) = if refined.0 <= sd { refined } else { sample };
         if sd < prediction && !flat {
             out.push(make(sd, p, n, f, false));
         }
