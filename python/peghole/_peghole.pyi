@@ -23,7 +23,14 @@ def sweep_json(
     tilt_max_deg: float,
     friction_min: float,
     friction_max: float,
-) -> str: ...
+    stiffness_n_per_m: Optional[Tuple[float, float]] = None,
+    clearance_um: Optional[Tuple[float, float]] = None,
+    tool_mass_kg: Optional[Tuple[float, float]] = None,
+) -> str:
+    """``peghole sweep --sim --json``; ``stiffness_n_per_m`` (N/m), ``clearance_um`` (µm,
+    diametral) and ``tool_mass_kg`` (kg) are ``(min, max)`` ranges or ``None``; ``ValueError``
+    names a bad argument."""
+    ...
 def bench_rust_steps(steps: int, decimation: int = 20) -> Tuple[float, float]: ...
 
 class Calibration:

@@ -56,6 +56,10 @@ const PATCH_M: f64 = 2.0e-6;
 /// lateral errors at which a peg's end face really lands on the bore edge.
 const CORNER_MARGIN_M: f64 = 1.0e-4;
 
+/// Margin of the bounds that skip a whole circle, m: far above the rounding of a sample's
+/// computed distance (~10⁻¹⁶ m), far below any contact distance.
+const SKIP_BOUND_MARGIN_M: f64 = 1.0e-9;
+
 /// The block's cross-section in the meridian half-plane (ρ ≥ 0, z down), material inside.
 #[derive(Debug, Clone, PartialEq)]
 pub(crate) struct BoreProfile {
@@ -72,6 +76,10 @@ pub(crate) struct BoreProfile {
     /// distance query runs for every sample of every circle in every step, and the wrap-around
     /// index and the differences are the same each time (the same numbers, so the same bits).
     segments: Vec<Segment>,
+    /// The bore's radius and depth, m: all the block's material lies under the top face
+    /// (z ≥ 0) and beyond the bore wall or under the floor (ρ ≥ R or z ≥ depth).
+    bore_radius_m: f64,
+    bore_depth_m: f64,
 }
 
 /// Segment i of the profile, from vertex i to vertex i + 1 (wrapping).
@@ -85,7 +93,24 @@ struct Segment {
     len2: f64,
     /// Index of vertex b.
     next: usize,
+    /// `(e.z, −e.ρ)/|e|`: the segment's normal up to orientation (fixed per query by the
+    /// inside test), computed once instead of at every improvement of every query.
+    normal: (f64, f64),
+    /// The segment's bounding box grown by [`BOX_MARGIN_M`]: (ρ min, z min), (ρ max, z max).
+    lo: (f64, f64),
+    hi: (f64, f64),
 }
+
+/// Margin of a segment's bounding box, m: far above the rounding of a point computed on the
+/// segment (~10⁻¹⁷ m at these coordinates), so every such point lies inside the grown box and
+/// the box's distance bounds the segment's from below, rounding included.
+const BOX_MARGIN_M: f64 = 1e-9;
+
+/// Relative slack of that bound against the best distance so far: the bound and the segment's
+/// computed distance² each carry a few ulps of rounding (10⁻¹⁵), so a segment skipped because
+/// its bound exceeds the best by this much would have computed a distance² that is not
+/// smaller than the best, and would not have changed the result.
+const BOUND_SLACK: f64 = 1e-12;
 
 /// A point's signed distance to the block (> 0 outside), the outward normal of the block at
 /// the nearest surface point, and which feature that is.
@@ -139,12 +164,17 @@ impl BoreProfile {
                 let next = (i + 1) % n;
                 let (a, b) = (vertices[i], vertices[next]);
                 let e = (b.0 - a.0, b.1 - a.1);
+                let len2 = e.0 * e.0 + e.1 * e.1;
+                let len = len2.sqrt();
                 Segment {
                     a,
                     b,
                     e,
-                    len2: e.0 * e.0 + e.1 * e.1,
+                    len2,
                     next,
+                    normal: (e.1 / len, -e.0 / len),
+                    lo: (a.0.min(b.0) - BOX_MARGIN_M, a.1.min(b.1) - BOX_MARGIN_M),
+                    hi: (a.0.max(b.0) + BOX_MARGIN_M, a.1.max(b.1) + BOX_MARGIN_M),
                 }
             })
             .collect();
@@ -154,6 +184,8 @@ impl BoreProfile {
             flat,
             edges,
             segments,
+            bore_radius_m: r,
+            bore_depth_m: depth,
         }
     }
 
@@ -163,6 +195,18 @@ impl BoreProfile {
         let w = self.vertices.iter().map(|v| v.0).fold(0.0, f64::max);
         let bottom = self.vertices.iter().map(|v| v.1).fold(0.0, f64::max);
         (w, bottom)
+    }
+
+    /// Whether the block is surely farther than `limit` (> 0) from the point `p` ({H}), by a
+    /// bound that needs no distance query: the material lies at z ≥ 0 and at ρ ≥ R or
+    /// z ≥ depth, so a point more than `limit` above the top face, or inside the bore more than
+    /// `limit` from the wall and the floor, is more than `limit` from it.
+    fn surely_farther(&self, p: Vector, limit: f64) -> bool {
+        if -p.z > limit {
+            return true;
+        }
+        let inner = self.bore_radius_m - limit;
+        p.z < self.bore_depth_m - limit && inner > 0.0 && p.x * p.x + p.y * p.y < inner * inner
     }
 
     /// Signed distance of (ρ, z) to the profile, with the block's outward normal there.
@@ -178,6 +222,14 @@ impl BoreProfile {
             if !self.surface[i] {
                 continue;
             }
+            // A segment whose bounding box is farther than the best so far cannot be nearer:
+            // skipped without its division (it would not have replaced the best, so the
+            // result is the same to the bit; the segments are still visited in order).
+            let dr = (seg.lo.0 - rho).max(rho - seg.hi.0).max(0.0);
+            let dz = (seg.lo.1 - z).max(z - seg.hi.1).max(0.0);
+            if (dr * dr + dz * dz) * (1.0 - BOUND_SLACK) >= best {
+                continue;
+            }
             let (a, (ex, ez), len2) = (seg.a, seg.e, seg.len2);
             let t = (((rho - a.0) * ex + (z - a.1) * ez) / len2).clamp(0.0, 1.0);
             let q = (a.0 + t * ex, a.1 + t * ez);
@@ -191,8 +243,7 @@ impl BoreProfile {
                     // Outward normal of the segment: the polygon is clockwise in (ρ, z) with
                     // z down, so the outward side of a→b is (−ez, ex)/len rotated accordingly;
                     // fixed by the inside test below.
-                    let len = len2.sqrt();
-                    best_segment_normal = Some((ez / len, -ex / len));
+                    best_segment_normal = Some(seg.normal);
                 } else {
                     let v = if t <= 0.0 { i } else { seg.next };
                     best_feature = (n + v) as u32;
@@ -253,10 +304,18 @@ impl BoreProfile {
     /// the polygon).
     fn is_inside(&self, rho: f64, z: f64) -> bool {
         let mut inside = false;
-        for &Segment { a, b, .. } in &self.segments {
+        for &Segment { a, b, lo, hi, .. } in &self.segments {
             if (a.1 > z) != (b.1 > z) {
-                let x = a.0 + (z - a.1) * (b.0 - a.0) / (b.1 - a.1);
-                if rho < x {
+                // The crossing's ρ lies within the segment's ρ span (to rounding, far inside
+                // the box's margin): outside the box the comparison is decided without it.
+                let left = if rho < lo.0 {
+                    true
+                } else if rho > hi.0 {
+                    false
+                } else {
+                    rho < a.0 + (z - a.1) * (b.0 - a.0) / (b.1 - a.1)
+                };
+                if left {
                     inside = !inside;
                 }
             }
@@ -374,10 +433,23 @@ impl BoreDispatcher {
             }
             let point_at = |(cos, sin): (f64, f64)| rim_centre + (e1 * cos + e2 * sin) * peg.radius;
             let point = |phi: f64| point_at((phi.cos(), phi.sin()));
-            for (s, &azimuth) in samples.iter_mut().zip(&self.azimuths) {
-                let p = point_at(azimuth);
+            let sample_at = |k: usize| {
+                let p = point_at(self.azimuths[k]);
                 let (sd, n, f, flat) = self.profile.distance_3d(p);
-                *s = (sd, p, n, f, flat);
+                (sd, p, n, f, flat)
+            };
+            // A sample surely beyond the prediction is no contact: its distance is left
+            // unqueried (∞), and `collect` queries it only where a neighbour's refinement
+            // reads it, so the contacts are the same to the bit. In the bore this skips the
+            // side away from the wall; above the block, a rim hovering over the face.
+            let limit = prediction + SKIP_BOUND_MARGIN_M;
+            for (k, s) in samples.iter_mut().enumerate() {
+                let p = point_at(self.azimuths[k]);
+                *s = if self.profile.surely_farther(p, limit) {
+                    (f64::INFINITY, p, Vector::ZERO, 0, false)
+                } else {
+                    sample_at(k)
+                };
             }
             let make = |sd: f64, p: Vector, n: Vector, f: u32, flat: bool| BoreContact {
                 on_peg: peg_from_bore.transform_point(p),
@@ -396,6 +468,7 @@ impl BoreDispatcher {
                     let (sd, n, f, flat) = self.profile.distance_3d(p);
                     (sd, p, n, f, flat)
                 },
+                |k| sample_at(k).0,
                 make,
             );
         }
@@ -406,6 +479,22 @@ impl BoreDispatcher {
             // As for the rims: the edge circle's centre on the bore axis bounds it.
             let centre_in_peg = peg_from_bore.transform_point(Vector::new(0.0, 0.0, z));
             if peg.distance(centre_in_peg).0 - radius >= prediction {
+                continue;
+            }
+            // A circle around the peg (the bore's upper edge while the peg is in the bore) is
+            // no nearer than its radius projected across the peg's axis less its centre's
+            // distance from that axis and the peg's radius: the cylinder's signed distance is
+            // at least a point's distance from the axis less the radius, and a point of the
+            // circle is at least R·|cos θ| from the axis less the centre's offset (θ the tilt
+            // between peg and bore). Beyond the prediction, none of its samples would be a
+            // contact, so skipping it changes nothing.
+            let centre_from_axis = {
+                let rel = Vector::new(0.0, 0.0, z) - centre;
+                (rel - axis * rel.dot(axis)).length()
+            };
+            if radius * axis.z.abs() - centre_from_axis - peg.radius
+                >= prediction + SKIP_BOUND_MARGIN_M
+            {
                 continue;
             }
             let eval_at = |(cos, sin): (f64, f64)| {
@@ -423,8 +512,22 @@ impl BoreDispatcher {
                 (sd, q, n, f, flat)
             };
             let eval = |phi: f64| eval_at((phi.cos(), phi.sin()));
+            // As for the rims, a sample surely beyond the prediction is left unqueried (∞): the
+            // cylinder's signed distance is at least a point's distance from the axis less the
+            // radius, and at least its distance along the axis from the centre less the half
+            // length; both are had without the transform into the peg's frame.
+            let limit = prediction + SKIP_BOUND_MARGIN_M;
+            let (radial_limit, axial_limit) = (peg.radius + limit, peg.half_height + limit);
             for (s, &azimuth) in samples.iter_mut().zip(&self.azimuths) {
-                *s = eval_at(azimuth);
+                let q = Vector::new(radius * azimuth.0, radius * azimuth.1, z);
+                let rel = q - centre;
+                let along = rel.dot(axis);
+                let across2 = rel.length_squared() - along * along;
+                *s = if along.abs() > axial_limit || across2 > radial_limit * radial_limit {
+                    (f64::INFINITY, q, Vector::ZERO, 0, false)
+                } else {
+                    eval_at(azimuth)
+                };
             }
             let make = |sd: f64, q: Vector, n: Vector, f: u32, flat: bool| {
                 let q_peg = peg_from_bore.transform_point(q);
@@ -437,7 +540,14 @@ impl BoreDispatcher {
                     flat,
                 }
             };
-            collect(&samples, prediction, out, eval, make);
+            collect(
+                &samples,
+                prediction,
+                out,
+                eval,
+                |k| eval_at(self.azimuths[k]).0,
+                make,
+            );
         }
     }
 
@@ -471,16 +581,29 @@ type Sampled = (f64, Vector, Vector, u32, bool);
 /// (one manifold per face); on a curved surface every sample closer than [`PATCH_M`] (the
 /// contact patch, each point with its own exact normal); and where a curved region is still
 /// apart, its refined closest point as one speculative contact within `prediction`.
+///
+/// A sample whose distance is ∞ may be one left unqueried (surely beyond the prediction):
+/// where a neighbour's refinement reads it, `sample_sd(k)` gives sample k's distance as its
+/// query would have.
 fn collect(
     samples: &[Sampled; SAMPLES],
     prediction: f64,
     out: &mut Vec<BoreContact>,
     eval: impl Fn(f64) -> Sampled,
+    sample_sd: impl Fn(usize) -> f64,
     make: impl Fn(f64, Vector, Vector, u32, bool) -> BoreContact,
 ) {
+    let neighbour = |k: usize| {
+        let sd = samples[k].0;
+        if sd == f64::INFINITY {
+            sample_sd(k)
+        } else {
+            sd
+        }
+    };
     let step = 2.0 * std::f64::consts::PI / SAMPLES as f64;
-    for k in 0..SAMPLES {
-        let (sd, p, n, f, flat) = samples[k];
+    for (k, &sample) in samples.iter().enumerate() {
+        let (sd, p, n, f, flat) = sample;
         if sd >= prediction {
             continue;
         }
@@ -492,8 +615,8 @@ fn collect(
             out.push(make(sd, p, n, f, false));
             continue;
         }
-        let prev = samples[(k + SAMPLES - 1) % SAMPLES].0;
-        let next = samples[(k + 1) % SAMPLES].0;
+        let prev = neighbour((k + SAMPLES - 1) % SAMPLES);
+        let next = neighbour((k + 1) % SAMPLES);
         if !(sd <= prev && sd < next) {
             continue;
         }
@@ -505,7 +628,7 @@ fn collect(
             0.0
         };
         let refined = eval(angle(k) + offset * step);
-        let (sd, p, n, f, flat) = if refined.0 <= sd { refined } else { samples[k] };
+        let (sd, p, n, f, flat) = if refined.0 <= sd { refined } else { sample };
         if sd < prediction && !flat {
             out.push(make(sd, p, n, f, false));
         }
