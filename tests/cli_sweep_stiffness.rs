@@ -4,31 +4,21 @@
 
 use assert_cmd::Command;
 
+mod sweep_rig;
+use sweep_rig::{band_runs, bands, sweep_json};
+
 #[test]
 fn a_sweep_across_wrist_stiffness_inserts_and_measures_each_wrist() {
-    let output = Command::cargo_bin("peghole")
-        .expect("binary")
-        .args([
-            "sweep",
-            "--sim",
-            "--n",
-            "24",
-            "--seed",
-            "31337",
-            "--stiffness-min",
-            "5e3",
-            "--stiffness-max",
-            "2e5",
-            "--json",
-        ])
-        .output()
-        .expect("runs");
-    assert!(
-        output.status.success(),
-        "{}",
-        String::from_utf8_lossy(&output.stderr)
-    );
-    let j: serde_json::Value = serde_json::from_slice(&output.stdout).expect("json");
+    let j = sweep_json(&[
+        "--n",
+        "24",
+        "--seed",
+        "31337",
+        "--stiffness-min",
+        "5e3",
+        "--stiffness-max",
+        "2e5",
+    ]);
     let runs = j["runs"].as_array().expect("runs");
     assert_eq!(runs.len(), 24);
     let inserted = runs.iter().filter(|r| r["success"] == true).count();
@@ -48,18 +38,13 @@ fn a_sweep_across_wrist_stiffness_inserts_and_measures_each_wrist() {
             );
         }
     }
-    let bands: Vec<&serde_json::Value> = j["bands"]
-        .as_array()
-        .expect("bands")
-        .iter()
-        .filter(|b| b["variable"] == "stiffness")
-        .collect();
-    assert_eq!(bands.len(), 5, "half-decade bands 5e3…2e5: {bands:?}");
-    let counted: u64 = bands
-        .iter()
-        .map(|b| b["runs"].as_u64().expect("runs"))
-        .sum();
-    assert_eq!(counted, 24);
+    let stiffness_bands = bands(&j, "stiffness");
+    assert_eq!(
+        stiffness_bands.len(),
+        5,
+        "half-decade bands 5e3…2e5: {stiffness_bands:?}"
+    );
+    assert_eq!(band_runs(&j, "stiffness"), 24);
 }
 
 #[test]
@@ -99,30 +84,21 @@ fn a_contact_no_allowed_damping_holds_stops_as_unstable_contact_with_exit_2() {
 
 #[test]
 fn a_sweep_draws_the_clearance_from_its_range_and_reports_bands() {
-    let output = Command::cargo_bin("peghole")
-        .expect("binary")
-        .args(["sweep", "--sim", "--n", "6", "--seed", "5150", "--json"])
-        .args(["--clearance-min-um", "20", "--clearance-max-um", "200"])
-        .output()
-        .expect("runs");
-    assert!(
-        output.status.success(),
-        "{}",
-        String::from_utf8_lossy(&output.stderr)
-    );
-    let j: serde_json::Value = serde_json::from_slice(&output.stdout).expect("json");
+    let j = sweep_json(&[
+        "--n",
+        "6",
+        "--seed",
+        "5150",
+        "--clearance-min-um",
+        "20",
+        "--clearance-max-um",
+        "200",
+    ]);
     for r in j["runs"].as_array().expect("runs") {
         let c = r["clearance_m"].as_f64().expect("drawn");
         assert!((20e-6..=200e-6).contains(&c), "{r:#}");
     }
-    let counted: u64 = j["bands"]
-        .as_array()
-        .expect("bands")
-        .iter()
-        .filter(|b| b["variable"] == "clearance")
-        .map(|b| b["runs"].as_u64().expect("runs"))
-        .sum();
-    assert_eq!(counted, 6);
+    assert_eq!(band_runs(&j, "clearance"), 6);
     // A range the wrong way round is refused, naming both flags.
     let bad = Command::cargo_bin("peghole")
         .expect("binary")

@@ -4,37 +4,32 @@
 
 use assert_cmd::Command;
 
+mod sweep_rig;
+use sweep_rig::{band_runs, sweep_json};
+
 fn peghole() -> Command {
     Command::cargo_bin("peghole").expect("binary")
 }
 
 #[test]
 fn a_sweep_draws_the_tool_mass_from_its_range_and_calibrates_for_it() {
-    let output = peghole()
-        .args(["sweep", "--sim", "--n", "6", "--seed", "6061", "--json"])
-        .args(["--tool-mass-min-kg", "0.5", "--tool-mass-max-kg", "3"])
-        .output()
-        .expect("runs");
-    assert!(
-        output.status.success(),
-        "{}",
-        String::from_utf8_lossy(&output.stderr)
-    );
-    let j: serde_json::Value = serde_json::from_slice(&output.stdout).expect("json");
+    let j = sweep_json(&[
+        "--n",
+        "6",
+        "--seed",
+        "6061",
+        "--tool-mass-min-kg",
+        "0.5",
+        "--tool-mass-max-kg",
+        "3",
+    ]);
     let runs = j["runs"].as_array().expect("runs");
     assert_eq!(runs.len(), 6);
     for r in runs {
         let m = r["tool_mass_kg"].as_f64().expect("drawn");
         assert!((0.5..=3.0).contains(&m), "{r:#}");
     }
-    let counted: u64 = j["bands"]
-        .as_array()
-        .expect("bands")
-        .iter()
-        .filter(|b| b["variable"] == "tool mass")
-        .map(|b| b["runs"].as_u64().expect("runs"))
-        .sum();
-    assert_eq!(counted, 6);
+    assert_eq!(band_runs(&j, "tool mass"), 6);
 
     // Replay run 2 as `--print-run` says: the scenario carries the drawn mass, the calibration
     // identifies it (the sweep compensated with that calibration), and the outcome is the

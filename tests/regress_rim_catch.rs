@@ -8,6 +8,9 @@
 
 use assert_cmd::Command;
 
+mod sweep_rig;
+use sweep_rig::{count_outcomes, runs, sweep_json};
+
 /// The built-in scenario with `[task]` keys replaced (`key = value` lines).
 fn scenario_with(dir: &tempfile::TempDir, keys: &[(&str, &str)]) -> std::path::PathBuf {
     let output = Command::cargo_bin("peghole")
@@ -30,24 +33,13 @@ fn scenario_with(dir: &tempfile::TempDir, keys: &[(&str, &str)]) -> std::path::P
 }
 
 fn sweep(args: &[&str]) -> serde_json::Value {
-    let output = Command::cargo_bin("peghole")
-        .expect("binary")
-        .args(["sweep", "--sim", "--n", "24", "--json"])
-        .args(args)
-        .output()
-        .expect("runs");
-    assert!(
-        output.status.success(),
-        "{}",
-        String::from_utf8_lossy(&output.stderr)
-    );
-    serde_json::from_slice(&output.stdout).expect("json")
+    let j = sweep_json(&[&["--n", "24"], args].concat());
+    assert_eq!(runs(&j).len(), 24);
+    j
 }
 
 fn inserted(j: &serde_json::Value) -> usize {
-    let runs = j["runs"].as_array().expect("runs");
-    assert_eq!(runs.len(), 24);
-    runs.iter().filter(|r| r["success"] == true).count()
+    count_outcomes(j, &["inserted"])
 }
 
 #[test]
@@ -55,12 +47,7 @@ fn beyond_the_chamfer_by_up_to_2_5_mm_the_peg_inserts_without_a_rim_catch() {
     let j = sweep(&["--seed", "70100", "--lateral-max-mm", "2.5"]);
     let n = inserted(&j);
     assert!(n >= 23, "{n}/24 inserted: {j:#}");
-    let jammed = j["runs"]
-        .as_array()
-        .expect("runs")
-        .iter()
-        .filter(|r| r["outcome"] == "jammed" || r["outcome"] == "wedged")
-        .count();
+    let jammed = count_outcomes(&j, &["jammed", "wedged"]);
     assert!(jammed <= 1, "{jammed} jammed or wedged: {j:#}");
 }
 
@@ -69,9 +56,7 @@ fn from_5_mm_away_the_search_finds_the_hole_within_5_s_on_average() {
     let j = sweep(&["--seed", "70200", "--lateral-max-mm", "5"]);
     let n = inserted(&j);
     assert!(n >= 23, "{n}/24 inserted: {j:#}");
-    let searched: Vec<f64> = j["runs"]
-        .as_array()
-        .expect("runs")
+    let searched: Vec<f64> = runs(&j)
         .iter()
         .filter_map(|r| r["search_time_s"].as_f64())
         .filter(|&t| t > 0.0)
@@ -109,24 +94,14 @@ fn a_peg_caught_at_the_rim_is_lifted_re_centred_and_inserted() {
     };
     let a = args(&without);
     let j = sweep(&a.iter().map(String::as_str).collect::<Vec<_>>());
-    let caught = j["runs"]
-        .as_array()
-        .expect("runs")
-        .iter()
-        .filter(|r| r["outcome"] == "jammed" || r["outcome"] == "wedged")
-        .count();
+    let caught = count_outcomes(&j, &["jammed", "wedged"]);
     assert!(
         caught >= 6,
         "only {caught}/24 caught without the recovery: {j:#}"
     );
     let a = args(&with);
     let j = sweep(&a.iter().map(String::as_str).collect::<Vec<_>>());
-    let still_caught = j["runs"]
-        .as_array()
-        .expect("runs")
-        .iter()
-        .filter(|r| r["outcome"] == "jammed" || r["outcome"] == "wedged")
-        .count();
+    let still_caught = count_outcomes(&j, &["jammed", "wedged"]);
     assert_eq!(still_caught, 0, "caught with the recovery: {j:#}");
     // With the steering off the spiral alone finds the hole after a recovery that set the
     // peg down beside it; it misses a few (100 runs of this seed: 97 inserted).
