@@ -78,15 +78,17 @@ pub struct TaskConfig {
     /// entry; more is a cell geometry error.
     pub entry_tolerance_m: f64,
     /// Speed at which the tip moves toward the hole when the moment about it says the peg's
-    /// face rests on the rim (see the orientation adjustment in docs/stiffness.md), m/s; 0
-    /// turns it off. 2 mm/s: the move is a fraction of a millimetre to the chamfer, and slow
-    /// enough that the admittance keeps the axial force while the face slides.
+    /// face is partly over the hole (docs/insertion-cells.md), m/s; 0 turns it off. 4 mm/s:
+    /// the move is at most the moment's reach (3.75 mm at the built-in cell) and slow enough
+    /// that the admittance keeps the axial force while the face slides; 2 mm/s made the 5 mm
+    /// search slower without inserting more in the sweeps.
     pub steer_speed_m_per_s: f64,
     /// The tip steers by the moment only when the support point the moment implies
-    /// (`|τ_xy| / F_z` about the tip) is at least this far off the peg's axis, m. 3 mm: a face
-    /// flat on the surface has its centre of pressure within a fraction of a millimetre of the
-    /// axis (noise, friction), one partly over the hole has it near the far edge. A peg of less
-    /// than about 6 mm diameter never steers; the spiral finds its hole.
+    /// (`|τ_xy| / F_z` about the tip) is at least this far off the peg's axis, m. 1 mm: a face
+    /// whose support surrounds the tip reads under 0.4 mm (noise, friction, the simulator's
+    /// spread points), one partly over the hole has it near the far edge; 1.5 mm missed a
+    /// hole with no chamfer whose moment is weak (docs/insertion-cells.md). A peg of less than
+    /// about 2 mm diameter never steers; the spiral finds its hole.
     pub steer_min_offset_m: f64,
     /// Time constant of the low-pass on the tip wrench the moment steering reads, s. 50 ms:
     /// the moments a sliding tip's inertia and the wrist's lag make turn with the spiral and
@@ -113,17 +115,19 @@ pub struct TaskConfig {
     /// means the face landed beyond the chamfer by a fraction of a millimetre to a few.
     pub recover_shift_m: f64,
     /// Radius of the hole search around the point where the tip met the surface, m; 0 turns
-    /// the search off. 3 mm: a few times the error of a hand-taught hole.
+    /// the search off. 6 mm: a hole up to 5 mm off (the search's target), with the moment's
+    /// reach and the wrist's lag to spare.
     pub search_radius_m: f64,
-    /// Distance between the turns of the search spiral, m. The peg drops in only where its
-    /// axis passes within the radial clearance (plus the chamfer) of the hole's, so the pitch
-    /// must be at most the diametral clearance plus twice the chamfer: 0.1 mm for the paper's
-    /// 0.1 mm fit with no chamfer.
+    /// Distance between the turns of the search spiral, m. The moment about the tip points at
+    /// the hole from `e_c = √((r_h + c)² − r_p²)` of its axis (docs/insertion-cells.md), so
+    /// the spiral must pass within `e_c` of every point: a pitch of at most `2·e_c`. 0.7 mm:
+    /// below the 2.2 mm of the built-in hole with no chamfer (`e_c` 1.12 mm); a small peg in a
+    /// tight hole needs less, and one too small to steer needs the diametral clearance.
     pub search_pitch_m: f64,
-    /// Speed of the tip along the search spiral, m/s. 13 mm/s covers the 3 mm disc at 0.1 mm
-    /// pitch (283 mm of path) in 22 s. Slower lets a compliant tip hook its edge on the rim,
-    /// faster skips the drop; the value was chosen by simulated sweeps (docs/benchmarks.md: measured
-    /// figures, not a test's).
+    /// Speed of the tip along the search spiral where its turns allow, m/s (see
+    /// `search_max_acceleration_m_per_s2`). 13 mm/s covers the 6 mm disc at 0.7 mm pitch
+    /// (162 mm of path) in about 15 s; the value was chosen by simulated sweeps with the old
+    /// 0.1 mm pitch (docs/benchmarks.md) and kept.
     pub search_speed_m_per_s: f64,
     /// Largest centripetal acceleration of the tip along the spiral, m/s²: near its centre the
     /// spiral runs slower than `search_speed_m_per_s`. 0.02 m/s²: a 1 kg tool whose centre of
@@ -141,7 +145,9 @@ pub struct TaskConfig {
     pub search_force_n: f64,
     /// The search has found the hole when the tip sinks this far below the surface it slides
     /// on, m. 0.3 mm: well above the changes of the wrist's compression as friction varies, and
-    /// below a chamfer's depth.
+    /// below a chamfer's depth. On a contact whose measured stiffness makes half the search
+    /// force's compression, `0.5·F/k`, smaller, that is the drop instead (at least 50 µm): a
+    /// 10⁵ N/m wrist on a chamfer sinks less than 0.3 mm.
     pub search_drop_m: f64,
     /// A run that reaches the target depth without ever touching anything checks that it is in
     /// a bore: it moves the tip sideways at `verify_speed_m_per_s` until the wall pushes back

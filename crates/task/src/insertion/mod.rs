@@ -18,10 +18,16 @@
 //! 3. **Insertion** — the same controller keeps pushing with `F_d`; the phase only changes name
 //!    once the tip wrench has settled while the tip sinks, or the peg is already sliding in.
 //! 4. **Search** — the tip settled on a flat surface without sinking: it is beside the hole.
-//!    An Archimedean spiral in the taught entry plane, at a lighter contact force, until the
-//!    tip drops in; then orientation adjustment again at full force.
+//!    The peg held square, at a lighter contact force, the moment about the tip steers it to a
+//!    hole its face is partly over, and an Archimedean spiral in the taught entry plane finds
+//!    one it is not, until the tip drops in; then orientation adjustment again at full force.
 //! 5. **Verify** — the tip reached the target depth without ever touching anything: an open
 //!    bore or thin air. A sideways move until the bore wall pushes back tells them apart.
+//! 6. **Recover** — the peg stalled at the rim (tipped in and caught, or resting on it): lift,
+//!    square, move toward the hole, approach again (docs/insertion-cells.md).
+//!
+//! While the tip is at the rim, the orientation adjustment keeps the tool within
+//! `rim_max_tilt_deg` of the taught axis and steers the tip by the moment about it (`rim`).
 //!
 //! The task ends **done** when the insertion depth reaches the target after a contact (or the
 //! bore check found the wall), or **failed** with one of nine [`Failure`]s: no contact within
@@ -39,7 +45,8 @@
 //! The code follows the phases: `config` holds the thresholds and the cell geometry,
 //! `phase` the phase names, `outcome` what a step and a run report, `machine` the state
 //! machine with the approach and the bore check, `controller` the admittance wiring of the
-//! contact phases (set-point ramp, jam and settling detection) and `search` the spiral.
+//! contact phases (set-point ramp, jam and settling detection), `rim` the tilt hold and the
+//! steering, `search` the search and `recover` the recovery from a rim catch.
 
 mod config;
 mod controller;

@@ -1,10 +1,12 @@
 //! The hole search: the tip settled on the surface beside the hole, so it slides along an
 //! Archimedean spiral `r = b·φ` (b = pitch/2π) about the point where it met the surface, in the
 //! taught hole's entry plane, while the admittance controller keeps a lighter `F_d` along the
-//! tool axis and complies in rotation. The peg drops in only where its axis passes within the
-//! radial clearance (plus the chamfer) of the hole's, which is what bounds the pitch
-//! (`TaskConfig::search_pitch_m`). The search ends when the tip sinks `search_drop_m` below the
-//! surface it slides on, or fails when the spiral leaves `search_radius_m` or runs out of time.
+//! tool axis and the tool is held square to the taught axis. Where the moment about the tip
+//! says the face is partly over the hole, the tip steers there instead (`rim.rs`); the moment
+//! reaches `e_c` from the hole's axis, which is what bounds the pitch
+//! (`TaskConfig::search_pitch_m`, docs/insertion-cells.md). The search ends when the tip sinks
+//! far enough below the surface it slides on (`search_drop_m`, less on a stiff contact), or
+//! fails when the spiral leaves `search_radius_m` or runs out of time.
 
 use nalgebra::Vector3;
 use peghole_admittance::Setpoint;
