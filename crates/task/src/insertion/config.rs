@@ -122,7 +122,8 @@ pub struct TaskConfig {
     /// the hole from `e_c = √((r_h + c)² − r_p²)` of its axis (docs/insertion-cells.md), so
     /// the spiral must pass within `e_c` of every point: a pitch of at most `2·e_c`. 0.7 mm:
     /// below the 2.2 mm of the built-in hole with no chamfer (`e_c` 1.12 mm); a small peg in a
-    /// tight hole needs less, and one too small to steer needs the diametral clearance.
+    /// tight hole needs less (each pass that covers `search_radius_m` halves it), and one too
+    /// small to steer needs the diametral clearance.
     pub search_pitch_m: f64,
     /// Speed of the tip along the search spiral where its turns allow, m/s (see
     /// `search_max_acceleration_m_per_s2`). 13 mm/s covers the 6 mm disc at 0.7 mm pitch

@@ -5,8 +5,9 @@
 //! says the face is partly over the hole, the tip steers there instead (`rim.rs`); the moment
 //! reaches `e_c` from the hole's axis, which is what bounds the pitch
 //! (`TaskConfig::search_pitch_m`, docs/insertion-cells.md). The search ends when the tip sinks
-//! far enough below the surface it slides on (`search_drop_m`, less on a stiff contact), or
-//! fails when the spiral leaves `search_radius_m` or runs out of time.
+//! far enough below the surface it slides on (`search_drop_m`, less on a stiff contact). A
+//! pass that covers `search_radius_m` starts again from the contact point at half the pitch;
+//! the search fails when `search_timeout_s` runs out.
 
 use nalgebra::Vector3;
 use peghole_admittance::Setpoint;
@@ -29,6 +30,14 @@ pub(super) struct Search {
     pub(super) last_s: f64,
     /// Since when the spiral has been held because the tip started to sink, s.
     pub(super) paused_since_s: Option<f64>,
+    /// This pass's pitch, m: `search_pitch_m`, halved for each pass that covered
+    /// `search_radius_m` without finding the hole.
+    pub(super) pitch_m: f64,
+    /// Where the first pass started (the contact point), in the taught hole frame, m: each
+    /// finer pass starts there again.
+    pub(super) origin_in_hole: Vector3<f64>,
+    /// Whether a pass has covered `search_radius_m`.
+    pub(super) covered: bool,
 }
 
 impl<C: ContactController> Task<C> {
@@ -36,7 +45,8 @@ impl<C: ContactController> Task<C> {
     /// axis and complies in rotation; the tip's position in the entry plane follows the spiral
     /// (feed-forward along it plus a proportional pull onto it). The search ends when the tip
     /// sinks `search_drop_m` below the surface it slides on — the hole — and the orientation
-    /// adjustment takes over again; or when the spiral leaves `search_radius_m`.
+    /// adjustment takes over again; or when `search_timeout_s` runs out (a pass that leaves
+    /// `search_radius_m` starts again at half the pitch).
     pub(super) fn search(
         &mut self,
         now_s: f64,
@@ -98,7 +108,7 @@ impl<C: ContactController> Task<C> {
             (true, Some(since)) => unloaded || now_s - since < self.config.settled_hold_s,
         };
 
-        let b = self.config.search_pitch_m / std::f64::consts::TAU;
+        let b = search.pitch_m / std::f64::consts::TAU;
         // The moment about the tip points at a hole the face is partly over: go there rather
         // than on along the spiral. The spiral holds its angle meanwhile and moves with the
         // tip, so it goes on from wherever the steering leaves it.
@@ -141,15 +151,29 @@ impl<C: ContactController> Task<C> {
                 .min((self.config.search_max_acceleration_m_per_s2 / curvature_per_m).sqrt())
         };
         search.angle_rad += speed * dt_s / (b * (1.0 + phi * phi).sqrt());
-        let phi = search.angle_rad;
-        let radius_m = b * phi;
+        let mut phi = search.angle_rad;
+        let mut radius_m = b * phi;
+        if radius_m > self.config.search_radius_m {
+            // The whole disc at this pitch, and no hole: a moment fainter than the pitch
+            // assumed (a small peg in a hole with no chamfer). Again from the contact point,
+            // at half the pitch, while the time lasts.
+            search.covered = true;
+            search.pitch_m *= 0.5;
+            search.angle_rad = 0.0;
+            search.centre_in_hole = search.origin_in_hole;
+            phi = 0.0;
+            radius_m = 0.0;
+        }
         self.search = Some(search);
-        if radius_m > self.config.search_radius_m
-            || self.search_time_s > self.config.search_timeout_s
-        {
+        if self.search_time_s > self.config.search_timeout_s {
+            let searched_radius_m = if search.covered {
+                self.config.search_radius_m
+            } else {
+                radius_m.min(self.config.search_radius_m)
+            };
             return self.fail(
                 Failure::HoleNotFound {
-                    searched_radius_m: radius_m.min(self.config.search_radius_m),
+                    searched_radius_m,
                     radius_m: self.config.search_radius_m,
                     search_time_s: self.search_time_s,
                 },
@@ -209,6 +233,9 @@ impl<C: ContactController> Task<C> {
             surface_depth_m: depth_m,
             last_s: now_s,
             paused_since_s: None,
+            pitch_m: self.config.search_pitch_m,
+            origin_in_hole: Vector3::new(here.x, here.y, 0.0),
+            covered: false,
         });
         // Resumed after a false drop: same spiral, the surface as it is now.
         search.surface_depth_m = depth_m;
