@@ -42,7 +42,7 @@ pub(super) struct Search {
 
 impl<C: ContactController> Task<C> {
     /// One cycle of the hole search: the admittance controller keeps `F_d` along the tool
-    /// axis and complies in rotation; the tip's position in the entry plane follows the spiral
+    /// axis, the tool is held square to the taught axis, and the tip's position in the entry plane follows the spiral
     /// (feed-forward along it plus a proportional pull onto it). The search ends when the tip
     /// sinks `search_drop_m` below the surface it slides on — the hole — and the orientation
     /// adjustment takes over again; or when `search_timeout_s` runs out (a pass that leaves
