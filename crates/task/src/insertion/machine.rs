@@ -74,7 +74,8 @@ pub struct Task<C> {
     pub(super) contact_stiffness: Option<ContactStiffness>,
     /// Lines for the operator not yet taken.
     pub(super) notes: Vec<TaskNote>,
-    /// Where the tip was (taught entry plane, x, y) when it first steered off a rim.
+    /// Where the tip first met a surface (taught entry plane, x, y): the steering stays within
+    /// `search_radius_m` of it, and the search's finer passes start there.
     pub(super) steer_origin_in_hole: Option<nalgebra::Vector2<f64>>,
     /// The rim-catch recovery under way.
     pub(super) recovery: Option<Recovery>,
@@ -303,6 +304,12 @@ impl<C: ContactController> Task<C> {
             // A recovery's second approach meets the same surface: the first contact stays
             // the one reported.
             self.surface_met_m.get_or_insert(depth_m);
+            let here = self
+                .tip_in_hole(&obs.base_from_flange)
+                .translation
+                .vector
+                .xy();
+            self.steer_origin_in_hole.get_or_insert(here);
             self.phase = Phase::OrientationAdjustment;
             self.contact_depth_m = depth_m;
             self.progress_time_s = now_s;

@@ -126,7 +126,6 @@ impl<C: ContactController> Task<C> {
         self.recovery = None;
         self.phase = Phase::Approach;
         self.contact_cycles = 0;
-        self.steer_origin_in_hole = None;
         self.progress_time_s = now_s;
         self.progress_depth_m = depth_m;
         let twist = self.move_tip(obs, &(Vector3::z() * c.approach_speed_m_per_s));

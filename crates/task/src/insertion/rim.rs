@@ -27,9 +27,11 @@ use peghole_spatial::Twist;
 use super::{ContactController, Task};
 use crate::plant::Observation;
 
-/// A lateral contact force above this many times the axial one is not friction (μ ≤ 0.8 in
-/// the cells the task is built for, and dynamic loads on top): something is in the way.
-pub(super) const NOT_FRICTION: f64 = 1.5;
+/// A lateral contact force above this many times the axial one is not friction (μ > 1, beyond
+/// the cells the task is built for, μ ≤ 0.8): something is in the way, the bore's far wall
+/// with the peg's edge dipped in. On a stiff wrist that push grows to the abort limit within a
+/// tenth of a second, so the rule must act at once.
+pub(super) const NOT_FRICTION: f64 = 1.0;
 
 impl<C: ContactController> Task<C> {
     /// True while the tip is at the rim: in contact, and less than `insertion_progress_m` past
@@ -92,7 +94,8 @@ impl<C: ContactController> Task<C> {
     /// along the axis, the support point `steer_min_offset_m` or more off the axis and no
     /// lateral push of more than `settled_lateral_force_n` toward the hole already (a chamfer
     /// sliding the tip in, which the admittance follows by itself), the tip moves toward the
-    /// hole at `steer_speed_m_per_s`, at most `search_radius_m` from where it first steered.
+    /// hole at `steer_speed_m_per_s`, at most `search_radius_m` from where it first met the
+    /// surface.
     /// Friction against the move is not a reason to stop: it points along the move. `None`: no
     /// steering this cycle.
     pub(super) fn steer_off_the_rim(
@@ -126,8 +129,8 @@ impl<C: ContactController> Task<C> {
         if pushed_in_n > c.settled_lateral_force_n {
             return None;
         }
-        // Pushing along the move much harder than friction could is the tip running into
-        // something: the bore's far wall, with its edge dipped in.
+        // Pushing along the move harder than friction could (`NOT_FRICTION`) is the tip
+        // running into something: the bore's far wall, with its edge dipped in.
         let f = self.contact_filtered;
         if f.force.xy().dot(&toward_in_tool) > NOT_FRICTION * f.force.z.max(0.0) {
             return None;

@@ -33,8 +33,8 @@ pub(super) struct Search {
     /// This pass's pitch, m: `search_pitch_m`, halved for each pass that covered
     /// `search_radius_m` without finding the hole.
     pub(super) pitch_m: f64,
-    /// Where the first pass started (the contact point), in the taught hole frame, m: each
-    /// finer pass starts there again.
+    /// Where the tip first met the surface, in the taught hole frame, m: each finer pass
+    /// starts there.
     pub(super) origin_in_hole: Vector3<f64>,
     /// Whether a pass has covered `search_radius_m`.
     pub(super) covered: bool,
@@ -113,12 +113,11 @@ impl<C: ContactController> Task<C> {
         // than on along the spiral. The spiral holds its angle meanwhile and moves with the
         // tip, so it goes on from wherever the steering leaves it.
         let held = self.square_to_taught(obs, &control.twist_cmd_in_base);
-        // Pushed sideways harder than along the axis (μ > 1): the peg's edge has dipped into
-        // the hole and meets its wall. The admittance then has the tip, sideways too: it moves
-        // off the wall, over the hole. (Lower than the steering's `NOT_FRICTION`: yielding
-        // early here costs a moment; steering that stops early stalls.)
+        // Pushed sideways harder than friction could (`NOT_FRICTION`): the peg's edge has
+        // dipped into the hole and meets its wall. The admittance then has the tip, sideways
+        // too: it moves off the wall, over the hole.
         let f = &self.contact_filtered.force;
-        if f.xy().norm() > f.z.max(self.config.search_force_n) {
+        if f.xy().norm() > super::rim::NOT_FRICTION * f.z.max(self.config.search_force_n) {
             self.search = Some(search);
             return self.output(held, depth_m);
         }
@@ -234,7 +233,13 @@ impl<C: ContactController> Task<C> {
             last_s: now_s,
             paused_since_s: None,
             pitch_m: self.config.search_pitch_m,
-            origin_in_hole: Vector3::new(here.x, here.y, 0.0),
+            // The finer passes start where the tip first met the surface: the steering may
+            // have taken it away from there on a moment that pointed wrong.
+            origin_in_hole: self
+                .steer_origin_in_hole
+                .map_or(Vector3::new(here.x, here.y, 0.0), |o| {
+                    Vector3::new(o.x, o.y, 0.0)
+                }),
             covered: false,
         });
         // Resumed after a false drop: same spiral, the surface as it is now.
