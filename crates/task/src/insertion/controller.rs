@@ -217,17 +217,7 @@ mod tests {
         let config = TaskConfig::default();
         let mut task = Task::new(config.clone(), g, controller_pushing(0.002));
         // Contact at the entry (depth ≥ 0): 10 N of axial reaction, no torque, no lateral force.
-        let mut plant = FakePlant {
-            time_s: 0.0,
-            base_from_flange: flange_at_depth(&g, -0.002),
-            wrench_ext_in_sensor: move |_, depth: f64| {
-                if depth >= 0.0 {
-                    push_back_at_tip_in_sensor(&g, 10.0)
-                } else {
-                    Wrench::zero()
-                }
-            },
-        };
+        let mut plant = surface_at_entry(g, -0.002, 10.0);
         let outputs = run(&mut task, &mut plant, 40_000);
         let phases: Vec<Phase> = outputs.iter().map(|o| o.phase).collect();
         let first = |p: Phase| phases.iter().position(|&q| q == p);
@@ -331,17 +321,7 @@ mod tests {
         };
         let mut task = Task::new(config.clone(), g, controller_pushing(0.0));
         // A surface at the entry that holds the peg wherever it is set down.
-        let mut plant = FakePlant {
-            time_s: 0.0,
-            base_from_flange: flange_at_depth(&g, -0.001),
-            wrench_ext_in_sensor: move |_, depth: f64| {
-                if depth >= 0.0 {
-                    push_back_at_tip_in_sensor(&g, 10.0)
-                } else {
-                    Wrench::zero()
-                }
-            },
-        };
+        let mut plant = surface_at_entry(g, -0.001, 10.0);
         let outputs = run(&mut task, &mut plant, 40_000);
         let last = outputs.last().expect("ran");
         assert!(

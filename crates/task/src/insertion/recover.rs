@@ -81,8 +81,8 @@ impl<C: ContactController> Task<C> {
 
     /// One cycle of the recovery: lift along the taught axis (the tool squaring to it about the
     /// tip), then move sideways in the entry plane, then back to the approach. A peg that does
-    /// not come up (the contact force above twice `F_d` once the lift has gone further than the
-    /// wrist's compression) is jammed after all.
+    /// not come up (the contact force still above twice `F_d` once the flange has lifted more
+    /// than `recover_lift_m`) is jammed after all.
     pub(super) fn recover(&mut self, now_s: f64, depth_m: f64, obs: &Observation) -> TaskOutput {
         let mut recovery = self
             .recovery

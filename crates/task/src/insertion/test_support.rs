@@ -98,6 +98,26 @@ pub(crate) struct FakePlant<F> {
     pub(crate) wrench_ext_in_sensor: F,
 }
 
+/// A flat surface at the hole entry pushing back with `force_n` once the tip is at or below it
+/// (no torque, no lateral force), the flange starting with the tip at `start_depth_m`.
+pub(crate) fn surface_at_entry(
+    g: TaskGeometry,
+    start_depth_m: f64,
+    force_n: f64,
+) -> FakePlant<impl FnMut(f64, f64) -> Wrench> {
+    FakePlant {
+        time_s: 0.0,
+        base_from_flange: flange_at_depth(&g, start_depth_m),
+        wrench_ext_in_sensor: move |_, depth: f64| {
+            if depth >= 0.0 {
+                push_back_at_tip_in_sensor(&g, force_n)
+            } else {
+                Wrench::zero()
+            }
+        },
+    }
+}
+
 impl<F: FnMut(f64, f64) -> Wrench> FakePlant<F> {
     pub(crate) fn observe(&mut self, task: &Task<ScriptedController>) -> (Observation, Wrench) {
         let depth = task.depth_m(&self.base_from_flange);
